@@ -1,0 +1,538 @@
+//! Every message type on the wire, with its units, limits and checks.
+//!
+//! Conventions: SI units, unit in the field name (`_m`, `_s`, `_mps`, `_rad`,
+//! `_radps`, `_v`); times are on the Ward clock (see [`crate::Envelope`]);
+//! enums are CBOR maps tagged by `"type"` in snake_case.
+
+use serde::{Deserialize, Serialize};
+
+use crate::envelope::Message;
+use crate::error::{check, Invalid};
+use crate::keys::{Id, KeyKind};
+
+/// Largest |coordinate| accepted, m (a hospital campus fits easily).
+pub const MAX_COORD_M: f64 = 10_000.0;
+/// Largest |speed| accepted anywhere, m/s.
+pub const MAX_SPEED_MPS: f64 = 5.0;
+/// Largest time stamp accepted, s (Unix time until year ~2286).
+pub const MAX_TIME_S: f64 = 1.0e10;
+/// Longest free-text field.
+pub const MAX_TEXT: usize = 128;
+/// Most people / doors in one truth frame.
+pub const MAX_PEOPLE: usize = 256;
+pub const MAX_DOORS: usize = 64;
+
+/// A planar pose in the map frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose2 {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub theta_rad: f64,
+}
+
+impl Pose2 {
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("x_m", self.x_m, -MAX_COORD_M, MAX_COORD_M)?;
+        check::range("y_m", self.y_m, -MAX_COORD_M, MAX_COORD_M)?;
+        check::range("theta_rad", self.theta_rad, -10.0, 10.0)
+    }
+}
+
+/// How much the operator drives (paper §3: manual vs autonomous navigation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Operator's speed commands are applied as they arrive.
+    Manual,
+    /// The robot's controller drives, using operator commands as they arrive (default).
+    #[default]
+    Assisted,
+    /// The robot follows its mission plan alone.
+    Autonomous,
+}
+
+/// The route's ends: A (reception entrance) and B (cardiology patient ward).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Goal {
+    A,
+    B,
+}
+
+/// Which speed controller the robot agent runs (SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    Naive,
+    Spid,
+    Ddpg,
+    Oracle,
+}
+
+impl ControllerKind {
+    pub const ALL: [ControllerKind; 4] = [
+        ControllerKind::Naive,
+        ControllerKind::Spid,
+        ControllerKind::Ddpg,
+        ControllerKind::Oracle,
+    ];
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ControllerKind::Naive => "naive",
+            ControllerKind::Spid => "spid",
+            ControllerKind::Ddpg => "ddpg",
+            ControllerKind::Oracle => "oracle",
+        }
+    }
+}
+
+impl std::str::FromStr for ControllerKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ControllerKind::ALL
+            .into_iter()
+            .find(|c| c.as_str() == s)
+            .ok_or_else(|| format!("unknown controller `{s}` (naive, spid, ddpg, oracle)"))
+    }
+}
+
+/// What an operator asks of a robot.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Action {
+    /// Desired forward speed, m/s (≥ 0: the robot does not reverse on command).
+    Speed { v_mps: f64 },
+    /// Controlled stop (not an E-stop).
+    Stop,
+    SetMode { mode: Mode },
+    SetGoal { goal: Goal },
+}
+
+impl Action {
+    fn validate(&self) -> Result<(), Invalid> {
+        match self {
+            Action::Speed { v_mps } => check::range("v_mps", *v_mps, 0.0, MAX_SPEED_MPS),
+            _ => Ok(()),
+        }
+    }
+}
+
+fn robot_key(kind: &KeyKind, robot: &Id, allowed: &[fn(&KeyKind) -> bool]) -> Result<(), String> {
+    if !allowed.iter().any(|f| f(kind)) {
+        return Err(format!("{kind:?} is not a key for this message"));
+    }
+    match kind.robot() {
+        Some(r) if r == robot => Ok(()),
+        Some(r) => Err(format!("body is for robot `{robot}` but the key is robot `{r}`")),
+        None => Err("key names no robot".into()),
+    }
+}
+
+/// Operator → robot, on `robot/<robot>/cmd` (via the uplink). The scripted
+/// operator's intents use the same body on `sim/operator/<robot>`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OperatorCommand {
+    pub robot: Id,
+    /// Who issued it (dashboard user or `script`).
+    pub operator: String,
+    /// When the operator issued it, Ward clock s. The robot measures command age from it.
+    pub issued_at_s: f64,
+    pub action: Action,
+}
+
+impl Message for OperatorCommand {
+    const KIND: &'static str = "operator_command";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::len("operator", self.operator.len(), MAX_TEXT)?;
+        check::range("issued_at_s", self.issued_at_s, 0.0, MAX_TIME_S)?;
+        self.action.validate()
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(
+            kind,
+            &self.robot,
+            &[
+                |k| matches!(k, KeyKind::RobotCmd { .. }),
+                |k| matches!(k, KeyKind::SimOperator { .. }),
+            ],
+        )
+    }
+}
+
+/// Emergency stop, on `robot/<robot>/estop` (express, highest priority).
+/// Overrides every controller from the first control tick after it arrives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EStop {
+    pub robot: Id,
+    /// true engages, false releases.
+    pub engaged: bool,
+    pub operator: String,
+    pub issued_at_s: f64,
+    pub reason: String,
+}
+
+impl Message for EStop {
+    const KIND: &'static str = "estop";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::len("operator", self.operator.len(), MAX_TEXT)?;
+        check::len("reason", self.reason.len(), MAX_TEXT)?;
+        check::range("issued_at_s", self.issued_at_s, 0.0, MAX_TIME_S)
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::RobotEstop { .. })])
+    }
+}
+
+/// What became of a command at the robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum AckOutcome {
+    Applied,
+    Rejected { reason: String },
+}
+
+/// Robot → operator, on `robot/<robot>/ack`: one per command or E-stop received.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CommandAck {
+    pub robot: Id,
+    /// Envelope `src` and `seq` of the acknowledged command.
+    pub cmd_src: String,
+    pub cmd_seq: u64,
+    pub issued_at_s: f64,
+    /// Control tick time at which it took effect, Ward clock s.
+    pub applied_at_s: f64,
+    pub outcome: AckOutcome,
+}
+
+impl Message for CommandAck {
+    const KIND: &'static str = "command_ack";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::len("cmd_src", self.cmd_src.len(), MAX_TEXT)?;
+        check::range("issued_at_s", self.issued_at_s, 0.0, MAX_TIME_S)?;
+        check::range("applied_at_s", self.applied_at_s, 0.0, MAX_TIME_S)?;
+        if let AckOutcome::Rejected { reason } = &self.outcome {
+            check::len("reason", reason.len(), MAX_TEXT)?;
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::RobotAck { .. })])
+    }
+}
+
+/// Robot body → robot agent, on `robot/<robot>/hw/state`, once per control tick.
+/// In simulation the body is the simulator; on a real robot, its drivers.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HwState {
+    pub robot: Id,
+    /// Control tick index (0.1 s ticks in simulation).
+    pub tick: u64,
+    pub t_s: f64,
+    /// Localisation estimate in the map frame.
+    pub pose: Pose2,
+    /// Encoder-measured wheel speeds, left/right, rad/s.
+    pub wheel_radps: [f64; 2],
+    /// Cumulative encoder wheel angles, left/right, rad.
+    pub wheel_angle_rad: [f64; 2],
+    /// Gyro yaw rate, rad/s.
+    pub yaw_rate_radps: f64,
+    /// Onboard forward range sensor: nearest obstacle in a ±20° cone ahead, m.
+    pub front_range_m: f64,
+    pub battery_v: f64,
+}
+
+impl Message for HwState {
+    const KIND: &'static str = "hw_state";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
+        self.pose.validate()?;
+        for w in self.wheel_radps {
+            check::range("wheel_radps", w, -200.0, 200.0)?;
+        }
+        for a in self.wheel_angle_rad {
+            check::finite("wheel_angle_rad", a)?;
+        }
+        check::range("yaw_rate_radps", self.yaw_rate_radps, -20.0, 20.0)?;
+        check::range("front_range_m", self.front_range_m, 0.0, 100.0)?;
+        check::range("battery_v", self.battery_v, 0.0, 60.0)
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::HwState { .. })])
+    }
+}
+
+/// Robot agent → robot body, on `robot/<robot>/hw/actuation`, once per tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Actuation {
+    pub robot: Id,
+    /// The tick of the [`HwState`] this answers.
+    pub tick: u64,
+    /// Motor duty (fraction of battery voltage), left/right, in [-1, 1].
+    pub duty: [f64; 2],
+    /// Short the windings and apply the mechanical brake.
+    pub brake: bool,
+}
+
+impl Message for Actuation {
+    const KIND: &'static str = "actuation";
+    fn validate(&self) -> Result<(), Invalid> {
+        for d in self.duty {
+            check::range("duty", d, -1.0, 1.0)?;
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::HwActuation { .. })])
+    }
+}
+
+/// The last operator speed command the robot has, as it reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LastCommand {
+    pub v_mps: f64,
+    pub issued_at_s: f64,
+    /// How late it is now (now − issued_at), s.
+    pub age_s: f64,
+}
+
+/// Which safety rule, if any, is holding the controller's output back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SafetyLimit {
+    None,
+    ZoneSpeed,
+    Accel,
+    RangeSlow,
+    RangeStop,
+    StaleSensors,
+    EStop,
+}
+
+/// Robot → operators, on `robot/<robot>/telemetry`, once per control tick.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Telemetry {
+    pub robot: Id,
+    pub tick: u64,
+    pub t_s: f64,
+    pub pose: Pose2,
+    /// Measured forward speed, m/s.
+    pub v_mps: f64,
+    /// Speed the active controller is aiming for, m/s.
+    pub v_target_mps: f64,
+    /// The mission plan's speed at the robot's position, m/s.
+    pub v_plan_mps: f64,
+    pub controller: ControllerKind,
+    pub mode: Mode,
+    pub goal: Goal,
+    /// Progress along the current leg and its length, m.
+    pub route_s_m: f64,
+    pub route_len_m: f64,
+    pub last_cmd: Option<LastCommand>,
+    pub estop: bool,
+    pub safety: SafetyLimit,
+    /// Version of the DDPG policy in use, if any.
+    pub policy_version: Option<u64>,
+    /// Operator command sequence gaps seen so far (lost or reordered commands).
+    pub cmd_gaps: u64,
+    /// Messages this robot agent rejected so far.
+    pub rejected: u64,
+}
+
+impl Message for Telemetry {
+    const KIND: &'static str = "telemetry";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
+        self.pose.validate()?;
+        check::range("v_mps", self.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+        check::range("v_target_mps", self.v_target_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+        check::range("v_plan_mps", self.v_plan_mps, 0.0, MAX_SPEED_MPS)?;
+        check::range("route_s_m", self.route_s_m, 0.0, 1.0e5)?;
+        check::range("route_len_m", self.route_len_m, 0.0, 1.0e5)?;
+        if let Some(c) = &self.last_cmd {
+            check::range("last_cmd.v_mps", c.v_mps, 0.0, MAX_SPEED_MPS)?;
+            check::range("last_cmd.issued_at_s", c.issued_at_s, 0.0, MAX_TIME_S)?;
+            check::range("last_cmd.age_s", c.age_s, -1.0, MAX_TIME_S)?;
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::RobotTelemetry { .. })])
+    }
+}
+
+/// One IoT sensor's reading.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum IotValue {
+    /// People counted in a zone.
+    Occupancy { zone: String, count: u32 },
+    /// Door leaf position: 0 closed … 1 fully open.
+    Door { open_frac: f64 },
+    /// Corridor range beacon: distance to the nearest body in its beam, m
+    /// (`max_range_m` when nothing is seen).
+    Range { range_m: f64, max_range_m: f64 },
+    /// Bedside vitals of the patient at B.
+    Vitals {
+        heart_rate_bpm: f64,
+        spo2_pct: f64,
+        resp_rate_bpm: f64,
+    },
+}
+
+/// Sensor gateway → everyone, on `iot/<kind>/<sensor>`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IotReading {
+    pub sensor: Id,
+    /// When the sensor measured it, Ward clock s.
+    pub measured_at_s: f64,
+    pub value: IotValue,
+}
+
+impl IotReading {
+    pub fn kind(&self) -> crate::keys::SensorKind {
+        use crate::keys::SensorKind;
+        match self.value {
+            IotValue::Occupancy { .. } => SensorKind::Occupancy,
+            IotValue::Door { .. } => SensorKind::Door,
+            IotValue::Range { .. } => SensorKind::Range,
+            IotValue::Vitals { .. } => SensorKind::Vitals,
+        }
+    }
+}
+
+impl Message for IotReading {
+    const KIND: &'static str = "iot_reading";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("measured_at_s", self.measured_at_s, 0.0, MAX_TIME_S)?;
+        match &self.value {
+            IotValue::Occupancy { zone, count } => {
+                check::len("zone", zone.len(), MAX_TEXT)?;
+                check::range("count", f64::from(*count), 0.0, 10_000.0)
+            }
+            IotValue::Door { open_frac } => check::range("open_frac", *open_frac, 0.0, 1.0),
+            IotValue::Range {
+                range_m,
+                max_range_m,
+            } => {
+                check::range("max_range_m", *max_range_m, 0.0, 100.0)?;
+                check::range("range_m", *range_m, 0.0, *max_range_m)
+            }
+            IotValue::Vitals {
+                heart_rate_bpm,
+                spo2_pct,
+                resp_rate_bpm,
+            } => {
+                check::range("heart_rate_bpm", *heart_rate_bpm, 0.0, 300.0)?;
+                check::range("spo2_pct", *spo2_pct, 0.0, 100.0)?;
+                check::range("resp_rate_bpm", *resp_rate_bpm, 0.0, 100.0)
+            }
+        }
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::Iot { kind: k, sensor } if *k == self.kind() && *sensor == self.sensor => {
+                Ok(())
+            }
+            KeyKind::Iot { .. } => Err("sensor kind or id differs from the key".into()),
+            other => Err(format!("{other:?} is not an IoT key")),
+        }
+    }
+}
+
+/// The simulated robot's true state (not what its sensors say).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotTruth {
+    pub robot: Id,
+    pub pose: Pose2,
+    pub v_mps: f64,
+    pub omega_radps: f64,
+    /// Contacts with walls, doors or people since the trial began.
+    pub collisions: u32,
+    /// Smallest distance between the robot's and a person's outline so far, m.
+    pub min_clearance_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PersonTruth {
+    pub id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DoorTruth {
+    pub door: Id,
+    pub open_frac: f64,
+}
+
+/// Simulator → sensor emulation, scripted operator, dashboard, on `sim/truth`,
+/// once per tick. Only simulation publishes it; the robot agent never reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    pub tick: u64,
+    pub t_s: f64,
+    pub robots: Vec<RobotTruth>,
+    pub people: Vec<PersonTruth>,
+    pub doors: Vec<DoorTruth>,
+}
+
+impl Message for Truth {
+    const KIND: &'static str = "truth";
+    const MAX_BYTES: usize = 64 * 1024;
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
+        check::len("robots", self.robots.len(), 64)?;
+        check::len("people", self.people.len(), MAX_PEOPLE)?;
+        check::len("doors", self.doors.len(), MAX_DOORS)?;
+        for r in &self.robots {
+            r.pose.validate()?;
+            check::range("v_mps", r.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+            check::range("omega_radps", r.omega_radps, -20.0, 20.0)?;
+            check::range("min_clearance_m", r.min_clearance_m, 0.0, 1.0e6)?;
+        }
+        for p in &self.people {
+            check::range("x_m", p.x_m, -MAX_COORD_M, MAX_COORD_M)?;
+            check::range("y_m", p.y_m, -MAX_COORD_M, MAX_COORD_M)?;
+            check::range("vx_mps", p.vx_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+            check::range("vy_mps", p.vy_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+        }
+        for d in &self.doors {
+            check::range("open_frac", d.open_frac, 0.0, 1.0)?;
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::SimTruth => Ok(()),
+            other => Err(format!("{other:?} is not the truth key")),
+        }
+    }
+}
+
+/// Lockstep progress marker, on `sync/<service>/<instance>`: "everything I
+/// publish for ticks ≤ `tick` has been published". Only lockstep runs use it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Watermark {
+    pub service: Id,
+    pub instance: Id,
+    pub tick: u64,
+}
+
+impl Message for Watermark {
+    const KIND: &'static str = "watermark";
+    fn validate(&self) -> Result<(), Invalid> {
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::Sync { service, instance }
+                if *service == self.service && *instance == self.instance =>
+            {
+                Ok(())
+            }
+            other => Err(format!("{other:?} is not this watermark's key")),
+        }
+    }
+}
