@@ -34,7 +34,9 @@ pub enum IdError {
     Empty,
     #[error("id `{0}` is longer than {MAX_ID_LEN} characters")]
     TooLong(String),
-    #[error("id `{0}` may only contain a-z, 0-9, '-' and '_' and must start with a letter or digit")]
+    #[error(
+        "id `{0}` may only contain a-z, 0-9, '-' and '_' and must start with a letter or digit"
+    )]
     BadChar(String),
 }
 
@@ -255,7 +257,11 @@ impl Keys {
     }
     /// The delayed copy of `key` as seen on the operator's side of the downlink.
     pub fn netem_down(&self, key: &str) -> Result<String, KeyError> {
-        Ok(format!("{}/netem/down/{}", self.base(), self.site_rest(key)?))
+        Ok(format!(
+            "{}/netem/down/{}",
+            self.base(),
+            self.site_rest(key)?
+        ))
     }
     /// `ward/<site>/netem/up/**`.
     pub fn all_netem_up(&self) -> String {
@@ -275,6 +281,16 @@ impl Keys {
                 key: key.to_string(),
                 why: format!("not under `{base}/`"),
             })
+    }
+
+    /// The real key behind a `netem/up/...` or `netem/down/...` key; other keys unchanged.
+    pub fn strip_netem(key: &str) -> String {
+        for marker in ["/netem/up/", "/netem/down/"] {
+            if let Some(i) = key.find(marker) {
+                return format!("{}/{}", &key[..i], &key[i + marker.len()..]);
+            }
+        }
+        key.to_string()
     }
 
     /// Parses a concrete key of any site.
@@ -332,7 +348,18 @@ mod tests {
 
     #[test]
     fn ids_reject_wildcards_and_separators() {
-        for bad in ["", "A", "a/b", "*", "a*", "$x", "a?", "-a", "a#", &"x".repeat(33)] {
+        for bad in [
+            "",
+            "A",
+            "a/b",
+            "*",
+            "a*",
+            "$x",
+            "a?",
+            "-a",
+            "a#",
+            &"x".repeat(33),
+        ] {
             assert!(Id::new(bad).is_err(), "{bad:?} accepted");
         }
         for good in ["r1", "ward-7", "s_1", "0a"] {
@@ -348,9 +375,15 @@ mod tests {
             (k.robot_cmd(&r), KeyKind::RobotCmd { robot: r.clone() }),
             (k.robot_estop(&r), KeyKind::RobotEstop { robot: r.clone() }),
             (k.robot_ack(&r), KeyKind::RobotAck { robot: r.clone() }),
-            (k.robot_telemetry(&r), KeyKind::RobotTelemetry { robot: r.clone() }),
+            (
+                k.robot_telemetry(&r),
+                KeyKind::RobotTelemetry { robot: r.clone() },
+            ),
             (k.hw_state(&r), KeyKind::HwState { robot: r.clone() }),
-            (k.hw_actuation(&r), KeyKind::HwActuation { robot: r.clone() }),
+            (
+                k.hw_actuation(&r),
+                KeyKind::HwActuation { robot: r.clone() },
+            ),
             (
                 k.iot(SensorKind::Door, &id("d1")),
                 KeyKind::Iot {
@@ -359,7 +392,10 @@ mod tests {
                 },
             ),
             (k.sim_truth(), KeyKind::SimTruth),
-            (k.sim_operator(&r), KeyKind::SimOperator { robot: r.clone() }),
+            (
+                k.sim_operator(&r),
+                KeyKind::SimOperator { robot: r.clone() },
+            ),
             (
                 k.sync(&id("sim"), &id("main")),
                 KeyKind::Sync {
@@ -393,11 +429,20 @@ mod tests {
             other => panic!("unexpected {other:?}"),
         }
         assert!(k.netem_up("ward/other/robot/r1/cmd").is_err());
+        assert_eq!(Keys::strip_netem(&up), cmd);
+        assert_eq!(Keys::strip_netem(&cmd), cmd);
     }
 
     #[test]
     fn parse_rejects_foreign_keys() {
-        for bad in ["", "ward", "x/gh1/sim/truth", "ward/gh1/robot/r1", "ward/gh1/iot/smell/s1", "ward/G/sim/truth"] {
+        for bad in [
+            "",
+            "ward",
+            "x/gh1/sim/truth",
+            "ward/gh1/robot/r1",
+            "ward/gh1/iot/smell/s1",
+            "ward/G/sim/truth",
+        ] {
             assert!(Keys::parse(bad).is_err(), "{bad:?} accepted");
         }
     }

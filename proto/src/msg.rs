@@ -101,11 +101,17 @@ impl std::str::FromStr for ControllerKind {
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum Action {
     /// Desired forward speed, m/s (≥ 0: the robot does not reverse on command).
-    Speed { v_mps: f64 },
+    Speed {
+        v_mps: f64,
+    },
     /// Controlled stop (not an E-stop).
     Stop,
-    SetMode { mode: Mode },
-    SetGoal { goal: Goal },
+    SetMode {
+        mode: Mode,
+    },
+    SetGoal {
+        goal: Goal,
+    },
 }
 
 impl Action {
@@ -123,7 +129,9 @@ fn robot_key(kind: &KeyKind, robot: &Id, allowed: &[fn(&KeyKind) -> bool]) -> Re
     }
     match kind.robot() {
         Some(r) if r == robot => Ok(()),
-        Some(r) => Err(format!("body is for robot `{robot}` but the key is robot `{r}`")),
+        Some(r) => Err(format!(
+            "body is for robot `{robot}` but the key is robot `{r}`"
+        )),
         None => Err("key names no robot".into()),
     }
 }
@@ -179,7 +187,11 @@ impl Message for EStop {
         check::range("issued_at_s", self.issued_at_s, 0.0, MAX_TIME_S)
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
-        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::RobotEstop { .. })])
+        robot_key(
+            kind,
+            &self.robot,
+            &[|k| matches!(k, KeyKind::RobotEstop { .. })],
+        )
     }
 }
 
@@ -216,7 +228,11 @@ impl Message for CommandAck {
         Ok(())
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
-        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::RobotAck { .. })])
+        robot_key(
+            kind,
+            &self.robot,
+            &[|k| matches!(k, KeyKind::RobotAck { .. })],
+        )
     }
 }
 
@@ -236,7 +252,7 @@ pub struct HwState {
     pub wheel_angle_rad: [f64; 2],
     /// Gyro yaw rate, rad/s.
     pub yaw_rate_radps: f64,
-    /// Onboard forward range sensor: nearest obstacle in a ±20° cone ahead, m.
+    /// Onboard forward range sensor: nearest obstacle in the robot-wide strip straight ahead, from the robot's front, m.
     pub front_range_m: f64,
     pub battery_v: f64,
 }
@@ -257,7 +273,11 @@ impl Message for HwState {
         check::range("battery_v", self.battery_v, 0.0, 60.0)
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
-        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::HwState { .. })])
+        robot_key(
+            kind,
+            &self.robot,
+            &[|k| matches!(k, KeyKind::HwState { .. })],
+        )
     }
 }
 
@@ -282,7 +302,11 @@ impl Message for Actuation {
         Ok(())
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
-        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::HwActuation { .. })])
+        robot_key(
+            kind,
+            &self.robot,
+            &[|k| matches!(k, KeyKind::HwActuation { .. })],
+        )
     }
 }
 
@@ -344,7 +368,12 @@ impl Message for Telemetry {
         check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
         self.pose.validate()?;
         check::range("v_mps", self.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
-        check::range("v_target_mps", self.v_target_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+        check::range(
+            "v_target_mps",
+            self.v_target_mps,
+            -MAX_SPEED_MPS,
+            MAX_SPEED_MPS,
+        )?;
         check::range("v_plan_mps", self.v_plan_mps, 0.0, MAX_SPEED_MPS)?;
         check::range("route_s_m", self.route_s_m, 0.0, 1.0e5)?;
         check::range("route_len_m", self.route_len_m, 0.0, 1.0e5)?;
@@ -356,7 +385,11 @@ impl Message for Telemetry {
         Ok(())
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
-        robot_key(kind, &self.robot, &[|k| matches!(k, KeyKind::RobotTelemetry { .. })])
+        robot_key(
+            kind,
+            &self.robot,
+            &[|k| matches!(k, KeyKind::RobotTelemetry { .. })],
+        )
     }
 }
 

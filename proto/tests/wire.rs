@@ -119,7 +119,8 @@ fn unknown_version_is_rejected_before_shape() {
         &mut bytes,
     )
     .expect("encodes");
-    let err = decode::<OperatorCommand>(&keys().robot_cmd(&id("r1")), &bytes).expect_err("rejected");
+    let err =
+        decode::<OperatorCommand>(&keys().robot_cmd(&id("r1")), &bytes).expect_err("rejected");
     assert_eq!(err.reason(), RejectReason::UnknownVersion);
     // Same version, wrong body: a shape error, not a version error.
     let mut bytes = Vec::new();
@@ -134,7 +135,8 @@ fn unknown_version_is_rejected_before_shape() {
         &mut bytes,
     )
     .expect("encodes");
-    let err = decode::<OperatorCommand>(&keys().robot_cmd(&id("r1")), &bytes).expect_err("rejected");
+    let err =
+        decode::<OperatorCommand>(&keys().robot_cmd(&id("r1")), &bytes).expect_err("rejected");
     assert_eq!(err.reason(), RejectReason::WrongShape);
 }
 
@@ -142,11 +144,14 @@ fn unknown_version_is_rejected_before_shape() {
 fn non_finite_and_out_of_range_are_rejected() {
     let k = keys();
     let key = k.robot_cmd(&id("r1"));
-    let err = decode::<OperatorCommand>(&key, &encode("t", 0, 1.0, &cmd(f64::NAN))).expect_err("nan");
+    let err =
+        decode::<OperatorCommand>(&key, &encode("t", 0, 1.0, &cmd(f64::NAN))).expect_err("nan");
     assert_eq!(err.reason(), RejectReason::NonFinite);
-    let err = decode::<OperatorCommand>(&key, &encode("t", 0, 1.0, &cmd(-1.0))).expect_err("negative");
+    let err =
+        decode::<OperatorCommand>(&key, &encode("t", 0, 1.0, &cmd(-1.0))).expect_err("negative");
     assert_eq!(err.reason(), RejectReason::OutOfRange);
-    let err = decode::<OperatorCommand>(&key, &encode("t", 0, f64::INFINITY, &cmd(1.0))).expect_err("stamp");
+    let err = decode::<OperatorCommand>(&key, &encode("t", 0, f64::INFINITY, &cmd(1.0)))
+        .expect_err("stamp");
     assert_eq!(err.reason(), RejectReason::NonFinite);
     let mut h = hw();
     h.pose.x_m = f64::NEG_INFINITY;
@@ -158,7 +163,8 @@ fn non_finite_and_out_of_range_are_rejected() {
         duty: [1.5, 0.0],
         brake: false,
     };
-    let err = decode::<Actuation>(&k.hw_actuation(&id("r1")), &encode("r", 0, 0.0, &act)).expect_err("duty");
+    let err = decode::<Actuation>(&k.hw_actuation(&id("r1")), &encode("r", 0, 0.0, &act))
+        .expect_err("duty");
     assert_eq!(err.reason(), RejectReason::OutOfRange);
 }
 
@@ -190,9 +196,11 @@ fn mismatched_keys_are_rejected() {
         value: IotValue::Door { open_frac: 0.25 },
     };
     let bytes = encode("g", 0, 3.0, &reading);
-    let err = decode::<IotReading>(&k.iot(SensorKind::Door, &id("door-2")), &bytes).expect_err("id");
+    let err =
+        decode::<IotReading>(&k.iot(SensorKind::Door, &id("door-2")), &bytes).expect_err("id");
     assert_eq!(err.reason(), RejectReason::KeyMismatch);
-    let err = decode::<IotReading>(&k.iot(SensorKind::Range, &id("door-1")), &bytes).expect_err("kind");
+    let err =
+        decode::<IotReading>(&k.iot(SensorKind::Range, &id("door-1")), &bytes).expect_err("kind");
     assert_eq!(err.reason(), RejectReason::KeyMismatch);
 }
 

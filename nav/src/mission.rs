@@ -1,0 +1,79 @@
+//! The ward mission both the robot and the scripted operator know: drive
+//! A → B, dwell at B, drive B → A, dwell at A, and so on (SPEC §3). Each leg
+//! is an A* route on the map inflated by the robot's footprint, with its
+//! planned speed profile. Planning takes ~0.3 s, so the embedded ward's
+//! mission is planned once per process and shared.
+
+use std::sync::{Arc, OnceLock};
+
+use crate::astar::{plan, PlanError};
+use crate::grid::OccupancyGrid;
+use crate::layout::Layout;
+use crate::path::Path;
+use crate::profile::SpeedProfile;
+
+/// Extra clearance the planner keeps beyond the robot's radius, m: path
+/// following cuts corners by a few centimetres and localisation is noisy.
+pub const PLANNING_MARGIN_M: f64 = 0.15;
+
+/// Planned dwell at each end of the route before the next leg, s.
+pub const DEFAULT_DWELL_S: f64 = 20.0;
+
+/// Which end a leg drives to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum End {
+    A,
+    B,
+}
+
+#[derive(Debug, Clone)]
+pub struct Leg {
+    pub to: End,
+    pub path: Path,
+    pub profile: SpeedProfile,
+}
+
+#[derive(Debug, Clone)]
+pub struct Mission {
+    /// `legs[0]` is A → B, `legs[1]` is B → A.
+    pub legs: [Leg; 2],
+    pub dwell_s: f64,
+    pub layout: Arc<Layout>,
+    pub grid: Arc<OccupancyGrid>,
+}
+
+impl Mission {
+    pub fn plan(grid: Arc<OccupancyGrid>, layout: Arc<Layout>) -> Result<Self, PlanError> {
+        let inflated = grid.inflate(layout.robot_radius_m + PLANNING_MARGIN_M);
+        let ab = plan(&inflated, layout.start_a_m, layout.goal_b_m)?;
+        let ba = ab.reversed();
+        let leg = |to, path: Path| Leg {
+            to,
+            profile: SpeedProfile::plan(&path, &layout),
+            path,
+        };
+        Ok(Mission {
+            legs: [leg(End::B, ab), leg(End::A, ba)],
+            dwell_s: DEFAULT_DWELL_S,
+            layout,
+            grid,
+        })
+    }
+
+    /// The embedded ward's mission, planned once per process.
+    pub fn embedded_ward() -> Arc<Mission> {
+        static M: OnceLock<Arc<Mission>> = OnceLock::new();
+        M.get_or_init(|| {
+            let grid = Arc::new(OccupancyGrid::embedded_ward());
+            let layout = Arc::new(Layout::embedded_ward());
+            // The shipped map and layout are tested to plan; failing here is a build defect.
+            Arc::new(Mission::plan(grid, layout).expect("the embedded ward map has a route A to B"))
+        })
+        .clone()
+    }
+
+    /// Index of the leg that follows `leg`.
+    pub fn next_leg(leg: usize) -> usize {
+        (leg + 1) % 2
+    }
+}

@@ -1,0 +1,282 @@
+//! The Zenoh runner: one real Zenoh session per task, subscribers feeding one
+//! FIFO inbox (so arrival order is kept across keys), declared publishers with
+//! the QoS of [`crate::qos`], and a liveliness token for presence (SPEC §7).
+
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, Context};
+use serde::{Deserialize, Serialize};
+use tokio::sync::{mpsc, watch};
+use zenoh::qos::{CongestionControl, Priority as ZPriority};
+use zenoh::Session;
+
+use crate::qos::{Priority, Qos};
+use crate::task::{Outbox, Task};
+
+/// How to open a session. Defaults are the embedded ones: peer mode on
+/// loopback, multicast scouting off, only explicit endpoints.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default)]
+pub struct ZenohConfig {
+    /// `peer`, `client` or `router`.
+    pub mode: String,
+    pub listen: Vec<String>,
+    pub connect: Vec<String>,
+    pub multicast_scouting: bool,
+    /// A full zenoh JSON5 config file; the fields above override it.
+    pub config_file: Option<std::path::PathBuf>,
+}
+
+impl Default for ZenohConfig {
+    fn default() -> Self {
+        ZenohConfig {
+            mode: "peer".into(),
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: false,
+            config_file: None,
+        }
+    }
+}
+
+impl ZenohConfig {
+    /// `n` peer configs forming a full mesh on loopback: peer i listens on its
+    /// own free port and connects to every peer before it.
+    pub fn loopback_mesh(n: usize) -> anyhow::Result<Vec<ZenohConfig>> {
+        let mut ports = Vec::with_capacity(n);
+        let mut holds = Vec::with_capacity(n);
+        for _ in 0..n {
+            // Bind to port 0 to be handed a free port; all are held until every
+            // port is chosen so two peers cannot draw the same one.
+            let l = std::net::TcpListener::bind("127.0.0.1:0").context("pick a free port")?;
+            ports.push(l.local_addr()?.port());
+            holds.push(l);
+        }
+        drop(holds);
+        Ok((0..n)
+            .map(|i| ZenohConfig {
+                listen: vec![format!("tcp/127.0.0.1:{}", ports[i])],
+                connect: ports[..i]
+                    .iter()
+                    .map(|p| format!("tcp/127.0.0.1:{p}"))
+                    .collect(),
+                ..ZenohConfig::default()
+            })
+            .collect())
+    }
+
+    fn to_zenoh(&self) -> anyhow::Result<zenoh::Config> {
+        let mut c = match &self.config_file {
+            Some(p) => zenoh::Config::from_file(p)
+                .map_err(|e| anyhow!("zenoh config {}: {e}", p.display()))?,
+            None => zenoh::Config::default(),
+        };
+        let set = |c: &mut zenoh::Config, k: &str, v: String| {
+            c.insert_json5(k, &v)
+                .map_err(|e| anyhow!("zenoh config {k}={v}: {e}"))
+        };
+        set(&mut c, "mode", serde_json::to_string(&self.mode)?)?;
+        set(
+            &mut c,
+            "listen/endpoints",
+            serde_json::to_string(&self.listen)?,
+        )?;
+        set(
+            &mut c,
+            "connect/endpoints",
+            serde_json::to_string(&self.connect)?,
+        )?;
+        set(
+            &mut c,
+            "scouting/multicast/enabled",
+            self.multicast_scouting.to_string(),
+        )?;
+        Ok(c)
+    }
+}
+
+pub async fn open_session(cfg: &ZenohConfig) -> anyhow::Result<Session> {
+    zenoh::open(cfg.to_zenoh()?)
+        .await
+        .map_err(|e| anyhow!("open zenoh session: {e}"))
+}
+
+/// How a task is run over Zenoh.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Force every publication into one FIFO lane (see [`Qos::LOCKSTEP`]).
+    pub lockstep: bool,
+    /// Liveliness keys that must be present before `on_start` is called.
+    pub await_alive: Vec<String>,
+    /// Extra settle time after those tokens appear, so declarations between
+    /// the other peers have propagated too.
+    pub settle: Duration,
+}
+
+fn zprio(p: Priority) -> ZPriority {
+    match p {
+        Priority::RealTime => ZPriority::RealTime,
+        Priority::InteractiveHigh => ZPriority::InteractiveHigh,
+        Priority::DataHigh => ZPriority::DataHigh,
+        Priority::Data => ZPriority::Data,
+    }
+}
+
+/// Runs `task` on `session` until `shutdown` turns true or the task finishes;
+/// gives the task back.
+pub async fn run_task<T: Task + 'static>(
+    session: &Session,
+    mut task: T,
+    opts: RunOptions,
+    mut shutdown: watch::Receiver<bool>,
+) -> anyhow::Result<T> {
+    let (tx, mut rx) = mpsc::unbounded_channel::<(String, Vec<u8>)>();
+    let mut subs = Vec::new();
+    for ke in task.subscriptions() {
+        let tx = tx.clone();
+        let sub = session
+            .declare_subscriber(ke.clone())
+            .callback(move |sample| {
+                let _ = tx.send((
+                    sample.key_expr().as_str().to_string(),
+                    sample.payload().to_bytes().into_owned(),
+                ));
+            })
+            .await
+            .map_err(|e| anyhow!("subscribe {ke}: {e}"))?;
+        subs.push(sub);
+    }
+    let id = task.id().clone();
+    let keys = ward_proto::Keys::new(site_of(&task)?);
+    let alive_key = keys.alive(&id.service, &id.instance);
+    let _token = session
+        .liveliness()
+        .declare_token(alive_key.clone())
+        .await
+        .map_err(|e| anyhow!("liveliness {alive_key}: {e}"))?;
+    tracing::info!(service = %id.service, instance = %id.instance, "up");
+
+    if !opts.await_alive.is_empty() {
+        wait_alive(session, &opts.await_alive, &mut shutdown).await?;
+        tokio::time::sleep(opts.settle).await;
+    }
+
+    let mut out = Outbox::new(&id);
+    let mut pubs: HashMap<String, zenoh::pubsub::Publisher<'static>> = HashMap::new();
+    task.on_start(&mut out);
+    flush(session, &mut out, &mut pubs, opts.lockstep).await?;
+
+    let started = Instant::now();
+    let period = task.timer_period_s().map(Duration::from_secs_f64);
+    let mut timer = period.map(|p| {
+        let mut t = tokio::time::interval(p);
+        t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        t
+    });
+    while !task.finished() {
+        tokio::select! {
+            msg = rx.recv() => {
+                let Some((key, payload)) = msg else { break };
+                task.on_message(&key, &payload, &mut out);
+            }
+            _ = async { match timer.as_mut() { Some(t) => { t.tick().await; } None => std::future::pending().await } } => {
+                task.on_timer(started.elapsed().as_secs_f64(), &mut out);
+            }
+            _ = shutdown.changed() => {
+                if *shutdown.borrow() { break; }
+            }
+        }
+        flush(session, &mut out, &mut pubs, opts.lockstep).await?;
+    }
+    for (_, p) in pubs.drain() {
+        let _ = p.undeclare().await;
+    }
+    for s in subs {
+        let _ = s.undeclare().await;
+    }
+    tracing::info!(service = %id.service, instance = %id.instance, "down");
+    Ok(task)
+}
+
+fn site_of<T: Task>(task: &T) -> anyhow::Result<ward_proto::Id> {
+    // Every task subscribes to keys of its own site; the site is the second chunk.
+    let subs = task.subscriptions();
+    let first = subs
+        .first()
+        .ok_or_else(|| anyhow!("task {:?} subscribes to nothing", task.id()))?;
+    let site = first
+        .split('/')
+        .nth(1)
+        .ok_or_else(|| anyhow!("bad key {first}"))?;
+    ward_proto::Id::new(site).map_err(|e| anyhow!("site of {first}: {e}"))
+}
+
+async fn flush(
+    session: &Session,
+    out: &mut Outbox,
+    pubs: &mut HashMap<String, zenoh::pubsub::Publisher<'static>>,
+    lockstep: bool,
+) -> anyhow::Result<()> {
+    for o in out.drain() {
+        if !pubs.contains_key(&o.key) {
+            let qos: Qos = if lockstep { Qos::LOCKSTEP } else { o.qos };
+            let p = session
+                .declare_publisher(o.key.clone())
+                .priority(zprio(qos.priority))
+                .express(qos.express)
+                .congestion_control(if qos.block {
+                    CongestionControl::Block
+                } else {
+                    CongestionControl::Drop
+                })
+                .await
+                .map_err(|e| anyhow!("publisher {}: {e}", o.key))?;
+            pubs.insert(o.key.clone(), p);
+        }
+        if let Some(p) = pubs.get(&o.key) {
+            p.put(o.payload)
+                .await
+                .map_err(|e| anyhow!("put {}: {e}", o.key))?;
+        }
+    }
+    Ok(())
+}
+
+/// Waits until every key in `keys` has a live liveliness token.
+pub async fn wait_alive(
+    session: &Session,
+    keys: &[String],
+    shutdown: &mut watch::Receiver<bool>,
+) -> anyhow::Result<()> {
+    loop {
+        let mut missing = Vec::new();
+        for k in keys {
+            let replies = session
+                .liveliness()
+                .get(k.clone())
+                .timeout(Duration::from_millis(500))
+                .await
+                .map_err(|e| anyhow!("liveliness get {k}: {e}"))?;
+            let mut found = false;
+            while let Ok(r) = replies.recv_async().await {
+                if r.result().is_ok() {
+                    found = true;
+                }
+            }
+            if !found {
+                missing.push(k.clone());
+            }
+        }
+        if missing.is_empty() {
+            return Ok(());
+        }
+        tracing::debug!(?missing, "waiting for peers");
+        tokio::select! {
+            _ = tokio::time::sleep(Duration::from_millis(100)) => {}
+            _ = shutdown.changed() => {
+                if *shutdown.borrow() { anyhow::bail!("shut down while waiting for {missing:?}"); }
+            }
+        }
+    }
+}

@@ -1,0 +1,21 @@
+//! The robot agent: the robot's brain (SPEC §3). It reads the body's state,
+//! the operator's (late) commands and the ward's IoT readings, runs one speed
+//! controller (`naive`, `spid`, `oracle`; `ddpg` with the learner), follows
+//! the A* route with pure pursuit, and lets nothing past the safety layer.
+//!
+//! Pure logic lives in [`drive_model`], [`pursuit`], [`spid`] and [`safety`];
+//! [`agent`] is the task that ties them to the bus.
+
+pub mod agent;
+pub mod drive_model;
+pub mod pursuit;
+pub mod safety;
+pub mod spid;
+
+pub use agent::{AgentConfig, RobotAgent, SERVICE};
+
+/// The SPID gains chosen by `ward tune-spid` (see `spid_gains.toml`), or the
+/// hand-set defaults if the file does not parse.
+pub fn tuned_spid_gains() -> spid::SpidGains {
+    toml::from_str(include_str!("../spid_gains.toml")).unwrap_or_default()
+}

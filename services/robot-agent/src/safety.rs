@@ -1,0 +1,351 @@
+//! The safety layer that sits after every controller (spec §3); nothing reaches the motors
+//! without passing through [`SafetyLayer::apply`]. It is stateless: each tick it turns the
+//! controller's proposal and what the robot knows now into a safe wheel command.
+//!
+//! Rules, strictest wins:
+//! 1. operator E-stop: brake, duties 0;
+//! 2. stale sensors (watchdog): speed cap `stale_slow_speed_mps` after `stale_slow_s`, 0 after
+//!    `stale_stop_s`;
+//! 3. range (front sensor and corridor beacon ahead): cap 0 below `stop_range_m`, rising
+//!    linearly to `slow_speed_mps` at `slow_range_m`, and never above the speed that can still
+//!    stop before `stop_range_m` (reaction time + braking deceleration);
+//! 4. zone speed limit;
+//! 5. zone acceleration limit: drive above the steady-state duty is scaled back in
+//!    proportion when the measured acceleration exceeds the limit.
+//!
+//! The speed cap is enforced by a governor on the common duty,
+//! `duty ≤ duty_for_speed(v_cap) + governor_kp·(v_cap − v)`; the common duty never goes
+//! below `reverse_duty_floor` (active deceleration only) and never below 0 once the robot is
+//! stopped (no reversing). A cap of 0 brakes. No rule ever raises the (sanitised) duty or
+//! the turn duty.
+
+use crate::drive_model::DriveModel;
+use serde::{Deserialize, Serialize};
+use ward_proto::SafetyLimit;
+
+/// Safety settings. Each default is documented with its reason.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SafetyConfig {
+    /// Obstacle closer than this: stop, m (robot radius 0.25 m plus a person's arm's length).
+    pub stop_range_m: f64,
+    /// Obstacle closer than this: slow down, m (≈1 s of travel at the ward's ~1.2 m/s limit
+    /// plus the stop range).
+    pub slow_range_m: f64,
+    /// Speed cap at `slow_range_m`, m/s (walking pace near people).
+    pub slow_speed_mps: f64,
+    /// Sensor data older than this: slow, s (5 control ticks at 10 Hz).
+    pub stale_slow_s: f64,
+    /// Sensor data older than this: stop, s (15 ticks; the robot has driven blind ≈0.3 m).
+    pub stale_stop_s: f64,
+    /// Speed cap while the data is stale but not yet too old, m/s.
+    pub stale_slow_speed_mps: f64,
+    /// Factor on the zone acceleration limit before the accel rule acts (1 = exactly the limit).
+    pub accel_margin: f64,
+    /// Governor gain, duty per (m/s) of overspeed: with the plant's ≈0.75 (m/s)/duty this
+    /// pulls 1.1× the overspeed back per model time constant, without oscillating at 10 Hz.
+    pub governor_kp: f64,
+    /// Deceleration assumed for the stopping-distance cap, m/s²: the sim's mechanical brake
+    /// alone gives 1.5 m/s² (dynamic braking adds more above 0.3 m/s); 1.2 leaves margin.
+    pub brake_decel_mps2: f64,
+    /// Latency between a range reading and the brake acting, s (one 0.1 s tick plus
+    /// sensor and actuation latency).
+    pub reaction_time_s: f64,
+    /// Lowest common duty ever output, (active deceleration without reversing).
+    pub reverse_duty_floor: f64,
+    /// Below this speed the robot counts as stopped, m/s (no negative duty then).
+    pub stopped_speed_mps: f64,
+    /// Allow turning in place when only the range rule stops the robot and it is stopped
+    /// (the robot turns round facing walls at A and B; rotation does not close the range).
+    pub allow_turn_when_blocked: bool,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self {
+            stop_range_m: 0.6,
+            slow_range_m: 1.8,
+            slow_speed_mps: 0.3,
+            stale_slow_s: 0.5,
+            stale_stop_s: 1.5,
+            stale_slow_speed_mps: 0.2,
+            accel_margin: 1.0,
+            governor_kp: 1.5,
+            brake_decel_mps2: 1.2,
+            reaction_time_s: 0.2,
+            reverse_duty_floor: -0.3,
+            stopped_speed_mps: 0.05,
+            allow_turn_when_blocked: true,
+        }
+    }
+}
+
+/// What the robot knows now, for the safety rules.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SafetyInput {
+    /// Measured forward speed, m/s (non-finite: treated as stale data).
+    pub v_meas_mps: f64,
+    /// Measured forward acceleration, m/s².
+    pub accel_meas_mps2: f64,
+    /// Speed limit of the zone the robot is in, m/s (non-finite or negative: 0).
+    pub zone_speed_limit_mps: f64,
+    /// Acceleration limit of the zone, m/s².
+    pub zone_accel_limit_mps2: f64,
+    /// Onboard forward range, m (non-finite or negative: 0, i.e. stop).
+    pub front_range_m: f64,
+    /// Range reported by a corridor beacon ahead, if any, m (non-finite readings ignored:
+    /// messages are validated on receipt, a missing beacon is not an obstacle).
+    pub beacon_range_ahead_m: Option<f64>,
+    /// Age of the freshest body state / localisation, s.
+    pub sensor_age_s: f64,
+    /// Operator E-stop.
+    pub estop: bool,
+    pub battery_v: f64,
+}
+
+/// A controller's proposal: common and differential duty (right = duty + diff,
+/// left = duty − diff).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Proposal {
+    pub duty: f64,
+    pub diff_duty: f64,
+}
+
+/// The command that goes to the motors.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SafeCommand {
+    pub duty_l: f64,
+    pub duty_r: f64,
+    pub brake: bool,
+    /// The rule that limited the output (`None` if the proposal passed unchanged).
+    pub limit: SafetyLimit,
+    /// Speed cap in force, m/s (`f64::INFINITY` when nothing caps the speed).
+    pub v_cap_mps: f64,
+}
+
+impl SafeCommand {
+    /// Common-mode duty of the command.
+    pub fn duty(&self) -> f64 {
+        (self.duty_l + self.duty_r) / 2.0
+    }
+    fn braking(limit: SafetyLimit) -> Self {
+        Self {
+            duty_l: 0.0,
+            duty_r: 0.0,
+            brake: true,
+            limit,
+            v_cap_mps: 0.0,
+        }
+    }
+}
+
+/// The safety layer: configuration plus the drive model used by the governor.
+#[derive(Debug, Clone, Default)]
+pub struct SafetyLayer {
+    pub config: SafetyConfig,
+    pub model: DriveModel,
+}
+
+fn clean(x: f64, lo: f64, hi: f64) -> f64 {
+    if x.is_finite() {
+        x.clamp(lo, hi)
+    } else {
+        0.0
+    }
+}
+
+impl SafetyLayer {
+    pub fn new(config: SafetyConfig, model: DriveModel) -> Self {
+        Self { config, model }
+    }
+
+    /// The proposal as the rules see it: non-finite → 0, duties within ±1, common duty not
+    /// below the reverse floor, nor below 0 when stopped. Rules only ever lower this.
+    pub fn sanitise(&self, input: &SafetyInput, p: Proposal) -> Proposal {
+        let c = &self.config;
+        let v = if input.v_meas_mps.is_finite() {
+            input.v_meas_mps
+        } else {
+            0.0
+        };
+        let floor = if v < c.stopped_speed_mps {
+            0.0
+        } else {
+            c.reverse_duty_floor.clamp(-1.0, 0.0)
+        };
+        Proposal {
+            duty: clean(p.duty, -1.0, 1.0).max(floor),
+            diff_duty: clean(p.diff_duty, -1.0, 1.0),
+        }
+    }
+
+    /// Range speed cap for an obstacle at `range_m`, m/s (`INFINITY` when far).
+    pub fn range_cap_mps(&self, range_m: f64) -> f64 {
+        let c = &self.config;
+        let r = if range_m.is_finite() {
+            range_m.max(0.0)
+        } else {
+            0.0
+        };
+        if r < c.stop_range_m {
+            return 0.0;
+        }
+        let span = c.slow_range_m - c.stop_range_m;
+        let linear = if r < c.slow_range_m && span > 0.0 {
+            c.slow_speed_mps * (r - c.stop_range_m) / span
+        } else {
+            f64::INFINITY
+        };
+        // v·t_r + v²/(2a) ≤ d  ⇒  v ≤ −a·t_r + sqrt((a·t_r)² + 2·a·d)
+        let a = c.brake_decel_mps2.max(0.0);
+        let at = a * c.reaction_time_s.max(0.0);
+        let stopping = -at + (at * at + 2.0 * a * (r - c.stop_range_m)).sqrt();
+        linear.min(stopping)
+    }
+
+    /// Apply every rule to the controller's proposal.
+    pub fn apply(&self, input: &SafetyInput, proposal: Proposal) -> SafeCommand {
+        let c = &self.config;
+        if input.estop {
+            return SafeCommand::braking(SafetyLimit::EStop);
+        }
+        let p = self.sanitise(input, proposal);
+        let v_ok = input.v_meas_mps.is_finite();
+        let v = if v_ok { input.v_meas_mps } else { 0.0 };
+
+        // Speed caps per rule.
+        let zone_cap = if input.zone_speed_limit_mps.is_finite() {
+            input.zone_speed_limit_mps.max(0.0)
+        } else {
+            0.0
+        };
+        let mut range_m = if input.front_range_m.is_finite() {
+            input.front_range_m.max(0.0)
+        } else {
+            0.0
+        };
+        if let Some(b) = input.beacon_range_ahead_m.filter(|b| b.is_finite()) {
+            range_m = range_m.min(b.max(0.0));
+        }
+        let range_cap = self.range_cap_mps(range_m);
+        let age = input.sensor_age_s;
+        let stale_cap = if !v_ok || !age.is_finite() || age > c.stale_stop_s {
+            0.0
+        } else if age > c.stale_slow_s {
+            c.stale_slow_speed_mps.max(0.0)
+        } else {
+            f64::INFINITY
+        };
+        let range_limit = if range_cap <= 0.0 {
+            SafetyLimit::RangeStop
+        } else {
+            SafetyLimit::RangeSlow
+        };
+        // Strictest wins; on a tie the more severe rule (later in the list) is reported.
+        let mut cap = f64::INFINITY;
+        let mut cap_limit = SafetyLimit::None;
+        for (rule_cap, limit) in [
+            (zone_cap, SafetyLimit::ZoneSpeed),
+            (range_cap, range_limit),
+            (stale_cap, SafetyLimit::StaleSensors),
+        ] {
+            if rule_cap <= cap && rule_cap.is_finite() {
+                cap = rule_cap;
+                cap_limit = limit;
+            }
+        }
+
+        if cap <= 0.0 {
+            let turn_ok = c.allow_turn_when_blocked
+                && zone_cap > 0.0
+                && stale_cap > 0.0
+                && v.abs() < c.stopped_speed_mps
+                && p.diff_duty != 0.0;
+            if !turn_ok {
+                return SafeCommand {
+                    v_cap_mps: 0.0,
+                    ..SafeCommand::braking(cap_limit)
+                };
+            }
+            // Stopped and blocked ahead: turn in place only.
+            let diff = p.diff_duty.clamp(-1.0, 1.0);
+            return SafeCommand {
+                duty_l: -diff,
+                duty_r: diff,
+                brake: false,
+                limit: cap_limit,
+                v_cap_mps: 0.0,
+            };
+        }
+
+        let mut duty = p.duty;
+        let mut limit = SafetyLimit::None;
+        let vb = input.battery_v;
+        if cap.is_finite() {
+            let governor = self.model.duty_for_speed(cap, vb) + c.governor_kp * (cap - v);
+            if duty > governor {
+                duty = governor;
+                limit = cap_limit;
+            }
+        }
+
+        // Acceleration: scale back the drive above the steady-state duty for the current speed.
+        let a_lim = if input.zone_accel_limit_mps2.is_finite() {
+            input.zone_accel_limit_mps2.max(0.0)
+        } else {
+            0.0
+        };
+        let a_thr = a_lim
+            * if c.accel_margin.is_finite() {
+                c.accel_margin.max(0.0)
+            } else {
+                1.0
+            };
+        let accel = if input.accel_meas_mps2.is_finite() {
+            input.accel_meas_mps2
+        } else {
+            0.0
+        };
+        if accel > a_thr {
+            let hold = self.model.duty_for_speed(v, vb);
+            if duty > hold {
+                let ratio = if accel > 0.0 {
+                    (a_thr / accel).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                duty = hold + (duty - hold) * ratio;
+                if limit == SafetyLimit::None {
+                    limit = SafetyLimit::Accel;
+                }
+            }
+        }
+
+        let floor = if v < c.stopped_speed_mps {
+            0.0
+        } else {
+            c.reverse_duty_floor.clamp(-1.0, 0.0)
+        };
+        duty = duty.max(floor).min(p.duty);
+
+        // Keep the turn; if a wheel would saturate, scale forward drive with it (never raise
+        // the common duty), or trim the turn when decelerating.
+        let mut diff = p.diff_duty;
+        let m = duty.abs() + diff.abs();
+        if m > 1.0 {
+            if duty >= 0.0 {
+                duty /= m;
+                diff /= m;
+            } else {
+                diff = diff.signum() * (1.0 - duty.abs()).max(0.0);
+            }
+        }
+        SafeCommand {
+            duty_l: duty - diff,
+            duty_r: duty + diff,
+            brake: false,
+            limit,
+            v_cap_mps: cap,
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! `ward up`, the embedded default: every service in one process, each with
+//! its own real Zenoh session (peer mode, loopback, multicast scouting off,
+//! explicit endpoints in a full mesh). The same function runs a lockstep
+//! trial over Zenoh for the equivalence test.
+
+use std::time::Duration;
+
+use tokio::sync::watch;
+use ward_nav::Mission;
+use ward_proto::{decode, Id, Keys, Telemetry};
+use ward_runtime::{
+    open_session, run_task, Outbox, Rejections, RunOptions, Task, TaskId, ZenohConfig,
+};
+use ward_sim_service::TickRecord;
+
+use crate::scenario::Scenario;
+
+/// Handles on what the services count, readable while they run.
+#[derive(Debug, Clone)]
+pub struct Handles {
+    pub sim: Rejections,
+    pub sensors: Rejections,
+    pub teleop: Rejections,
+    pub agent: Rejections,
+    pub trace: ward_sim_service::Trace,
+}
+
+/// What a finished run leaves behind.
+pub struct Outcome {
+    pub trace: Vec<TickRecord>,
+    pub handles: Handles,
+    pub agent_ticks: u64,
+}
+
+/// Logs a one-line status of the robot every `every` telemetry frames.
+struct Monitor {
+    id: TaskId,
+    key: String,
+    every: u64,
+    n: u64,
+}
+
+impl Task for Monitor {
+    fn id(&self) -> &TaskId {
+        &self.id
+    }
+    fn subscriptions(&self) -> Vec<String> {
+        vec![self.key.clone()]
+    }
+    fn on_message(&mut self, key: &str, payload: &[u8], _out: &mut Outbox) {
+        self.n += 1;
+        if self.n % self.every != 0 {
+            return;
+        }
+        if let Ok(env) = decode::<Telemetry>(&Keys::strip_netem(key), payload) {
+            let t = env.body;
+            let age = t.last_cmd.map_or(f64::NAN, |c| c.age_s);
+            tracing::info!(
+                target: "ward::status",
+                "t={:.0}s robot={} ({:.1},{:.1}) v={:.2} m/s target={:.2} plan={:.2} controller={} goal={:?} leg {:.0}/{:.0} m last_cmd_age={:.1}s safety={:?} estop={}",
+                t.t_s, t.robot, t.pose.x_m, t.pose.y_m, t.v_mps, t.v_target_mps, t.v_plan_mps,
+                t.controller.as_str(), t.goal, t.route_s_m, t.route_len_m, age, t.safety, t.estop
+            );
+        }
+    }
+}
+
+/// Runs the scenario's four services (plus a status monitor) on their own
+/// Zenoh sessions until `shutdown` or, with a duration, the end of the trial.
+pub async fn run(
+    scenario: &Scenario,
+    shutdown: watch::Receiver<bool>,
+    log_status: bool,
+) -> anyhow::Result<Outcome> {
+    let mesh = ZenohConfig::loopback_mesh(PEERS)?;
+    run_on(scenario, &mesh, shutdown, log_status).await
+}
+
+/// Sessions `run` opens: sim, sensor gateway, teleop gateway, robot agent, status monitor.
+pub const PEERS: usize = 5;
+
+/// Like [`run`] on the first [`PEERS`] configs of `mesh` (a test may keep more
+/// configs of the same mesh for sessions of its own).
+pub async fn run_on(
+    scenario: &Scenario,
+    mesh: &[ZenohConfig],
+    mut shutdown: watch::Receiver<bool>,
+    log_status: bool,
+) -> anyhow::Result<Outcome> {
+    anyhow::ensure!(
+        mesh.len() >= PEERS,
+        "need {PEERS} zenoh configs, got {}",
+        mesh.len()
+    );
+    let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
+    let tasks = scenario.build(mission)?;
+    let handles = Handles {
+        sim: tasks.sim.rejections.clone(),
+        sensors: tasks.sensors.rejections.clone(),
+        teleop: tasks.teleop.rejections.clone(),
+        agent: tasks.agent.rejections.clone(),
+        trace: tasks.sim.trace(),
+    };
+    let mut sessions = Vec::new();
+    for cfg in &mesh[..PEERS] {
+        sessions.push(open_session(cfg).await?);
+    }
+    let keys = Keys::new(scenario.site.clone());
+    let main = Id::new("main")?;
+    let others = vec![
+        keys.alive(&Id::new(ward_sensor_gateway::SERVICE)?, &main),
+        keys.alive(&Id::new(ward_teleop_gateway::SERVICE)?, &main),
+        keys.alive(&Id::new(ward_robot_agent::SERVICE)?, &scenario.robot),
+    ];
+    let lock = scenario.lockstep;
+    let plain = RunOptions {
+        lockstep: lock,
+        ..RunOptions::default()
+    };
+    // The sim starts the clock only once every other service is listening.
+    let sim_opts = RunOptions {
+        lockstep: lock,
+        await_alive: others,
+        settle: Duration::from_millis(300),
+    };
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let s0 = sessions[0].clone();
+    let s1 = sessions[1].clone();
+    let s2 = sessions[2].clone();
+    let s3 = sessions[3].clone();
+    let s4 = sessions[4].clone();
+    let sensors = tokio::spawn({
+        let rx = stop_rx.clone();
+        let o = plain.clone();
+        async move { run_task(&s1, tasks.sensors, o, rx).await.map(|_| ()) }
+    });
+    let teleop = tokio::spawn({
+        let rx = stop_rx.clone();
+        let o = plain.clone();
+        async move { run_task(&s2, tasks.teleop, o, rx).await.map(|_| ()) }
+    });
+    let agent = tokio::spawn({
+        let rx = stop_rx.clone();
+        let o = plain.clone();
+        async move { run_task(&s3, tasks.agent, o, rx).await }
+    });
+    let monitor = tokio::spawn({
+        let rx = stop_rx.clone();
+        let key = keys.netem_down(&keys.robot_telemetry(&scenario.robot))?;
+        let m = Monitor {
+            id: TaskId::new("monitor", "main")?,
+            key,
+            every: if log_status { 50 } else { u64::MAX },
+            n: 0,
+        };
+        async move {
+            run_task(&s4, m, RunOptions::default(), rx)
+                .await
+                .map(|_| ())
+        }
+    });
+    let mut sim = tokio::spawn({
+        let rx = stop_rx.clone();
+        async move { run_task(&s0, tasks.sim, sim_opts, rx).await.map(|_| ()) }
+    });
+    // Until the trial ends or we are told to stop.
+    let sim_result = tokio::select! {
+        r = &mut sim => Some(r),
+        _ = async { while shutdown.changed().await.is_ok() { if *shutdown.borrow() { break; } } } => None,
+    };
+    let _ = stop_tx.send(true);
+    let sim_result = match sim_result {
+        Some(r) => r,
+        None => sim.await,
+    };
+    sim_result??;
+    sensors.await??;
+    teleop.await??;
+    let agent = agent.await??;
+    monitor.await??;
+    for s in sessions {
+        s.close()
+            .await
+            .map_err(|e| anyhow::anyhow!("close session: {e}"))?;
+    }
+    let trace = handles
+        .trace
+        .lock()
+        .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
+        .clone();
+    Ok(Outcome {
+        trace,
+        agent_ticks: agent.ticks,
+        handles,
+    })
+}

@@ -1,0 +1,13 @@
+//! The `ward` binary's library: how the services are put together.
+//!
+//! - [`scenario`]: one trial's configuration and the tasks it needs;
+//! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
+//! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics;
+//! - [`metrics`]: the paper's metrics over a recorded trace (pure);
+//! - [`tune`]: the reproducible SPID gain search.
+
+pub mod embedded;
+pub mod eval;
+pub mod metrics;
+pub mod scenario;
+pub mod tune;

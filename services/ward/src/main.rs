@@ -1,0 +1,281 @@
+//! `ward`: one binary for every Ward service. `ward up` runs them all in one
+//! process (the embedded default); `ward <service>` runs one of them, for a
+//! deployment across nodes; `ward eval` evaluates controllers in simulation.
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use tokio::sync::watch;
+use ward::embedded;
+use ward::eval::{self, EvalConfig};
+use ward::scenario::Scenario;
+use ward_nav::Mission;
+use ward_proto::{ControllerKind, Id};
+use ward_runtime::{open_session, run_task, RunOptions, ZenohConfig};
+use ward_sim::DelayProfile;
+
+#[derive(Parser)]
+#[command(
+    name = "ward",
+    version,
+    about = "Ward: delay-compensated telepresence robot platform over Zenoh"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run every service in this process, each on its own Zenoh session (embedded default).
+    Up(UpArgs),
+    /// Evaluate controllers over many simulated trials (SPEC §5).
+    Eval(EvalArgs),
+    /// Re-run the SPID gain search on the training scenario and write the gains.
+    TuneSpid(TuneArgs),
+    /// Run the simulator service alone (world, scripted operator, network emulator).
+    Sim(ServiceArgs),
+    /// Run the sensor gateway alone.
+    SensorGateway(ServiceArgs),
+    /// Run the teleop gateway alone.
+    TeleopGateway(ServiceArgs),
+    /// Run the robot agent alone.
+    RobotAgent(ServiceArgs),
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    /// Site id (first key chunk after `ward/`).
+    #[arg(long, env = "WARD_SITE", default_value = "gh1")]
+    site: Id,
+    /// Robot id.
+    #[arg(long, env = "WARD_ROBOT", default_value = "r1")]
+    robot: Id,
+    /// Seed of the simulated world.
+    #[arg(long, env = "WARD_SEED", default_value_t = 1)]
+    seed: u64,
+    /// Speed controller: naive, spid, ddpg or oracle.
+    #[arg(long, env = "WARD_CONTROLLER", default_value = "spid")]
+    controller: ControllerKind,
+    /// Uplink/downlink delay profile, e.g. `30`, `ramp:0:30:600,jitter:0.5,loss:0.2`.
+    #[arg(long, env = "WARD_DELAY", default_value = "30")]
+    delay: DelayProfile,
+    /// Stop after this many simulated seconds (default: run until Ctrl-C).
+    #[arg(long, env = "WARD_DURATION_S")]
+    duration_s: Option<f64>,
+    /// SPID gains file (TOML); default: the tuned gains shipped in the binary.
+    #[arg(long, env = "WARD_SPID_GAINS")]
+    spid_gains: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+struct UpArgs {
+    #[command(flatten)]
+    common: Common,
+}
+
+#[derive(Args)]
+struct ServiceArgs {
+    #[command(flatten)]
+    common: Common,
+    /// Zenoh mode: peer, client or router.
+    #[arg(long, env = "WARD_ZENOH_MODE", default_value = "peer")]
+    mode: String,
+    /// Endpoints to listen on (e.g. tcp/0.0.0.0:7447); repeatable.
+    #[arg(long, env = "WARD_ZENOH_LISTEN", value_delimiter = ',')]
+    listen: Vec<String>,
+    /// Endpoints to connect to (e.g. tcp/router:7447); repeatable.
+    #[arg(long, env = "WARD_ZENOH_CONNECT", value_delimiter = ',')]
+    connect: Vec<String>,
+    /// A zenoh JSON5 config file (TLS, ACL, ...); the flags above override it.
+    #[arg(long, env = "WARD_ZENOH_CONFIG")]
+    zenoh_config: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    #[arg(long, default_value_t = 15)]
+    trials: usize,
+    /// Delay profile of uplink and downlink (see `ward up --help`).
+    #[arg(long, default_value = "30")]
+    delay: DelayProfile,
+    /// Comma-separated controllers.
+    #[arg(long, value_delimiter = ',', default_value = "naive,spid,oracle")]
+    controllers: Vec<ControllerKind>,
+    /// Simulated length of each trial (the paper: 30 minutes, 3600 samples).
+    #[arg(long, default_value_t = 1800.0)]
+    duration_s: f64,
+    /// First seed; trial i uses seed + i.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// One JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    #[arg(long)]
+    spid_gains: Option<std::path::PathBuf>,
+    /// Write each controller's first-seed trace as CSV into this folder.
+    #[arg(long)]
+    trace_dir: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+struct TuneArgs {
+    /// Training seeds (1001, 1002, ...).
+    #[arg(long, default_value_t = 4)]
+    seeds: usize,
+    #[arg(long, default_value_t = 600.0)]
+    duration_s: f64,
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Where to write the winning gains.
+    #[arg(long, default_value = "services/robot-agent/spid_gains.toml")]
+    out: std::path::PathBuf,
+}
+
+fn threads(n: Option<usize>) -> usize {
+    n.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+}
+
+fn spid_gains(
+    path: &Option<std::path::PathBuf>,
+) -> anyhow::Result<ward_robot_agent::spid::SpidGains> {
+    match path {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?;
+            toml::from_str(&text).with_context(|| format!("parse SPID gains {}", p.display()))
+        }
+        None => Ok(ward_robot_agent::tuned_spid_gains()),
+    }
+}
+
+fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
+    let mut s = Scenario::new(c.seed, c.controller, c.delay.clone());
+    s.site = c.site.clone();
+    s.robot = c.robot.clone();
+    s.lockstep = lockstep;
+    s.duration_s = c.duration_s;
+    s.spid = spid_gains(&c.spid_gains)?;
+    Ok(s)
+}
+
+fn shutdown_on_ctrl_c() -> watch::Receiver<bool> {
+    let (tx, rx) = watch::channel(false);
+    tokio::spawn(async move {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            tracing::info!("Ctrl-C: shutting down");
+            let _ = tx.send(true);
+        }
+    });
+    rx
+}
+
+async fn run_service(which: &str, a: ServiceArgs) -> anyhow::Result<()> {
+    let sc = scenario(&a.common, false)?;
+    let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
+    let tasks = sc.build(Arc::clone(&mission))?;
+    let zc = ZenohConfig {
+        mode: a.mode,
+        listen: a.listen,
+        connect: a.connect,
+        multicast_scouting: false,
+        config_file: a.zenoh_config,
+    };
+    let session = open_session(&zc).await?;
+    let stop = shutdown_on_ctrl_c();
+    let o = RunOptions::default();
+    match which {
+        "sim" => run_task(&session, tasks.sim, o, stop).await.map(|_| ())?,
+        "sensor-gateway" => run_task(&session, tasks.sensors, o, stop)
+            .await
+            .map(|_| ())?,
+        "teleop-gateway" => run_task(&session, tasks.teleop, o, stop)
+            .await
+            .map(|_| ())?,
+        _ => run_task(&session, tasks.agent, o, stop).await.map(|_| ())?,
+    }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow::anyhow!("close: {e}"))?;
+    Ok(())
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Eval(a) => {
+            let report = eval::run(&EvalConfig {
+                trials: a.trials,
+                first_seed: a.seed,
+                delay: a.delay,
+                controllers: a.controllers,
+                duration_s: a.duration_s,
+                threads: threads(a.threads),
+                progress: true,
+                spid: spid_gains(&a.spid_gains)?,
+                trace_dir: a.trace_dir,
+            })?;
+            if a.json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                print!("{}", eval::table(&report));
+            }
+            Ok(())
+        }
+        Cmd::TuneSpid(a) => {
+            let base = ward_robot_agent::spid::SpidGains::default();
+            let (cands, best) = ward::tune::tune(a.seeds, a.duration_s, threads(a.threads), &base)?;
+            let text = toml::to_string_pretty(&best)?;
+            let header = format!(
+                "# SPID gains chosen by `ward tune-spid --seeds {} --duration-s {}` (grid search on training seeds 1001..; see services/ward/src/tune.rs).\n# Best: {}\n",
+                a.seeds,
+                a.duration_s,
+                cands.first().map(|c| serde_json::to_string(c).unwrap_or_default()).unwrap_or_default()
+            );
+            std::fs::write(&a.out, header + &text)
+                .with_context(|| format!("write {}", a.out.display()))?;
+            println!("wrote {}", a.out.display());
+            Ok(())
+        }
+        cmd => {
+            let rt = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()?;
+            rt.block_on(async move {
+                match cmd {
+                    Cmd::Up(a) => {
+                        let sc = scenario(&a.common, false)?;
+                        tracing::info!(
+                            "ward up: site {} robot {} controller {} delay {} (Ctrl-C to stop)",
+                            sc.site,
+                            sc.robot,
+                            sc.controller.as_str(),
+                            a.common.delay
+                        );
+                        let stop = shutdown_on_ctrl_c();
+                        let out = embedded::run(&sc, stop, true).await?;
+                        tracing::info!("stopped cleanly after {} control ticks", out.agent_ticks);
+                        Ok(())
+                    }
+                    Cmd::Sim(a) => run_service("sim", a).await,
+                    Cmd::SensorGateway(a) => run_service("sensor-gateway", a).await,
+                    Cmd::TeleopGateway(a) => run_service("teleop-gateway", a).await,
+                    Cmd::RobotAgent(a) => run_service("robot-agent", a).await,
+                    Cmd::Eval(_) | Cmd::TuneSpid(_) => unreachable!("handled above"),
+                }
+            })
+        }
+    }
+}

@@ -1,0 +1,180 @@
+//! The paper's evaluation indices (eq. 11–13, SPEC §5) over a recorded trace:
+//! sample every 0.5 s, |v − v_ref| in cm/s, its mean and standard deviation,
+//! and `n_error`, the number of maximal runs of ≥ 2 consecutive samples with
+//! |v − v_ref| > 10 cm/s — each split by v_ref below / at or above 30 cm/s.
+
+use serde::Serialize;
+use ward_sim_service::TickRecord;
+
+pub const SAMPLE_PERIOD_S: f64 = 0.5;
+pub const ERROR_THRESHOLD_CMPS: f64 = 10.0;
+pub const LOW_SPEED_CMPS: f64 = 30.0;
+/// A control error is a run of at least this many samples over the threshold.
+pub const ERROR_MIN_RUN: usize = 2;
+
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct Stats {
+    pub n_error: f64,
+    pub mean_abs_diff: f64,
+    pub std_diff: f64,
+    pub samples: usize,
+}
+
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct TrialMetrics {
+    pub seed: u64,
+    pub n_error: f64,
+    pub mean_abs_diff: f64,
+    pub std_diff: f64,
+    pub low_speed: Stats,
+    pub high_speed: Stats,
+    pub collisions: u32,
+    pub goals_reached: u32,
+    pub min_clearance_m: f64,
+    pub samples: usize,
+    pub distance_m: f64,
+}
+
+/// One 0.5 s sample: (|v − v_ref| cm/s, v_ref cm/s).
+fn samples(trace: &[TickRecord]) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(trace.len() / 5 + 1);
+    let mut next_t = SAMPLE_PERIOD_S;
+    for r in trace {
+        // The sample at t = 0 is the trivial standstill; eq. 11 sums i = 1..3600.
+        if r.t_s + 1e-9 >= next_t {
+            out.push(((r.v_mps - r.v_ref_mps).abs() * 100.0, r.v_ref_mps * 100.0));
+            next_t += SAMPLE_PERIOD_S;
+        }
+    }
+    out
+}
+
+fn stats<'a>(diffs: impl Iterator<Item = &'a (f64, f64)> + Clone, errors: usize) -> Stats {
+    let n = diffs.clone().count();
+    if n == 0 {
+        return Stats::default();
+    }
+    let mean = diffs.clone().map(|d| d.0).sum::<f64>() / n as f64;
+    let var = diffs.map(|d| (d.0 - mean).powi(2)).sum::<f64>() / n as f64;
+    Stats {
+        n_error: errors as f64,
+        mean_abs_diff: mean,
+        std_diff: var.sqrt(),
+        samples: n,
+    }
+}
+
+/// Error runs; each is attributed to the speed class of the sample that starts it.
+fn error_runs(s: &[(f64, f64)]) -> (usize, usize) {
+    let (mut low, mut high) = (0, 0);
+    let mut run = 0usize;
+    let mut run_low = false;
+    let close = |run: usize, run_low: bool, low: &mut usize, high: &mut usize| {
+        if run >= ERROR_MIN_RUN {
+            if run_low {
+                *low += 1;
+            } else {
+                *high += 1;
+            }
+        }
+    };
+    for &(d, vref) in s {
+        if d > ERROR_THRESHOLD_CMPS {
+            if run == 0 {
+                run_low = vref < LOW_SPEED_CMPS;
+            }
+            run += 1;
+        } else {
+            close(run, run_low, &mut low, &mut high);
+            run = 0;
+        }
+    }
+    close(run, run_low, &mut low, &mut high);
+    (low, high)
+}
+
+pub fn trial_metrics(seed: u64, trace: &[TickRecord]) -> TrialMetrics {
+    let s = samples(trace);
+    let (el, eh) = error_runs(&s);
+    let all = stats(s.iter(), el + eh);
+    let low = stats(s.iter().filter(|x| x.1 < LOW_SPEED_CMPS), el);
+    let high = stats(s.iter().filter(|x| x.1 >= LOW_SPEED_CMPS), eh);
+    let last = trace.last().copied();
+    let distance_m = trace
+        .windows(2)
+        .map(|w| ((w[1].x_m - w[0].x_m).powi(2) + (w[1].y_m - w[0].y_m).powi(2)).sqrt())
+        .sum();
+    TrialMetrics {
+        seed,
+        n_error: all.n_error,
+        mean_abs_diff: all.mean_abs_diff,
+        std_diff: all.std_diff,
+        low_speed: low,
+        high_speed: high,
+        collisions: last.map_or(0, |r| r.collisions),
+        goals_reached: last.map_or(0, |r| r.goals_reached),
+        min_clearance_m: last.map_or(0.0, |r| r.clearance_m),
+        samples: all.samples,
+        distance_m,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(t_s: f64, v: f64, vref: f64) -> TickRecord {
+        TickRecord {
+            tick: (t_s * 10.0).round() as u64,
+            t_s,
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+            v_mps: v,
+            v_ref_mps: vref,
+            collisions: 0,
+            clearance_m: 1.0,
+            goals_reached: 0,
+        }
+    }
+
+    #[test]
+    fn counts_runs_of_two_or_more_once() {
+        // Samples at 0.5 s: diffs (cm/s) 0, 20, 0, 20, 20, 20, 0, 15, 15.
+        let diffs = [0.0, 20.0, 0.0, 20.0, 20.0, 20.0, 0.0, 15.0, 15.0];
+        let trace: Vec<_> = diffs
+            .iter()
+            .enumerate()
+            .flat_map(|(i, d)| {
+                let t0 = 0.5 * (i as f64 + 1.0);
+                (0..5).map(move |j| rec(t0 + 0.1 * j as f64, 0.5 + d / 100.0, 0.5))
+            })
+            .collect();
+        let m = trial_metrics(1, &trace);
+        assert_eq!(m.samples, 9);
+        assert_eq!(
+            m.n_error, 2.0,
+            "a single-sample excursion is not an error; two runs are"
+        );
+        assert!((m.mean_abs_diff - 110.0 / 9.0).abs() < 1e-9);
+        assert_eq!(m.high_speed.n_error, 2.0);
+        assert_eq!(m.low_speed.samples, 0);
+    }
+
+    #[test]
+    fn splits_by_reference_speed() {
+        let trace: Vec<_> = (1..=40)
+            .map(|i| {
+                let t = 0.5 * i as f64;
+                let vref = if i <= 20 { 0.2 } else { 0.8 };
+                rec(t, vref + if i > 30 { 0.15 } else { 0.0 }, vref)
+            })
+            .collect();
+        let m = trial_metrics(1, &trace);
+        assert_eq!(m.low_speed.samples, 20);
+        assert_eq!(m.high_speed.samples, 20);
+        assert_eq!(m.low_speed.n_error, 0.0);
+        assert_eq!(m.high_speed.n_error, 1.0);
+        assert!((m.high_speed.mean_abs_diff - 7.5).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,134 @@
+//! One trial's configuration and the four tasks that make it: sim (world,
+//! scripted operator, network), sensor gateway, teleop gateway, robot agent.
+//! The same tasks run over Zenoh (`ward up`, tests) or in-process (`ward eval`).
+
+use std::sync::Arc;
+
+use ward_nav::Mission;
+use ward_proto::{ControllerKind, Id};
+use ward_robot_agent::{AgentConfig, RobotAgent};
+use ward_sensor_gateway::{GatewayConfig, SensorGateway};
+use ward_sim::{DelayProfile, OperatorParams};
+use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
+use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
+
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    pub site: Id,
+    pub robot: Id,
+    pub seed: u64,
+    pub controller: ControllerKind,
+    pub uplink: DelayProfile,
+    pub downlink: DelayProfile,
+    pub lockstep: bool,
+    pub duration_s: Option<f64>,
+    pub operator: OperatorParams,
+    pub spid: ward_robot_agent::spid::SpidGains,
+}
+
+impl Scenario {
+    pub fn new(seed: u64, controller: ControllerKind, delay: DelayProfile) -> Self {
+        Scenario {
+            site: Id::new("gh1").expect("literal id"),
+            robot: Id::new("r1").expect("literal id"),
+            seed,
+            controller,
+            downlink: delay.clone(),
+            uplink: delay,
+            lockstep: true,
+            duration_s: Some(1800.0),
+            operator: OperatorParams::default(),
+            spid: ward_robot_agent::spid::SpidGains::default(),
+        }
+    }
+}
+
+pub struct Tasks {
+    pub sim: SimTask,
+    pub sensors: SensorGateway<SimSensorDriver>,
+    pub teleop: TeleopGateway,
+    pub agent: RobotAgent,
+}
+
+fn main_id() -> Id {
+    Id::new("main").expect("literal id")
+}
+
+impl Scenario {
+    pub fn build(&self, mission: Arc<Mission>) -> anyhow::Result<Tasks> {
+        // The oracle is the zero-delay operator: it reads the undelayed intent,
+        // so the uplink it would have used does not matter.
+        let sim = SimTask::new(
+            SimConfig {
+                site: self.site.clone(),
+                instance: main_id(),
+                robot: self.robot.clone(),
+                seed: self.seed,
+                uplink: self.uplink.clone(),
+                downlink: self.downlink.clone(),
+                operator: self.operator.clone(),
+                lockstep: self.lockstep,
+                duration_s: self.duration_s,
+                teleop_instance: main_id(),
+            },
+            mission.clone(),
+        )?;
+        let keys = ward_proto::Keys::new(self.site.clone());
+        let sensors = SensorGateway::new(
+            GatewayConfig {
+                site: self.site.clone(),
+                instance: main_id(),
+                min_interval_s: 0.1,
+                lockstep: self.lockstep,
+            },
+            SimSensorDriver::new(&keys, mission.layout.clone(), self.seed),
+        )?;
+        let teleop = TeleopGateway::new(TeleopConfig {
+            site: self.site.clone(),
+            instance: main_id(),
+            robot: self.robot.clone(),
+            via_netem: true,
+            scripted: true,
+            lockstep: self.lockstep,
+            tick_s: ward_sim::TICK_S,
+        })?;
+        let mut acfg = AgentConfig::new(self.site.clone(), self.robot.clone(), self.controller);
+        acfg.spid = self.spid.clone();
+        if self.lockstep {
+            acfg.lockstep_upstreams = Some(vec![
+                (Id::new(ward_sim_service::task::SERVICE)?, main_id()),
+                (Id::new(ward_sensor_gateway::SERVICE)?, main_id()),
+            ]);
+        }
+        let agent = RobotAgent::new(acfg, mission)?;
+        Ok(Tasks {
+            sim,
+            sensors,
+            teleop,
+            agent,
+        })
+    }
+
+    /// Runs the trial in-process (lockstep) and returns the ground-truth trace.
+    pub fn run_inproc(
+        &self,
+        mission: Arc<Mission>,
+    ) -> anyhow::Result<Vec<ward_sim_service::TickRecord>> {
+        let mut s = self.clone();
+        s.lockstep = true;
+        let tasks = s.build(mission)?;
+        let trace = tasks.sim.trace();
+        let mut bus = ward_runtime::InProc::new();
+        bus.add(Box::new(tasks.sim));
+        bus.add(Box::new(tasks.sensors));
+        bus.add(Box::new(tasks.teleop));
+        bus.add(Box::new(tasks.agent));
+        bus.start();
+        bus.run();
+        let out = trace
+            .lock()
+            .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
+            .clone();
+        Ok(out)
+    }
+}

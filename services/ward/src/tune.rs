@@ -1,0 +1,96 @@
+//! The reproducible SPID tuning procedure (SPEC §3: "tuned by a documented,
+//! reproducible procedure, never hand-weakened").
+//!
+//! Grid search on the *training* scenario — seeds 1001..=1000+N, disjoint
+//! from the evaluation seeds 1..=15 — at the evaluation's 30 s delay, over a
+//! common scale of the proportional and integral gains of every segment and
+//! the feed-forward gain. The objective is the evaluation's own metric
+//! against the operator's intent: mean n_error + mean |v − v_ref| (cm/s) / 10,
+//! so fewer control errors win and tracking breaks ties. `ward tune-spid`
+//! reruns it and writes the winning gains as TOML.
+
+use ward_robot_agent::spid::{PidGains, SpidGains};
+use ward_sim::DelayProfile;
+
+use crate::eval::{self, EvalConfig};
+
+pub const KP_SCALES: [f64; 4] = [0.5, 1.0, 1.5, 2.5];
+pub const KI_SCALES: [f64; 4] = [0.25, 0.5, 1.0, 2.0];
+pub const FF_GAINS: [f64; 3] = [0.9, 1.0, 1.1];
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Candidate {
+    pub kp_scale: f64,
+    pub ki_scale: f64,
+    pub ff_gain: f64,
+    pub n_error: f64,
+    pub mean_abs_diff: f64,
+    pub objective: f64,
+}
+
+fn scaled(base: &SpidGains, kp: f64, ki: f64, ff: f64) -> SpidGains {
+    let s = |g: PidGains| PidGains {
+        kp: g.kp * kp,
+        ki: g.ki * ki,
+        ..g
+    };
+    SpidGains {
+        start: s(base.start),
+        cruise: s(base.cruise),
+        decel: s(base.decel),
+        low: s(base.low),
+        ff_gain: ff,
+        ..base.clone()
+    }
+}
+
+/// Runs the grid; returns every candidate (best first) and the best gains.
+pub fn tune(
+    seeds: usize,
+    duration_s: f64,
+    threads: usize,
+    base: &SpidGains,
+) -> anyhow::Result<(Vec<Candidate>, SpidGains)> {
+    let mut out = Vec::new();
+    for &kp in &KP_SCALES {
+        for &ki in &KI_SCALES {
+            for &ff in &FF_GAINS {
+                let gains = scaled(base, kp, ki, ff);
+                let r = eval::run(&EvalConfig {
+                    trials: seeds,
+                    first_seed: 1001,
+                    delay: DelayProfile::constant(30.0),
+                    controllers: vec![ward_proto::ControllerKind::Spid],
+                    duration_s,
+                    threads,
+                    progress: false,
+                    spid: gains,
+                    trace_dir: None,
+                })?;
+                let c = r
+                    .controllers
+                    .get("spid")
+                    .ok_or_else(|| anyhow::anyhow!("no spid result"))?;
+                let cand = Candidate {
+                    kp_scale: kp,
+                    ki_scale: ki,
+                    ff_gain: ff,
+                    n_error: c.n_error,
+                    mean_abs_diff: c.mean_abs_diff,
+                    objective: c.n_error + c.mean_abs_diff / 10.0,
+                };
+                eprintln!(
+                    "kp x{kp:<4} ki x{ki:<4} ff {ff:<4} -> n_error {:.2} mean {:.3} objective {:.3}",
+                    cand.n_error, cand.mean_abs_diff, cand.objective
+                );
+                out.push(cand);
+            }
+        }
+    }
+    out.sort_by(|a, b| a.objective.total_cmp(&b.objective));
+    let best = out
+        .first()
+        .map(|c| scaled(base, c.kp_scale, c.ki_scale, c.ff_gain))
+        .ok_or_else(|| anyhow::anyhow!("empty grid"))?;
+    Ok((out, best))
+}

@@ -1,0 +1,20 @@
+//! `ward-sim`: the simulated ward, free of I/O. The robot's body and its
+//! sensors, people and doors ([`world`]), the scripted teleoperator who sets
+//! the ground-truth intent ([`operator`]), the emulated IoT sensors ([`iot`])
+//! and the network delay injector's core ([`netem`]). Everything is
+//! deterministic from a seed; the sim service runs it in real time or in
+//! lockstep.
+
+pub mod crowd;
+pub mod doors;
+pub mod dynamics;
+pub mod iot;
+pub mod netem;
+pub mod operator;
+pub mod rng;
+pub mod world;
+
+pub use iot::EmulatedSensors;
+pub use netem::{DelayLine, DelayProfile};
+pub use operator::{Intent, OperatorParams, Phase, ScriptedOperator};
+pub use world::{World, WorldConfig, WorldError, TICK_S};
