@@ -108,6 +108,15 @@ impl SpeedProfile {
     }
 
     /// Zone speed limit at `s_m` (of the nearest sample).
+    /// Zone acceleration limit at `s_m` (nearest sample), m/s².
+    pub fn accel_limit_at(&self, s_m: f64) -> f64 {
+        if self.accel_limit_mps2.is_empty() {
+            return 0.0;
+        }
+        let i = ((s_m / self.ds_m).round().max(0.0) as usize).min(self.accel_limit_mps2.len() - 1);
+        self.accel_limit_mps2[i]
+    }
+
     pub fn limit_at(&self, s_m: f64) -> f64 {
         if self.s_m.is_empty() {
             return 0.0;

@@ -254,6 +254,9 @@ pub struct HwState {
     pub yaw_rate_radps: f64,
     /// Onboard forward range sensor: nearest obstacle in the robot-wide strip straight ahead, from the robot's front, m.
     pub front_range_m: f64,
+    /// People detector: distance ahead to the nearest person within 0.6 m
+    /// beside the robot's outline (a warning field), m; 100 when nobody is seen.
+    pub person_range_m: f64,
     pub battery_v: f64,
 }
 
@@ -270,6 +273,7 @@ impl Message for HwState {
         }
         check::range("yaw_rate_radps", self.yaw_rate_radps, -20.0, 20.0)?;
         check::range("front_range_m", self.front_range_m, 0.0, 100.0)?;
+        check::range("person_range_m", self.person_range_m, 0.0, 100.0)?;
         check::range("battery_v", self.battery_v, 0.0, 60.0)
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
@@ -328,6 +332,7 @@ pub enum SafetyLimit {
     Accel,
     RangeSlow,
     RangeStop,
+    PersonNear,
     StaleSensors,
     EStop,
 }

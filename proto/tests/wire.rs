@@ -33,6 +33,7 @@ fn hw() -> HwState {
         wheel_angle_rad: [10.0, 10.5],
         yaw_rate_radps: 0.01,
         front_range_m: 4.0,
+        person_range_m: 100.0,
         battery_v: 24.1,
     }
 }

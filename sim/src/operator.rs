@@ -45,6 +45,8 @@ pub struct OperatorParams {
     /// Stop this far short of a closed door; look this far ahead for doors.
     pub door_gap_m: f64,
     pub door_look_m: f64,
+    /// Within this gap of a closed door, creep at no more than `people_slow_mps`.
+    pub door_slow_m: f64,
     /// Deceleration the operator plans with when stopping for a door.
     pub stop_decel_mps2: f64,
     /// Dwell at each end: the mission's planned dwell ± this (uniform).
@@ -65,12 +67,13 @@ impl Default for OperatorParams {
             preference: [0.95, 1.02],
             jitter_mps: 0.015,
             jitter_tau_s: 3.0,
-            people_ahead_m: 2.5,
-            people_lateral_m: 1.1,
+            people_ahead_m: 4.0,
+            people_lateral_m: 1.3,
             people_slow_mps: 0.3,
             door_gap_m: 0.8,
             door_look_m: 5.0,
-            stop_decel_mps2: 0.4,
+            door_slow_m: 1.5,
+            stop_decel_mps2: 0.3,
             dwell_jitter_s: 4.0,
             nurse_pause_prob: 0.25,
             nurse_pause_s: [4.0, 8.0],
@@ -229,8 +232,10 @@ impl ScriptedOperator {
         }
         // The hand ramps the slider.
         let err = self.perceived_mps - self.setpoint_mps;
+        // A trained operator ramps no faster than the zone allows the robot to accelerate.
+        let zone_accel = self.mission.legs[self.leg].profile.accel_limit_at(self.s_m);
         let step = if err >= 0.0 {
-            err.min(self.p.ramp_up_mps2 * dt)
+            err.min(self.p.ramp_up_mps2.min(zone_accel) * dt)
         } else {
             err.max(-self.p.ramp_down_mps2 * dt)
         };
@@ -287,6 +292,9 @@ impl ScriptedOperator {
             if open < 0.9 {
                 let room = (gap - self.p.door_gap_m).max(0.0);
                 v = v.min((2.0 * self.p.stop_decel_mps2 * room).sqrt());
+                if gap < self.p.door_slow_m {
+                    v = v.min(self.p.people_slow_mps);
+                }
             }
         }
         v.max(0.0)

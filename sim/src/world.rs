@@ -21,6 +21,10 @@ use crate::rng::stream;
 /// Control tick of the simulated robot, s (10 Hz, a common rate for a
 /// mobile base's velocity loop over a field bus).
 pub const TICK_S: f64 = 0.1;
+/// How far beside the robot's outline the people detector's warning field reaches, m.
+pub const PERSON_FIELD_LATERAL_M: f64 = 0.6;
+/// `person_range_m` when nobody is in view.
+pub const PERSON_RANGE_NONE_M: f64 = 100.0;
 
 #[derive(Debug, Clone)]
 pub struct WorldConfig {
@@ -179,6 +183,27 @@ impl World {
         best.clamp(0.0, self.cfg.front_max_range_m)
     }
 
+    /// People detector's warning field: distance ahead (from the robot's
+    /// front) of the nearest person within `PERSON_FIELD_LATERAL_M` of the
+    /// robot's outline sideways, m. Unlike the protective strip of
+    /// `front_range_m` it sees people about to step into the robot's way.
+    pub fn person_range_m(&self) -> f64 {
+        let p = self.drive.pose();
+        let r = self.mission.layout.robot_radius_m;
+        let (c, s) = (p.theta_rad.cos(), p.theta_rad.sin());
+        self.crowd
+            .people()
+            .iter()
+            .filter_map(|q| {
+                let d = [q.pos_m[0] - p.x_m, q.pos_m[1] - p.y_m];
+                let along = d[0] * c + d[1] * s;
+                let lateral = (-d[0] * s + d[1] * c).abs();
+                (along > 0.0 && lateral < r + q.radius_m + PERSON_FIELD_LATERAL_M)
+                    .then(|| (along - r - q.radius_m).max(0.0))
+            })
+            .fold(PERSON_RANGE_NONE_M, f64::min)
+    }
+
     /// What the robot's body reports this tick (sensors with their noise).
     pub fn hw_state(&mut self) -> HwState {
         let enc = self
@@ -207,6 +232,7 @@ impl World {
             wheel_angle_rad: enc.wheel_angle_rad,
             yaw_rate_radps: yaw_rate,
             front_range_m: self.front_range_m(),
+            person_range_m: self.person_range_m(),
             battery_v: self.drive.battery_v(),
         }
     }

@@ -101,6 +101,7 @@ fn estop_stops_the_robot_on_the_next_tick_whatever_the_controller() {
             wheel_angle_rad: [0.0, 0.0],
             yaw_rate_radps: 0.0,
             front_range_m: 8.0,
+            person_range_m: 100.0,
             battery_v: 25.0,
         };
         let cmd = ward_proto::OperatorCommand {

@@ -98,6 +98,7 @@ fn nan_payload(keys: &Keys, key: &str) -> Vec<u8> {
                 wheel_angle_rad: [0.0; 2],
                 yaw_rate_radps: 0.0,
                 front_range_m: 1.0,
+                person_range_m: 100.0,
                 battery_v: 24.0,
             },
         )
@@ -235,8 +236,7 @@ async fn services_survive_and_count_bad_input_on_every_key() {
         keys.robot_estop(&r),     // robot decodes
         keys.iot(SensorKind::Door, &id("door_fire")), // robot decodes
     ];
-    let trace_before = run.is_finished();
-    assert!(!trace_before, "services stopped before the attack");
+    assert!(!run.is_finished(), "services stopped before the attack");
     for key in &targets {
         for payload in [
             b"\xde\xad\xbe\xef not cbor".to_vec(),
@@ -255,9 +255,20 @@ async fn services_survive_and_count_bad_input_on_every_key() {
         RejectReason::NonFinite,
         RejectReason::Oversized,
     ];
-    // Handles are only returned at the end; poll via the outcome after a grace period.
+    // After the attack the robot keeps publishing telemetry at its 10 Hz tick.
+    let frames = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let f2 = frames.clone();
+    let _sub = attacker
+        .declare_subscriber(keys.robot_telemetry(&r))
+        .callback(move |_| {
+            f2.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .await
+        .expect("subscribe");
     tokio::time::sleep(Duration::from_secs(3)).await;
     assert!(!run.is_finished(), "a service died under bad input");
+    let after = frames.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(after >= 15, "only {after} telemetry frames in 3 s after the attack");
     let _ = tx.send(true);
     let out = run
         .await
@@ -286,14 +297,8 @@ async fn services_survive_and_count_bad_input_on_every_key() {
             rej.snapshot()
         );
     }
-    // It kept driving: the trace covers the whole run, well past the attack.
-    let last = out.trace.last().expect("trace");
-    assert!(last.t_s > 4.0, "simulation stalled at {:.1} s", last.t_s);
-    assert!(
-        out.agent_ticks as f64 > 0.8 * last.t_s / 0.1,
-        "robot agent skipped ticks: {} for {:.1} s",
-        out.agent_ticks,
-        last.t_s
-    );
+    // The robot agent answered (nearly) every tick the body sent.
+    let ticks = out.trace.len() as u64;
+    assert!(out.agent_ticks + 2 >= ticks, "robot agent skipped ticks: {} of {ticks}", out.agent_ticks);
     attacker.close().await.expect("close");
 }

@@ -29,6 +29,8 @@ pub const SERVICE: &str = "robot-agent";
 /// The planned speed is read this far ahead of the robot's position, m, so a
 /// robot at rest at the start of a leg has a non-zero plan to follow.
 pub const PLAN_LOOKAHEAD_M: f64 = 0.25;
+/// Speed used to turn path curvature into a yaw rate when going slower, m/s.
+pub const MIN_TURN_SPEED_MPS: f64 = 0.2;
 /// Within this distance of a leg's end, stopped, the robot has arrived, m.
 pub const ARRIVE_TOL_M: f64 = 0.4;
 
@@ -368,7 +370,10 @@ impl RobotAgent {
         } else if dwelling {
             0.0
         } else {
-            steer.curvature_1pm * v.max(0.05)
+            // Keep turning onto the path even when a safety cap holds the
+            // robot to a crawl: at v → 0, κ·v would stop the turn and leave it
+            // facing the obstacle that slowed it.
+            steer.curvature_1pm * v.max(MIN_TURN_SPEED_MPS)
         };
         let duty = self
             .spid
@@ -388,6 +393,7 @@ impl RobotAgent {
             zone_accel_limit_mps2: zone.map_or(0.3, |z| z.accel_limit_mps2),
             front_range_m: hw.front_range_m,
             beacon_range_ahead_m: None,
+            person_range_m: hw.person_range_m,
             sensor_age_s: sensor_age,
             estop: self.estop,
             battery_v: hw.battery_v,

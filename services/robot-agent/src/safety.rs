@@ -45,6 +45,10 @@ pub struct SafetyConfig {
     /// Governor gain, duty per (m/s) of overspeed: with the plant's ≈0.75 (m/s)/duty this
     /// pulls 1.1× the overspeed back per model time constant, without oscillating at 10 Hz.
     pub governor_kp: f64,
+    /// Largest duty the governor adds above `duty_for_speed(v_cap)` while below the cap:
+    /// the plant settles within one 0.1 s tick, so an unbounded `governor_kp·(v_cap − v)`
+    /// boost from standstill overshoots the cap (measured: +16 cm/s at a 0.3 m/s cap).
+    pub governor_max_boost_duty: f64,
     /// Deceleration assumed for the stopping-distance cap, m/s²: the sim's mechanical brake
     /// alone gives 1.5 m/s² (dynamic braking adds more above 0.3 m/s); 1.2 leaves margin.
     pub brake_decel_mps2: f64,
@@ -58,24 +62,31 @@ pub struct SafetyConfig {
     /// Allow turning in place when only the range rule stops the robot and it is stopped
     /// (the robot turns round facing walls at A and B; rotation does not close the range).
     pub allow_turn_when_blocked: bool,
+    /// A person in the warning field closer than this caps the speed, m.
+    pub person_slow_m: f64,
+    /// The cap: a slow walking pace, m/s.
+    pub person_slow_speed_mps: f64,
 }
 
 impl Default for SafetyConfig {
     fn default() -> Self {
         Self {
             stop_range_m: 0.6,
-            slow_range_m: 1.8,
+            slow_range_m: 1.2,
             slow_speed_mps: 0.3,
             stale_slow_s: 0.5,
             stale_stop_s: 1.5,
             stale_slow_speed_mps: 0.2,
             accel_margin: 1.0,
             governor_kp: 1.5,
+            governor_max_boost_duty: 0.02,
             brake_decel_mps2: 1.2,
             reaction_time_s: 0.2,
             reverse_duty_floor: -0.3,
             stopped_speed_mps: 0.05,
             allow_turn_when_blocked: true,
+            person_slow_m: 1.0,
+            person_slow_speed_mps: 0.35,
         }
     }
 }
@@ -96,6 +107,8 @@ pub struct SafetyInput {
     /// Range reported by a corridor beacon ahead, if any, m (non-finite readings ignored:
     /// messages are validated on receipt, a missing beacon is not an obstacle).
     pub beacon_range_ahead_m: Option<f64>,
+    /// People detector: distance to the nearest person ahead in its warning field, m; large when nobody is seen.
+    pub person_range_m: f64,
     /// Age of the freshest body state / localisation, s.
     pub sensor_age_s: f64,
     /// Operator E-stop.
@@ -147,11 +160,7 @@ pub struct SafetyLayer {
 }
 
 fn clean(x: f64, lo: f64, hi: f64) -> f64 {
-    if x.is_finite() {
-        x.clamp(lo, hi)
-    } else {
-        0.0
-    }
+    if x.is_finite() { x.clamp(lo, hi) } else { 0.0 }
 }
 
 impl SafetyLayer {
@@ -190,9 +199,12 @@ impl SafetyLayer {
         if r < c.stop_range_m {
             return 0.0;
         }
-        let span = c.slow_range_m - c.stop_range_m;
-        let linear = if r < c.slow_range_m && span > 0.0 {
-            c.slow_speed_mps * (r - c.stop_range_m) / span
+        // Inside the slow field: a flat walking-pace cap; the stopping-distance
+        // term below brings it down smoothly to zero at the stop range. (A cap
+        // falling linearly across the whole field made the robot crawl past
+        // every corner it could see from afar.)
+        let linear = if r < c.slow_range_m {
+            c.slow_speed_mps
         } else {
             f64::INFINITY
         };
@@ -201,6 +213,19 @@ impl SafetyLayer {
         let at = a * c.reaction_time_s.max(0.0);
         let stopping = -at + (at * at + 2.0 * a * (r - c.stop_range_m)).sqrt();
         linear.min(stopping)
+    }
+
+    /// Speed allowed with a person `gap_m` ahead in the warning field: people
+    /// may step sideways into the robot's path, so near them it slows to a
+    /// walking pace; stopping for someone actually in the way is the range rule's job.
+    pub fn person_cap_mps(&self, gap_m: f64) -> f64 {
+        let c = &self.config;
+        let g = if gap_m.is_finite() { gap_m.max(0.0) } else { 0.0 };
+        if g < c.person_slow_m {
+            c.person_slow_speed_mps
+        } else {
+            f64::INFINITY
+        }
     }
 
     /// Apply every rule to the controller's proposal.
@@ -228,6 +253,7 @@ impl SafetyLayer {
             range_m = range_m.min(b.max(0.0));
         }
         let range_cap = self.range_cap_mps(range_m);
+        let person_cap = self.person_cap_mps(input.person_range_m);
         let age = input.sensor_age_s;
         let stale_cap = if !v_ok || !age.is_finite() || age > c.stale_stop_s {
             0.0
@@ -247,6 +273,7 @@ impl SafetyLayer {
         for (rule_cap, limit) in [
             (zone_cap, SafetyLimit::ZoneSpeed),
             (range_cap, range_limit),
+            (person_cap, SafetyLimit::PersonNear),
             (stale_cap, SafetyLimit::StaleSensors),
         ] {
             if rule_cap <= cap && rule_cap.is_finite() {
@@ -282,7 +309,8 @@ impl SafetyLayer {
         let mut limit = SafetyLimit::None;
         let vb = input.battery_v;
         if cap.is_finite() {
-            let governor = self.model.duty_for_speed(cap, vb) + c.governor_kp * (cap - v);
+            let correction = (c.governor_kp * (cap - v)).min(c.governor_max_boost_duty.max(0.0));
+            let governor = self.model.duty_for_speed(cap, vb) + correction;
             if duty > governor {
                 duty = governor;
                 limit = cap_limit;
@@ -314,8 +342,10 @@ impl SafetyLayer {
                 } else {
                     0.0
                 };
-                duty = hold + (duty - hold) * ratio;
-                if limit == SafetyLimit::None {
+                let backed_off = hold + (duty - hold) * ratio;
+                if backed_off < duty {
+                    // The binding (last, lowest) limit is the one reported.
+                    duty = backed_off;
                     limit = SafetyLimit::Accel;
                 }
             }

@@ -69,29 +69,31 @@ pub struct SpidGains {
 impl Default for SpidGains {
     fn default() -> Self {
         Self {
+            // Tuned by the grid in tests/control.rs (`tune_grid`): cruise kp 0.6, ki 0.5,
+            // i_limit 0.05; start/decel ×1.25, low speed ×0.8.
             start: PidGains {
-                kp: 0.8,
-                ki: 2.0,
+                kp: 0.75,
+                ki: 0.625,
                 kd: 0.02,
-                i_limit: 0.15,
+                i_limit: 0.05,
             },
             cruise: PidGains {
                 kp: 0.6,
-                ki: 2.0,
+                ki: 0.5,
                 kd: 0.02,
-                i_limit: 0.15,
+                i_limit: 0.05,
             },
             decel: PidGains {
-                kp: 0.8,
-                ki: 2.0,
+                kp: 0.75,
+                ki: 0.625,
                 kd: 0.02,
-                i_limit: 0.15,
+                i_limit: 0.05,
             },
             low: PidGains {
-                kp: 0.5,
-                ki: 1.5,
+                kp: 0.48,
+                ki: 0.4,
                 kd: 0.02,
-                i_limit: 0.1,
+                i_limit: 0.05,
             },
             ff_gain: 1.0,
             accel_ff_gain: 1.0,
@@ -156,11 +158,7 @@ pub struct Spid {
 }
 
 fn finite_or(x: f64, fallback: f64) -> f64 {
-    if x.is_finite() {
-        x
-    } else {
-        fallback
-    }
+    if x.is_finite() { x } else { fallback }
 }
 
 impl Spid {

@@ -10,6 +10,9 @@ use ward_sim::{
     DelayLine, DelayProfile, OperatorParams, Phase, ScriptedOperator, World, WorldConfig,
 };
 
+/// Ticks without an actuation after which the simulated motor driver brakes.
+pub const BODY_WATCHDOG_TICKS: u32 = 5;
+
 /// Service name used for liveliness and watermarks.
 pub const SERVICE: &str = "sim";
 
@@ -64,6 +67,8 @@ pub struct SimTask {
     down: DelayLine<(String, Vec<u8>)>,
     lock: Lock,
     input: DriveInput,
+    /// Ticks since the last actuation arrived (real-time runs).
+    ticks_since_actuation: u32,
     last_v_ref: f64,
     goals: u32,
     last_phase_dwell: bool,
@@ -106,6 +111,7 @@ impl SimTask {
             down,
             lock: Lock::AwaitTeleop(0),
             input: DriveInput::default(),
+            ticks_since_actuation: 0,
             last_v_ref: 0.0,
             goals: 0,
             last_phase_dwell: false,
@@ -199,6 +205,7 @@ impl SimTask {
                     duty_r: env.body.duty[1],
                     brake: env.body.brake,
                 };
+                self.ticks_since_actuation = 0;
                 if let Lock::AwaitActuation(k) = self.lock {
                     if self.cfg.lockstep && env.body.tick == k {
                         self.advance();
@@ -303,6 +310,16 @@ impl Task for SimTask {
     fn on_timer(&mut self, _now_s: f64, out: &mut Outbox) {
         if self.cfg.lockstep || self.done {
             return;
+        }
+        // The motor driver's own watchdog: with no command for half a second
+        // (brain crashed, link lost) the body brakes instead of driving blind.
+        self.ticks_since_actuation = self.ticks_since_actuation.saturating_add(1);
+        if self.ticks_since_actuation > BODY_WATCHDOG_TICKS {
+            self.input = DriveInput {
+                duty_l: 0.0,
+                duty_r: 0.0,
+                brake: true,
+            };
         }
         self.advance();
         self.release(out);
