@@ -21,6 +21,8 @@ use crate::rng::stream;
 /// Control tick of the simulated robot, s (10 Hz, a common rate for a
 /// mobile base's velocity loop over a field bus).
 pub const TICK_S: f64 = 0.1;
+/// How far the protective strip reaches beyond the robot's width on each side, m.
+pub const FRONT_FIELD_MARGIN_M: f64 = 0.05;
 /// How far beside the robot's outline the people detector's warning field reaches, m.
 pub const PERSON_FIELD_LATERAL_M: f64 = 0.6;
 /// `person_range_m` when nobody is in view.
@@ -158,8 +160,8 @@ impl World {
     }
 
     /// Distance from the robot's front to the nearest obstacle in its swept
-    /// path straight ahead (a rectangle as wide as the robot, like a safety
-    /// lidar's protective field), m.
+    /// path straight ahead (a rectangle as wide as the robot plus a margin,
+    /// like a safety lidar's protective field), m.
     pub fn front_range_m(&self) -> f64 {
         let p = self.drive.pose();
         let r = self.mission.layout.robot_radius_m;
@@ -167,8 +169,8 @@ impl World {
         let (c, s) = (p.theta_rad.cos(), p.theta_rad.sin());
         let mut best = max;
         for i in -2..=2 {
-            // Parallel beams across 90 % of the robot's width.
-            let off = f64::from(i) * 0.45 * r;
+            // Parallel beams across the robot's width plus a 5 cm margin each side.
+            let off = f64::from(i) * 0.5 * (r + FRONT_FIELD_MARGIN_M);
             let (x, y) = (p.x_m - s * off, p.y_m + c * off);
             // Measured from the robot's front outline at this offset.
             let front = (r * r - off * off).max(0.0).sqrt();

@@ -30,7 +30,10 @@ impl Task for Probe {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let ctrl = args.get(1).map(|s| s.parse().expect("controller")).unwrap_or(ward_proto::ControllerKind::Oracle);
+    let ctrl = args
+        .get(1)
+        .map(|s| s.parse().expect("controller"))
+        .unwrap_or(ward_proto::ControllerKind::Oracle);
     let seed: u64 = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let from: f64 = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.0);
     let to: f64 = args.get(4).and_then(|s| s.parse().ok()).unwrap_or(60.0);
@@ -42,7 +45,12 @@ fn main() {
     bus.add(Box::new(tasks.sensors));
     bus.add(Box::new(tasks.teleop));
     bus.add(Box::new(tasks.agent));
-    bus.add(Box::new(Probe { id: TaskId::new("probe", "p").expect("id"), key: keys.robot_telemetry(&sc.robot), from, to }));
+    bus.add(Box::new(Probe {
+        id: TaskId::new("probe", "p").expect("id"),
+        key: keys.robot_telemetry(&sc.robot),
+        from,
+        to,
+    }));
     bus.start();
     bus.run();
 }

@@ -268,7 +268,10 @@ async fn services_survive_and_count_bad_input_on_every_key() {
     tokio::time::sleep(Duration::from_secs(3)).await;
     assert!(!run.is_finished(), "a service died under bad input");
     let after = frames.load(std::sync::atomic::Ordering::Relaxed);
-    assert!(after >= 15, "only {after} telemetry frames in 3 s after the attack");
+    assert!(
+        after >= 15,
+        "only {after} telemetry frames in 3 s after the attack"
+    );
     let _ = tx.send(true);
     let out = run
         .await
@@ -299,6 +302,10 @@ async fn services_survive_and_count_bad_input_on_every_key() {
     }
     // The robot agent answered (nearly) every tick the body sent.
     let ticks = out.trace.len() as u64;
-    assert!(out.agent_ticks + 2 >= ticks, "robot agent skipped ticks: {} of {ticks}", out.agent_ticks);
+    assert!(
+        out.agent_ticks + 2 >= ticks,
+        "robot agent skipped ticks: {} of {ticks}",
+        out.agent_ticks
+    );
     attacker.close().await.expect("close");
 }

@@ -19,3 +19,14 @@ pub use agent::{AgentConfig, RobotAgent, SERVICE};
 pub fn tuned_spid_gains() -> spid::SpidGains {
     toml::from_str(include_str!("../spid_gains.toml")).unwrap_or_default()
 }
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn shipped_spid_gains_parse() {
+        let parsed: Result<crate::spid::SpidGains, _> =
+            toml::from_str(include_str!("../spid_gains.toml"));
+        let g = parsed.expect("spid_gains.toml is valid SpidGains TOML");
+        assert_eq!(g, crate::tuned_spid_gains());
+    }
+}

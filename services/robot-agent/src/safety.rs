@@ -160,7 +160,11 @@ pub struct SafetyLayer {
 }
 
 fn clean(x: f64, lo: f64, hi: f64) -> f64 {
-    if x.is_finite() { x.clamp(lo, hi) } else { 0.0 }
+    if x.is_finite() {
+        x.clamp(lo, hi)
+    } else {
+        0.0
+    }
 }
 
 impl SafetyLayer {
@@ -220,7 +224,11 @@ impl SafetyLayer {
     /// walking pace; stopping for someone actually in the way is the range rule's job.
     pub fn person_cap_mps(&self, gap_m: f64) -> f64 {
         let c = &self.config;
-        let g = if gap_m.is_finite() { gap_m.max(0.0) } else { 0.0 };
+        let g = if gap_m.is_finite() {
+            gap_m.max(0.0)
+        } else {
+            0.0
+        };
         if g < c.person_slow_m {
             c.person_slow_speed_mps
         } else {

@@ -158,7 +158,11 @@ pub struct Spid {
 }
 
 fn finite_or(x: f64, fallback: f64) -> f64 {
-    if x.is_finite() { x } else { fallback }
+    if x.is_finite() {
+        x
+    } else {
+        fallback
+    }
 }
 
 impl Spid {

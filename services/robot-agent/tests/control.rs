@@ -10,7 +10,7 @@
 use ward_nav::Path;
 use ward_proto::{Pose2, SafetyLimit};
 use ward_robot_agent::drive_model::DriveModel;
-use ward_robot_agent::pursuit::{PurePursuit, wrap_pi};
+use ward_robot_agent::pursuit::{wrap_pi, PurePursuit};
 use ward_robot_agent::safety::{Proposal, SafeCommand, SafetyConfig, SafetyInput, SafetyLayer};
 use ward_robot_agent::spid::{Segment, Spid, SpidGains};
 
@@ -763,11 +763,10 @@ fn zone_cap_holds_in_closed_loop() {
                 final_v > limit - 0.05,
                 "governor too conservative: {final_v}"
             );
-            assert!(
-                cmds.iter()
-                    .skip(50)
-                    .all(|c| c.limit == SafetyLimit::ZoneSpeed)
-            );
+            assert!(cmds
+                .iter()
+                .skip(50)
+                .all(|c| c.limit == SafetyLimit::ZoneSpeed));
         }
     }
     // Entering a slower zone while at speed: decelerates without reversing.

@@ -25,7 +25,7 @@ pub struct EvalConfig {
     pub threads: usize,
     pub progress: bool,
     pub spid: ward_robot_agent::spid::SpidGains,
-    /// Write the first seed's trace of each controller as CSV into this folder.
+    /// Write every trial's trace as CSV into this folder.
     pub trace_dir: Option<std::path::PathBuf>,
 }
 
@@ -164,7 +164,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
                 sc.spid = cfg.spid.clone();
                 match sc.run_inproc(Arc::clone(&mission)) {
                     Ok(trace) => {
-                        if let (Some(dir), true) = (&cfg.trace_dir, seed == cfg.first_seed) {
+                        if let Some(dir) = &cfg.trace_dir {
                             let path = dir.join(format!("trace-{}-seed{seed}.csv", controller.as_str()));
                             if let Err(e) = std::fs::create_dir_all(dir).and_then(|_| write_trace_csv(&path, &trace)) {
                                 eprintln!("could not write {}: {e}", path.display());

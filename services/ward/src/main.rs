@@ -117,7 +117,7 @@ struct EvalArgs {
     json: bool,
     #[arg(long)]
     spid_gains: Option<std::path::PathBuf>,
-    /// Write each controller's first-seed trace as CSV into this folder.
+    /// Write every trial's trace as CSV into this folder.
     #[arg(long)]
     trace_dir: Option<std::path::PathBuf>,
 }
