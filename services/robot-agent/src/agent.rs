@@ -39,7 +39,11 @@ pub struct AgentConfig {
     pub site: Id,
     pub robot: Id,
     pub controller: ControllerKind,
+    /// Gains of the `spid` controller (tuned by `ward tune-spid` on the eval metric).
     pub spid: SpidGains,
+    /// Gains of the speed tracker under `naive` and `oracle`, whose reference is
+    /// the operator's command itself: tuned for tracking, not for the plan.
+    pub tracker: SpidGains,
     pub safety: SafetyConfig,
     pub pursuit: PurePursuit,
     pub model: DriveModel,
@@ -58,6 +62,7 @@ impl AgentConfig {
             robot,
             controller,
             spid: SpidGains::default(),
+            tracker: SpidGains::default(),
             safety: SafetyConfig::default(),
             pursuit: PurePursuit::default(),
             model: DriveModel::default(),
@@ -138,7 +143,13 @@ impl RobotAgent {
             k_telemetry: keys.robot_telemetry(r),
             k_ack: keys.robot_ack(r),
             keys,
-            spid: Spid::new(cfg.spid.clone(), cfg.model.clone()),
+            spid: Spid::new(
+                match cfg.controller {
+                    ControllerKind::Naive | ControllerKind::Oracle => cfg.tracker.clone(),
+                    ControllerKind::Spid | ControllerKind::Ddpg => cfg.spid.clone(),
+                },
+                cfg.model.clone(),
+            ),
             safety: SafetyLayer::new(cfg.safety.clone(), cfg.model.clone()),
             mission,
             last_t_s: None,

@@ -54,10 +54,12 @@ impl Task for Monitor {
         }
         if let Ok(env) = decode::<Telemetry>(&Keys::strip_netem(key), payload) {
             let t = env.body;
-            let age = t.last_cmd.map_or(f64::NAN, |c| c.age_s);
+            let age = t
+                .last_cmd
+                .map_or_else(|| "none".to_string(), |c| format!("{:.1}s", c.age_s));
             tracing::info!(
                 target: "ward::status",
-                "t={:.0}s robot={} ({:.1},{:.1}) v={:.2} m/s target={:.2} plan={:.2} controller={} goal={:?} leg {:.0}/{:.0} m last_cmd_age={:.1}s safety={:?} estop={}",
+                "t={:.0}s robot={} ({:.1},{:.1}) v={:.2} m/s target={:.2} plan={:.2} controller={} goal={:?} leg {:.0}/{:.0} m last_cmd_age={} safety={:?} estop={}",
                 t.t_s, t.robot, t.pose.x_m, t.pose.y_m, t.v_mps, t.v_target_mps, t.v_plan_mps,
                 t.controller.as_str(), t.goal, t.route_s_m, t.route_len_m, age, t.safety, t.estop
             );
@@ -146,7 +148,8 @@ pub async fn run_on(
     });
     let monitor = tokio::spawn({
         let rx = stop_rx.clone();
-        let key = keys.netem_down(&keys.robot_telemetry(&scenario.robot))?;
+        // The robot's own view, live (the operator's copy arrives a downlink delay later).
+        let key = keys.robot_telemetry(&scenario.robot);
         let m = Monitor {
             id: TaskId::new("monitor", "main")?,
             key,

@@ -125,7 +125,7 @@ struct EvalArgs {
 #[derive(Args)]
 struct TuneArgs {
     /// Training seeds (1001, 1002, ...).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 6)]
     seeds: usize,
     #[arg(long, default_value_t = 600.0)]
     duration_s: f64,
@@ -212,6 +212,7 @@ fn main() -> anyhow::Result<()> {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
     let cli = Cli::parse();
     match cli.cmd {

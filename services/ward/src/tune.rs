@@ -5,9 +5,13 @@
 //! from the evaluation seeds 1..=15 — at the evaluation's 30 s delay, over a
 //! common scale of the proportional and integral gains of every segment and
 //! the feed-forward gain. The objective is the evaluation's own metric
-//! against the operator's intent: mean n_error + mean |v − v_ref| (cm/s) / 10,
-//! so fewer control errors win and tracking breaks ties. `ward tune-spid`
-//! reruns it and writes the winning gains as TOML.
+//! against the operator's intent, weighted for signal over noise: mean
+//! |v − v_ref| (cm/s) + 0.05 · n_error. Most of SPID's error against the
+//! operator comes from the operator deviating from the plan (people, doors,
+//! dwell times), which no gain can change; the mean |diff| moves smoothly
+//! with tracking quality while n_error jumps by ±5 between seeds, so the mean
+//! leads and n_error only tips close calls. `ward tune-spid` reruns the
+//! search and writes the winning gains as TOML.
 
 use ward_robot_agent::spid::{PidGains, SpidGains};
 use ward_sim::DelayProfile;
@@ -77,7 +81,7 @@ pub fn tune(
                     ff_gain: ff,
                     n_error: c.n_error,
                     mean_abs_diff: c.mean_abs_diff,
-                    objective: c.n_error + c.mean_abs_diff / 10.0,
+                    objective: c.mean_abs_diff + 0.05 * c.n_error,
                 };
                 eprintln!(
                     "kp x{kp:<4} ki x{ki:<4} ff {ff:<4} -> n_error {:.2} mean {:.3} objective {:.3}",
