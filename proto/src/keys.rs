@@ -10,6 +10,8 @@
 //! | `ward/<site>/robot/<robot>/telemetry` | [`crate::Telemetry`] |
 //! | `ward/<site>/robot/<robot>/hw/state` | [`crate::HwState`] |
 //! | `ward/<site>/robot/<robot>/hw/actuation` | [`crate::Actuation`] |
+//! | `ward/<site>/robot/<robot>/experience` | [`crate::ExperienceBatch`] |
+//! | `ward/<site>/learner/policy` | [`crate::PolicyUpdate`] |
 //! | `ward/<site>/iot/<kind>/<sensor>` | [`crate::IotReading`] |
 //! | `ward/<site>/sim/truth` | [`crate::Truth`] |
 //! | `ward/<site>/sim/operator/<robot>` | [`crate::OperatorIntent`] |
@@ -142,6 +144,8 @@ pub enum KeyKind {
     RobotTelemetry { robot: Id },
     HwState { robot: Id },
     HwActuation { robot: Id },
+    RobotExperience { robot: Id },
+    LearnerPolicy,
     Iot { kind: SensorKind, sensor: Id },
     SimTruth,
     SimOperator { robot: Id },
@@ -161,6 +165,7 @@ impl KeyKind {
             | KeyKind::RobotTelemetry { robot }
             | KeyKind::HwState { robot }
             | KeyKind::HwActuation { robot }
+            | KeyKind::RobotExperience { robot }
             | KeyKind::SimOperator { robot } => Some(robot),
             _ => None,
         }
@@ -221,6 +226,16 @@ impl Keys {
     }
     pub fn hw_actuation(&self, robot: &Id) -> String {
         self.robot(robot, "hw/actuation")
+    }
+    pub fn robot_experience(&self, robot: &Id) -> String {
+        self.robot(robot, "experience")
+    }
+    /// `ward/<site>/robot/*/experience`: every robot's experience stream.
+    pub fn all_experience(&self) -> String {
+        format!("{}/robot/*/experience", self.base())
+    }
+    pub fn learner_policy(&self) -> String {
+        format!("{}/learner/policy", self.base())
     }
     /// `ward/<site>/robot/*/telemetry`: every robot's telemetry.
     pub fn all_telemetry(&self) -> String {
@@ -312,6 +327,8 @@ impl Keys {
             ["robot", r, "telemetry"] => KeyKind::RobotTelemetry { robot: id(r)? },
             ["robot", r, "hw", "state"] => KeyKind::HwState { robot: id(r)? },
             ["robot", r, "hw", "actuation"] => KeyKind::HwActuation { robot: id(r)? },
+            ["robot", r, "experience"] => KeyKind::RobotExperience { robot: id(r)? },
+            ["learner", "policy"] => KeyKind::LearnerPolicy,
             ["iot", k, s] => KeyKind::Iot {
                 kind: SensorKind::parse(k).ok_or_else(|| err("unknown sensor kind"))?,
                 sensor: id(s)?,
@@ -392,6 +409,11 @@ mod tests {
                 },
             ),
             (k.sim_truth(), KeyKind::SimTruth),
+            (
+                k.robot_experience(&r),
+                KeyKind::RobotExperience { robot: r.clone() },
+            ),
+            (k.learner_policy(), KeyKind::LearnerPolicy),
             (
                 k.sim_operator(&r),
                 KeyKind::SimOperator { robot: r.clone() },

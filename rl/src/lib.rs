@@ -16,6 +16,7 @@ pub mod mlp;
 pub mod pendulum;
 pub mod policy;
 pub mod replay;
+pub mod wire;
 
 pub use adam::{Adam, AdamConfig};
 pub use ddpg::{Ddpg, DdpgConfig, UpdateStats};

@@ -13,12 +13,14 @@ use std::sync::Arc;
 
 use ward_nav::Mission;
 use ward_proto::{
-    decode, AckOutcome, Action, Actuation, CommandAck, ControllerKind, DecodeError, EStop,
-    Envelope, Goal, HwState, Id, IotReading, IotValue, KeyKind, Keys, LastCommand, Mode,
-    OperatorCommand, Pose2, RejectReason, SafetyLimit, Telemetry, Watermark,
+    decode, AckOutcome, Action, Actuation, CommandAck, CommandSample, ControllerKind, DecodeError,
+    EStop, Envelope, ExperienceBatch, ExperienceStep, Goal, HwState, Id, IotReading, IotValue,
+    KeyKind, Keys, LastCommand, Mode, OperatorCommand, PolicyUpdate, Pose2, RejectReason,
+    SafetyLimit, Telemetry, Watermark,
 };
 use ward_runtime::{Outbox, Rejections, SeqEvent, SeqTracker, Task, TaskId};
 
+use crate::ddpg::{self as rl, Exploration, Observation, PolicySlot};
 use crate::drive_model::DriveModel;
 use crate::pursuit::{wrap_pi, PurePursuit};
 use crate::safety::{Proposal, SafetyConfig, SafetyInput, SafetyLayer};
@@ -53,6 +55,12 @@ pub struct AgentConfig {
     pub yaw_kp: f64,
     /// Turn-in-place yaw rate at the ends of the route, rad/s.
     pub turn_rate_radps: f64,
+    /// `ddpg`: where the last good policy is kept across restarts.
+    pub policy_store: Option<std::path::PathBuf>,
+    /// `ddpg`: explore around the actor (training): (σ₀, decay per RL step, σ_min, seed).
+    pub explore: Option<(f64, f64, f64, u64)>,
+    /// `ddpg`: stream experience to the learner, one batch per this many RL steps.
+    pub experience_every_steps: usize,
 }
 
 impl AgentConfig {
@@ -69,6 +77,9 @@ impl AgentConfig {
             lockstep_upstreams: None,
             yaw_kp: 0.05,
             turn_rate_radps: 0.8,
+            policy_store: None,
+            explore: None,
+            experience_every_steps: 10,
         }
     }
 }
@@ -116,6 +127,20 @@ pub struct RobotAgent {
     seq: SeqTracker,
     pub rejections: Rejections,
     gate: Gate,
+    // The learned controller.
+    pub policy: PolicySlot,
+    exploration: Option<Exploration>,
+    rl_target_mps: f64,
+    episode: u64,
+    step_index: u64,
+    steps: Vec<ExperienceStep>,
+    cmd_samples: Vec<CommandSample>,
+    arrived_at_s: Option<f64>,
+    /// Arc length of each door / beacon along each leg, for "what is ahead".
+    door_s: [Vec<(Id, f64)>; 2],
+    beacon_s: [Vec<(Id, f64)>; 2],
+    k_policy: String,
+    k_experience: String,
     k_hw: String,
     k_cmd: String,
     k_estop: String,
@@ -142,6 +167,44 @@ impl RobotAgent {
             k_actuation: keys.hw_actuation(r),
             k_telemetry: keys.robot_telemetry(r),
             k_ack: keys.robot_ack(r),
+            k_policy: keys.learner_policy(),
+            k_experience: keys.robot_experience(r),
+            policy: PolicySlot::new(cfg.policy_store.clone()),
+            exploration: cfg
+                .explore
+                .map(|(s0, d, m, seed)| Exploration::new(s0, d, m, seed)),
+            rl_target_mps: 0.0,
+            episode: 0,
+            step_index: 0,
+            steps: Vec::new(),
+            cmd_samples: Vec::new(),
+            arrived_at_s: None,
+            door_s: [0, 1].map(|l| {
+                mission
+                    .layout
+                    .doors
+                    .iter()
+                    .filter_map(|d| {
+                        Some((
+                            Id::new(d.id.clone()).ok()?,
+                            mission.legs[l].path.project(d.rect.centre_m(), None),
+                        ))
+                    })
+                    .collect()
+            }),
+            beacon_s: [0, 1].map(|l| {
+                mission
+                    .layout
+                    .beacons
+                    .iter()
+                    .filter_map(|b| {
+                        Some((
+                            Id::new(b.id.clone()).ok()?,
+                            mission.legs[l].path.project(b.pos_m, None),
+                        ))
+                    })
+                    .collect()
+            }),
             keys,
             spid: Spid::new(
                 match cfg.controller {
@@ -205,6 +268,25 @@ impl RobotAgent {
                 }
                 Err(e) => self.reject(key, &e),
             }
+        } else if key == self.k_policy {
+            match decode::<PolicyUpdate>(key, payload) {
+                Ok(env) => match self.policy.offer(&env.body) {
+                    Ok(v) => tracing::debug!(
+                        version = v,
+                        "policy accepted; swapping in at the next tick"
+                    ),
+                    Err(e) => {
+                        tracing::warn!("policy rejected: {e}");
+                        self.rejections.reject_reason(
+                            SERVICE,
+                            key,
+                            RejectReason::OutOfRange,
+                            &e.to_string(),
+                        );
+                    }
+                },
+                Err(e) => self.reject(key, &e),
+            }
         } else if key == self.k_intent {
             match decode::<OperatorCommand>(key, payload) {
                 Ok(env) => {
@@ -242,7 +324,15 @@ impl RobotAgent {
             },
             SeqEvent::InOrder | SeqEvent::Gap { .. } => {
                 match cmd.action {
-                    Action::Speed { v_mps } => self.last_cmd = Some((v_mps, cmd.issued_at_s)),
+                    Action::Speed { v_mps } => {
+                        self.last_cmd = Some((v_mps, cmd.issued_at_s));
+                        if self.cfg.controller == ControllerKind::Ddpg {
+                            self.cmd_samples.push(CommandSample {
+                                issued_at_s: cmd.issued_at_s,
+                                v_mps,
+                            });
+                        }
+                    }
                     Action::Stop => self.last_cmd = Some((0.0, cmd.issued_at_s)),
                     Action::SetMode { mode } => self.mode = mode,
                     Action::SetGoal { goal } => self.set_goal(goal),
@@ -291,6 +381,7 @@ impl RobotAgent {
             (_, ControllerKind::Oracle) => self.oracle_v_ref,
             // The learned controller arrives with the learner; until a policy
             // is loaded the robot falls back to SPID (SPEC §7).
+            (_, ControllerKind::Ddpg) if self.policy.actor().is_some() => self.rl_target_mps,
             (_, ControllerKind::Spid) | (_, ControllerKind::Ddpg) => v_plan,
         };
         (r, last)
@@ -303,11 +394,136 @@ impl RobotAgent {
                     self.cfg.controller,
                     ControllerKind::Naive | ControllerKind::Oracle
                 ))
+            || (self.cfg.controller == ControllerKind::Ddpg && self.policy.actor().is_some())
+    }
+
+    /// What the actor sees now.
+    fn observe(&self, hw: &HwState, v: f64, t: f64, dwelling: bool) -> Observation {
+        let leg = &self.mission.legs[self.leg];
+        let v_now = leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M);
+        let reach = v_now.max(0.3);
+        let plan = |k: f64| {
+            if dwelling {
+                0.0
+            } else {
+                leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M + reach * k)
+            }
+        };
+        let door_ahead = self.door_s[self.leg]
+            .iter()
+            .filter(|(_, ds)| *ds > self.s_m - 0.3 && *ds < self.s_m + 10.0)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, ds)| {
+                (
+                    (ds - self.s_m).max(0.0),
+                    door_open_frac(&self.iot, id).unwrap_or(1.0),
+                )
+            });
+        let beacon_range_m = self.beacon_s[self.leg]
+            .iter()
+            .filter(|(_, bs)| *bs > self.s_m && *bs < self.s_m + 10.0)
+            .filter_map(|(id, _)| match self.iot.get(id).map(|r| &r.value) {
+                Some(IotValue::Range { range_m, .. }) => Some(*range_m),
+                _ => None,
+            })
+            .reduce(f64::min);
+        let zone = self
+            .mission
+            .layout
+            .zone_at([hw.pose.x_m, hw.pose.y_m])
+            .map(|z| z.name.clone());
+        let zone_occupancy = self.iot.values().find_map(|r| match &r.value {
+            IotValue::Occupancy { zone: z, count } if Some(z) == zone.as_ref() => Some(*count),
+            _ => None,
+        });
+        Observation {
+            v_mps: v,
+            accel_mps2: self.accel_mps2,
+            v_plan_mps: [
+                if dwelling { 0.0 } else { v_now },
+                plan(1.0),
+                plan(2.0),
+                plan(3.0),
+            ],
+            last_cmd_mps: self.last_cmd.map(|c| c.0),
+            last_cmd_age_s: self.last_cmd.map_or(2.0 * 30.0, |c| t - c.1),
+            door_ahead,
+            person_range_m: hw.person_range_m,
+            front_range_m: hw.front_range_m,
+            beacon_range_m,
+            zone_occupancy,
+            dwelling,
+            since_arrival_s: self.arrived_at_s.map_or(0.0, |a| t - a),
+        }
+    }
+
+    /// One RL step of the learned controller: act, record, stream.
+    fn rl_step(
+        &mut self,
+        hw: &HwState,
+        v: f64,
+        t: f64,
+        dwelling: bool,
+        v_plan: f64,
+        out: &mut Outbox,
+    ) {
+        let obs = self.observe(hw, v, t, dwelling).to_vec();
+        let mut a = [0f32; rl::ACTION_DIM];
+        let acted = match self.policy.actor() {
+            Some(actor) => actor.forward_one(&obs, &mut a).is_ok(),
+            None => false,
+        };
+        if !acted {
+            // No policy yet: SPID drives, and what it did is still experience.
+            a[0] = rl::speed_to_action(v_plan);
+        } else if let Some(x) = self.exploration.as_mut() {
+            a[0] = x.perturb(a[0]);
+        }
+        self.rl_target_mps = rl::action_to_speed(a[0]);
+        self.steps.push(ExperienceStep {
+            index: self.step_index,
+            t_s: t,
+            state: obs.to_vec(),
+            action: a.to_vec(),
+            v_mps: v.clamp(-5.0, 5.0),
+            done: false,
+        });
+        self.step_index += 1;
+        if self.steps.len() >= self.cfg.experience_every_steps {
+            self.flush_experience(t, out);
+        }
+    }
+
+    fn flush_experience(&mut self, t: f64, out: &mut Outbox) {
+        if self.steps.is_empty() && self.cmd_samples.is_empty() {
+            return;
+        }
+        let batch = ExperienceBatch {
+            robot: self.cfg.robot.clone(),
+            episode: self.episode,
+            steps: std::mem::take(&mut self.steps),
+            commands: std::mem::take(&mut self.cmd_samples),
+        };
+        out.publish(&self.k_experience, t, &batch);
+    }
+
+    /// A leg ended: close the episode.
+    fn end_episode(&mut self, t: f64, out: &mut Outbox) {
+        if let Some(last) = self.steps.last_mut() {
+            last.done = true;
+        }
+        self.flush_experience(t, out);
+        self.episode += 1;
+        self.step_index = 0;
     }
 
     fn control_step(&mut self, hw: Envelope<HwState>, out: &mut Outbox) {
         let hw = hw.body;
         let t = hw.t_s;
+        // New weights go in between ticks, never in the middle of one.
+        if let Some(v) = self.policy.swap() {
+            tracing::info!(version = v, "policy in use");
+        }
         let dt = self.last_t_s.map_or(0.1, |l| (t - l).clamp(1e-3, 1.0));
         let sensor_age = self.last_t_s.map_or(0.0, |l| (t - l).max(0.0));
         self.last_t_s = Some(t);
@@ -329,6 +545,10 @@ impl RobotAgent {
         // Mission: arrive, turn toward the next leg, dwell, go.
         if self.phase == Phase::Driving && self.s_m >= len - ARRIVE_TOL_M && v.abs() < 0.05 {
             self.phase = Phase::Dwelling { since_s: t };
+            self.arrived_at_s = Some(t);
+            if self.cfg.controller == ControllerKind::Ddpg {
+                self.end_episode(t, out);
+            }
         }
         let next = Mission::next_leg(self.leg);
         let next_heading = self.mission.legs[next].path.heading_at(0.0);
@@ -358,6 +578,9 @@ impl RobotAgent {
         } else {
             leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M)
         };
+        if self.cfg.controller == ControllerKind::Ddpg && hw.tick % rl::RL_STEP_TICKS == 0 {
+            self.rl_step(&hw, v, t, dwelling, v_plan, out);
+        }
         let (v_ref, last) = self.reference_mps(v_plan, t);
         // Nobody may drive past the end of the route: cap by the stopping distance.
         let end_cap = (2.0 * 0.4 * (len - self.s_m).max(0.0)).sqrt();
@@ -467,7 +690,7 @@ impl RobotAgent {
                 } else {
                     safe.limit
                 },
-                policy_version: None,
+                policy_version: self.policy.version(),
                 cmd_gaps: self.seq.gaps,
                 rejected: self.rejections.total(),
             },
@@ -514,6 +737,9 @@ impl Task for RobotAgent {
         if self.cfg.controller == ControllerKind::Oracle {
             // Only simulation has an undelayed operator to cheat from.
             s.push(self.k_intent.clone());
+        }
+        if self.cfg.controller == ControllerKind::Ddpg {
+            s.push(self.k_policy.clone());
         }
         if let Some(ups) = &self.cfg.lockstep_upstreams {
             for (svc, inst) in ups {

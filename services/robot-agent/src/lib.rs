@@ -7,6 +7,7 @@
 //! [`agent`] is the task that ties them to the bus.
 
 pub mod agent;
+pub mod ddpg;
 pub mod drive_model;
 pub mod pursuit;
 pub mod safety;

@@ -1,0 +1,243 @@
+//! The learned speed controller (SPEC §3 `ddpg`): what the actor sees, what
+//! its action means, exploration, and the policy slot with its hot swap.
+//!
+//! The actor acts from what the robot knows *now* — its speed and
+//! acceleration, the planned speed now and 1, 2, 3 s ahead (paper: "current
+//! and the following three-second goal speeds"), the last operator command
+//! received and its age, and the IoT readings ahead. Its action is a target
+//! speed that the low-level tracker follows; the safety layer stays after it.
+//! The late operator commands are not inputs to the action's meaning: the
+//! learner turns them into the reward.
+
+use std::path::PathBuf;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use ward_proto::PolicyUpdate;
+use ward_rl::{Mlp, PolicyError, PolicyWeights};
+
+/// Observation size; see [`Observation::to_vec`] for the order.
+pub const STATE_DIM: usize = 16;
+pub const ACTION_DIM: usize = 1;
+/// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
+pub const RL_STEP_TICKS: u64 = 5;
+/// Speed that action +1 stands for, m/s (action −1 is standstill).
+pub const V_MAX_MPS: f64 = 1.0;
+/// Normalisers, so every feature is O(1).
+const RANGE_NORM_M: f64 = 8.0;
+const PERSON_NORM_M: f64 = 4.0;
+const AGE_NORM_S: f64 = 30.0;
+const DOOR_LOOK_M: f64 = 10.0;
+
+/// What the robot knows at an RL step, in SI units.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Observation {
+    pub v_mps: f64,
+    pub accel_mps2: f64,
+    /// Planned speed now and 1, 2, 3 s ahead along the route.
+    pub v_plan_mps: [f64; 4],
+    /// Last operator speed command received and how old it was on arrival-now.
+    pub last_cmd_mps: Option<f64>,
+    pub last_cmd_age_s: f64,
+    /// Nearest door ahead on the route within 10 m: its distance and sensor's open fraction.
+    pub door_ahead: Option<(f64, f64)>,
+    pub person_range_m: f64,
+    pub front_range_m: f64,
+    /// Smallest corridor-beacon range among beacons ahead within 10 m.
+    pub beacon_range_m: Option<f64>,
+    /// People counted in the robot's zone.
+    pub zone_occupancy: Option<u32>,
+    pub dwelling: bool,
+    pub since_arrival_s: f64,
+}
+
+impl Observation {
+    /// The actor's input, in this order (documented for anyone reading weights).
+    pub fn to_vec(&self) -> [f32; STATE_DIM] {
+        let (door_d, door_open) = self.door_ahead.unwrap_or((DOOR_LOOK_M, 1.0));
+        let f = [
+            self.v_mps,
+            self.accel_mps2,
+            self.v_plan_mps[0],
+            self.v_plan_mps[1],
+            self.v_plan_mps[2],
+            self.v_plan_mps[3],
+            self.last_cmd_mps.unwrap_or(0.0),
+            (self.last_cmd_age_s / AGE_NORM_S).clamp(0.0, 2.0),
+            (door_d / DOOR_LOOK_M).clamp(0.0, 1.0),
+            door_open.clamp(0.0, 1.0),
+            (self.person_range_m / PERSON_NORM_M).clamp(0.0, 1.0),
+            (self.front_range_m / RANGE_NORM_M).clamp(0.0, 1.0),
+            (self.beacon_range_m.unwrap_or(RANGE_NORM_M) / RANGE_NORM_M).clamp(0.0, 1.0),
+            f64::from(self.zone_occupancy.unwrap_or(0)).min(10.0) / 5.0,
+            if self.dwelling { 1.0 } else { 0.0 },
+            (self.since_arrival_s / AGE_NORM_S).clamp(0.0, 2.0),
+        ];
+        f.map(|x| if x.is_finite() { x as f32 } else { 0.0 })
+    }
+}
+
+/// Action in [−1, 1] → target speed in [0, V_MAX].
+pub fn action_to_speed(a: f32) -> f64 {
+    (f64::from(a).clamp(-1.0, 1.0) + 1.0) / 2.0 * V_MAX_MPS
+}
+
+/// Target speed → action (for recording what a fallback controller did).
+pub fn speed_to_action(v_mps: f64) -> f32 {
+    ((2.0 * v_mps / V_MAX_MPS) - 1.0).clamp(-1.0, 1.0) as f32
+}
+
+/// Gaussian exploration around the actor's output, σ decaying each RL step (paper eq. 8–9).
+#[derive(Debug, Clone)]
+pub struct Exploration {
+    pub sigma: f64,
+    pub decay: f64,
+    pub sigma_min: f64,
+    rng: ChaCha8Rng,
+}
+
+impl Exploration {
+    pub fn new(sigma: f64, decay: f64, sigma_min: f64, seed: u64) -> Self {
+        Exploration {
+            sigma,
+            decay,
+            sigma_min,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    pub fn perturb(&mut self, a: f32) -> f32 {
+        let n = Normal::new(0.0, self.sigma.max(1e-12)).map_or(0.0, |d| d.sample(&mut self.rng));
+        self.sigma = (self.sigma * self.decay).max(self.sigma_min);
+        (f64::from(a) + n).clamp(-1.0, 1.0) as f32
+    }
+}
+
+/// Why a received policy was not taken.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PolicyRejected {
+    #[error("invalid weights: {0}")]
+    Invalid(#[from] PolicyError),
+    #[error("network maps {got_in} → {got_out}, this robot needs {STATE_DIM} → {ACTION_DIM}")]
+    Shape { got_in: usize, got_out: usize },
+    #[error("version {got} is not newer than the one in use ({have})")]
+    Old { got: u64, have: u64 },
+}
+
+/// The robot's policy: the one in use, and one waiting to be swapped in
+/// between control ticks.
+#[derive(Debug, Default)]
+pub struct PolicySlot {
+    active: Option<(u64, Mlp)>,
+    pending: Option<(u64, Mlp, PolicyWeights)>,
+    /// Where the last good policy is kept across restarts.
+    pub store: Option<PathBuf>,
+    pub swaps: u64,
+    pub rejected: u64,
+}
+
+impl PolicySlot {
+    pub fn new(store: Option<PathBuf>) -> Self {
+        let mut slot = PolicySlot {
+            store,
+            ..PolicySlot::default()
+        };
+        slot.load_stored();
+        slot
+    }
+
+    fn load_stored(&mut self) {
+        let Some(path) = &self.store else { return };
+        let Ok(text) = std::fs::read(path) else {
+            return;
+        };
+        match serde_json::from_slice::<PolicyWeights>(&text)
+            .map_err(|e| e.to_string())
+            .and_then(|w| w.validate().map(|_| w).map_err(|e| e.to_string()))
+            .and_then(|w| {
+                w.to_mlp()
+                    .map(|m| (w.version, m))
+                    .map_err(|e| e.to_string())
+            }) {
+            Ok((v, m)) if m.input_dim() == STATE_DIM && m.output_dim() == ACTION_DIM => {
+                tracing::info!(version = v, path = %path.display(), "loaded last good policy");
+                self.active = Some((v, m));
+            }
+            Ok(_) => {
+                tracing::warn!(path = %path.display(), "stored policy has the wrong shape; ignored")
+            }
+            Err(e) => tracing::warn!(path = %path.display(), "stored policy unusable: {e}"),
+        }
+    }
+
+    pub fn version(&self) -> Option<u64> {
+        self.active.as_ref().map(|(v, _)| *v)
+    }
+
+    pub fn actor(&self) -> Option<&Mlp> {
+        self.active.as_ref().map(|(_, m)| m)
+    }
+
+    /// Checks a received policy; a good one waits for [`PolicySlot::swap`].
+    pub fn offer(&mut self, u: &PolicyUpdate) -> Result<u64, PolicyRejected> {
+        let res = (|| {
+            let w = PolicyWeights::from_update(u)?;
+            let m = w.to_mlp()?;
+            if m.input_dim() != STATE_DIM || m.output_dim() != ACTION_DIM {
+                return Err(PolicyRejected::Shape {
+                    got_in: m.input_dim(),
+                    got_out: m.output_dim(),
+                });
+            }
+            let have = self
+                .pending
+                .as_ref()
+                .map(|p| p.0)
+                .or(self.version())
+                .unwrap_or(0);
+            if w.version <= have {
+                return Err(PolicyRejected::Old {
+                    got: w.version,
+                    have,
+                });
+            }
+            Ok((w.version, m, w))
+        })();
+        match res {
+            Ok((v, m, w)) => {
+                self.pending = Some((v, m, w));
+                Ok(v)
+            }
+            Err(e) => {
+                self.rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// Called between control ticks: puts a pending policy in use and keeps it on disk.
+    pub fn swap(&mut self) -> Option<u64> {
+        let (v, m, w) = self.pending.take()?;
+        if let Some(path) = &self.store {
+            if let Err(e) = store_atomically(path, &w) {
+                tracing::warn!(path = %path.display(), "could not keep policy on disk: {e}");
+            }
+        }
+        self.active = Some((v, m));
+        self.swaps += 1;
+        Some(v)
+    }
+}
+
+fn store_atomically(path: &std::path::Path, w: &PolicyWeights) -> std::io::Result<()> {
+    use std::io::Write;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(&serde_json::to_vec(w).map_err(std::io::Error::other)?)?;
+    f.sync_all()?;
+    std::fs::rename(tmp, path)
+}
