@@ -78,8 +78,11 @@ impl Observation {
     }
 }
 
-/// Action in [−1, 1] → target speed in [0, V_MAX].
+/// Action in [−1, 1] → target speed in [0, V_MAX]; a non-finite action means stop.
 pub fn action_to_speed(a: f32) -> f64 {
+    if !a.is_finite() {
+        return 0.0;
+    }
     (f64::from(a).clamp(-1.0, 1.0) + 1.0) / 2.0 * V_MAX_MPS
 }
 
@@ -240,4 +243,84 @@ fn store_atomically(path: &std::path::Path, w: &PolicyWeights) -> std::io::Resul
     f.write_all(&serde_json::to_vec(w).map_err(std::io::Error::other)?)?;
     f.sync_all()?;
     std::fs::rename(tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ward_proto::TrainingStats;
+    use ward_rl::Activation;
+
+    fn update(version: u64, sizes: &[usize]) -> PolicyUpdate {
+        let mut rng = ChaCha8Rng::seed_from_u64(version);
+        let acts: Vec<Activation> = (1..sizes.len())
+            .map(|i| {
+                if i + 1 == sizes.len() {
+                    Activation::Tanh
+                } else {
+                    Activation::Relu
+                }
+            })
+            .collect();
+        let mlp = Mlp::new(sizes, &acts, &mut rng).expect("net");
+        PolicyWeights::from_mlp(version, &mlp).to_update(TrainingStats::default())
+    }
+
+    #[test]
+    fn only_valid_newer_policies_are_swapped_in_and_kept_on_disk() {
+        let dir = std::env::temp_dir().join(format!("ward-policy-test-{}", std::process::id()));
+        let store = dir.join("policy.json");
+        let _ = std::fs::remove_file(&store);
+        let mut slot = PolicySlot::new(Some(store.clone()));
+        assert_eq!(
+            slot.version(),
+            None,
+            "no policy: the robot falls back to SPID"
+        );
+        let good = update(1, &[STATE_DIM, 40, 40, ACTION_DIM]);
+        assert_eq!(slot.offer(&good), Ok(1));
+        assert_eq!(
+            slot.version(),
+            None,
+            "not in use before the swap between ticks"
+        );
+        assert_eq!(slot.swap(), Some(1));
+        assert_eq!(slot.version(), Some(1));
+
+        let mut tampered = update(2, &[STATE_DIM, 40, 40, ACTION_DIM]);
+        tampered.params[0] += 0.5;
+        assert!(matches!(
+            slot.offer(&tampered),
+            Err(PolicyRejected::Invalid(PolicyError::Checksum))
+        ));
+        assert!(matches!(
+            slot.offer(&update(3, &[8, 40, 1])),
+            Err(PolicyRejected::Shape { .. })
+        ));
+        assert!(matches!(
+            slot.offer(&update(1, &[STATE_DIM, 40, 40, ACTION_DIM])),
+            Err(PolicyRejected::Old { .. })
+        ));
+        assert_eq!(slot.swap(), None);
+        assert_eq!(
+            slot.version(),
+            Some(1),
+            "rejections leave the good policy in use"
+        );
+        assert_eq!(slot.rejected, 3);
+
+        // After a restart the last good policy is back.
+        let again = PolicySlot::new(Some(store.clone()));
+        assert_eq!(again.version(), Some(1));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn actions_map_to_speeds_and_back() {
+        assert_eq!(action_to_speed(-1.0), 0.0);
+        assert_eq!(action_to_speed(1.0), V_MAX_MPS);
+        assert!((action_to_speed(speed_to_action(0.37)) - 0.37).abs() < 1e-6);
+        assert_eq!(action_to_speed(f32::NAN), 0.0);
+        assert_eq!(action_to_speed(7.0), V_MAX_MPS);
+    }
 }
