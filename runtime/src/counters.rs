@@ -39,24 +39,14 @@ impl Rejections {
 
     /// Counts and logs a rejection. `who` names the task, `key` where it came from.
     pub fn reject(&self, who: &str, key: &str, err: &DecodeError) {
-        let reason = err.reason();
+        self.reject_reason(who, key, err.reason(), &err.to_string());
+    }
+
+    /// Counts a rejection under `reason` (also those that are not decode errors, e.g. sequence).
+    pub fn reject_reason(&self, who: &str, key: &str, reason: RejectReason, why: &str) {
         let n = self.counts[Self::slot(reason)].fetch_add(1, Ordering::Relaxed) + 1;
         // Log the first few of each reason in full, then every 1000th, so a
         // flood of garbage cannot flood the log too.
-        if n <= 5 || n % 1000 == 0 {
-            tracing::warn!(
-                task = who,
-                key,
-                reason = reason.as_str(),
-                count = n,
-                "rejected message: {err}"
-            );
-        }
-    }
-
-    /// Counts a rejection that did not come from decoding (e.g. sequence).
-    pub fn reject_reason(&self, who: &str, key: &str, reason: RejectReason, why: &str) {
-        let n = self.counts[Self::slot(reason)].fetch_add(1, Ordering::Relaxed) + 1;
         if n <= 5 || n % 1000 == 0 {
             tracing::warn!(
                 task = who,

@@ -59,15 +59,16 @@ impl Task for Monitor {
                 .map_or_else(|| "none".to_string(), |c| format!("{:.1}s", c.age_s));
             tracing::info!(
                 target: "ward::status",
-                "t={:.0}s robot={} ({:.1},{:.1}) v={:.2} m/s target={:.2} plan={:.2} controller={} goal={:?} leg {:.0}/{:.0} m last_cmd_age={} safety={:?} estop={}",
+                "t={:.0}s robot={} ({:.1},{:.1}) v={:.2} m/s target={:.2} plan={:.2} controller={} goal={:?} leg {:.0}/{:.0} m last_cmd_age={} safety={:?} estop={} policy={}",
                 t.t_s, t.robot, t.pose.x_m, t.pose.y_m, t.v_mps, t.v_target_mps, t.v_plan_mps,
-                t.controller.as_str(), t.goal, t.route_s_m, t.route_len_m, age, t.safety, t.estop
+                t.controller.as_str(), t.goal, t.route_s_m, t.route_len_m, age, t.safety, t.estop,
+                t.policy_version.map_or_else(|| "none".to_string(), |v| format!("v{v}"))
             );
         }
     }
 }
 
-/// Runs the scenario's four services (plus a status monitor) on their own
+/// Runs the scenario's five services (plus a status monitor) on their own
 /// Zenoh sessions until `shutdown` or, with a duration, the end of the trial.
 pub async fn run(
     scenario: &Scenario,
@@ -78,8 +79,8 @@ pub async fn run(
     run_on(scenario, &mesh, shutdown, log_status).await
 }
 
-/// Sessions `run` opens: sim, sensor gateway, teleop gateway, robot agent, status monitor.
-pub const PEERS: usize = 5;
+/// Sessions `run` opens: sim, sensor gateway, teleop gateway, robot agent, status monitor, learner.
+pub const PEERS: usize = 6;
 
 /// Like [`run`] on the first [`PEERS`] configs of `mesh` (a test may keep more
 /// configs of the same mesh for sessions of its own).
@@ -96,6 +97,7 @@ pub async fn run_on(
     );
     let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
     let tasks = scenario.build(mission)?;
+    let learner_task = scenario.learner()?;
     let handles = Handles {
         sim: tasks.sim.rejections.clone(),
         sensors: tasks.sensors.rejections.clone(),
@@ -131,6 +133,12 @@ pub async fn run_on(
     let s2 = sessions[2].clone();
     let s3 = sessions[3].clone();
     let s4 = sessions[4].clone();
+    let s5 = sessions[5].clone();
+    let learner = tokio::spawn({
+        let rx = stop_rx.clone();
+        let o = plain.clone();
+        async move { run_task(&s5, learner_task, o, rx).await.map(|_| ()) }
+    });
     let sensors = tokio::spawn({
         let rx = stop_rx.clone();
         let o = plain.clone();
@@ -181,6 +189,7 @@ pub async fn run_on(
     teleop.await??;
     let agent = agent.await??;
     monitor.await??;
+    learner.await??;
     for s in sessions {
         s.close()
             .await

@@ -42,6 +42,8 @@ enum Cmd {
     TeleopGateway(ServiceArgs),
     /// Run the robot agent alone.
     RobotAgent(ServiceArgs),
+    /// Run the learner alone (trains DDPG from the robots' experience, streams weights).
+    Learner(ServiceArgs),
 }
 
 #[derive(Args, Clone)]
@@ -67,6 +69,9 @@ struct Common {
     /// SPID gains file (TOML); default: the tuned gains shipped in the binary.
     #[arg(long, env = "WARD_SPID_GAINS")]
     spid_gains: Option<std::path::PathBuf>,
+    /// Learner checkpoint file: saved every 1000 updates, resumed from at start.
+    #[arg(long, env = "WARD_LEARNER_CHECKPOINT")]
+    learner_checkpoint: Option<std::path::PathBuf>,
 }
 
 #[derive(Args)]
@@ -160,6 +165,7 @@ fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
     s.lockstep = lockstep;
     s.duration_s = c.duration_s;
     s.spid = spid_gains(&c.spid_gains)?;
+    s.learner_checkpoint = c.learner_checkpoint.clone();
     Ok(s)
 }
 
@@ -194,6 +200,9 @@ async fn run_service(which: &str, a: ServiceArgs) -> anyhow::Result<()> {
             .await
             .map(|_| ())?,
         "teleop-gateway" => run_task(&session, tasks.teleop, o, stop)
+            .await
+            .map(|_| ())?,
+        "learner" => run_task(&session, sc.learner()?, o, stop)
             .await
             .map(|_| ())?,
         _ => run_task(&session, tasks.agent, o, stop).await.map(|_| ())?,
@@ -274,6 +283,7 @@ fn main() -> anyhow::Result<()> {
                     Cmd::SensorGateway(a) => run_service("sensor-gateway", a).await,
                     Cmd::TeleopGateway(a) => run_service("teleop-gateway", a).await,
                     Cmd::RobotAgent(a) => run_service("robot-agent", a).await,
+                    Cmd::Learner(a) => run_service("learner", a).await,
                     Cmd::Eval(_) | Cmd::TuneSpid(_) => unreachable!("handled above"),
                 }
             })

@@ -24,6 +24,8 @@ pub struct Scenario {
     pub duration_s: Option<f64>,
     pub operator: OperatorParams,
     pub spid: ward_robot_agent::spid::SpidGains,
+    /// The learner's checkpoint file (resumed from when present).
+    pub learner_checkpoint: Option<std::path::PathBuf>,
 }
 
 impl Scenario {
@@ -39,7 +41,23 @@ impl Scenario {
             duration_s: Some(1800.0),
             operator: OperatorParams::default(),
             spid: ward_robot_agent::spid::SpidGains::default(),
+            learner_checkpoint: None,
         }
+    }
+
+    /// The learner service with the paper's DDPG preset sized for the robot's observation.
+    pub fn learner(&self) -> anyhow::Result<ward_learner::LearnerTask> {
+        ward_learner::LearnerTask::new(ward_learner::LearnerTaskConfig {
+            site: self.site.clone(),
+            instance: main_id(),
+            learner: ward_learner::LearnerConfig::paper(
+                ward_robot_agent::ddpg::STATE_DIM,
+                ward_robot_agent::ddpg::ACTION_DIM,
+            ),
+            checkpoint: self.learner_checkpoint.clone(),
+            checkpoint_every_updates: 1000,
+            max_updates_per_batch: 100,
+        })
     }
 }
 
