@@ -16,7 +16,7 @@ use ward_proto::{
     decode, AckOutcome, Action, Actuation, CommandAck, CommandSample, ControllerKind, DecodeError,
     EStop, Envelope, ExperienceBatch, ExperienceStep, Goal, HwState, Id, IotReading, IotValue,
     KeyKind, Keys, LastCommand, Mode, OperatorCommand, PolicyUpdate, Pose2, RejectReason,
-    SafetyLimit, Telemetry, Watermark,
+    Telemetry, Watermark,
 };
 use ward_runtime::{Outbox, Rejections, SeqEvent, SeqTracker, Task, TaskId};
 
@@ -685,11 +685,7 @@ impl RobotAgent {
                 route_len_m: len,
                 last_cmd: last,
                 estop: self.estop,
-                safety: if safe.limit == SafetyLimit::None {
-                    SafetyLimit::None
-                } else {
-                    safe.limit
-                },
+                safety: safe.limit,
                 policy_version: self.policy.version(),
                 cmd_gaps: self.seq.gaps,
                 rejected: self.rejections.total(),
