@@ -61,6 +61,8 @@ pub struct AgentConfig {
     pub explore: Option<(f64, f64, f64, u64)>,
     /// `ddpg`: stream experience to the learner, one batch per this many RL steps.
     pub experience_every_steps: usize,
+    /// `ddpg`: a policy to start with (checked like any received one).
+    pub initial_policy: Option<PolicyUpdate>,
 }
 
 impl AgentConfig {
@@ -80,6 +82,7 @@ impl AgentConfig {
             policy_store: None,
             explore: None,
             experience_every_steps: 10,
+            initial_policy: None,
         }
     }
 }
@@ -169,7 +172,15 @@ impl RobotAgent {
             k_ack: keys.robot_ack(r),
             k_policy: keys.learner_policy(),
             k_experience: keys.robot_experience(r),
-            policy: PolicySlot::new(cfg.policy_store.clone()),
+            policy: {
+                let mut slot = PolicySlot::new(cfg.policy_store.clone());
+                if let Some(u) = &cfg.initial_policy {
+                    if let Err(e) = slot.offer(u) {
+                        tracing::warn!("initial policy rejected: {e}");
+                    }
+                }
+                slot
+            },
             exploration: cfg
                 .explore
                 .map(|(s0, d, m, seed)| Exploration::new(s0, d, m, seed)),

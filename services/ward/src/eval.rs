@@ -27,6 +27,9 @@ pub struct EvalConfig {
     pub spid: ward_robot_agent::spid::SpidGains,
     /// Write every trial's trace as CSV into this folder.
     pub trace_dir: Option<std::path::PathBuf>,
+    /// Before evaluating `ddpg`, train it online for this many simulated
+    /// seconds on the training seed 1001 (learner + robot on the bus, exploring).
+    pub train_s: Option<f64>,
 }
 
 /// `t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,collisions,clearance_m,goals_reached` per tick.
@@ -101,6 +104,10 @@ pub struct EvalReport {
     /// Simulated seconds per wall-clock second, all threads together.
     pub real_time_factor: f64,
     pub threads: usize,
+    /// Simulated seconds of online training before the `ddpg` trials (0: none).
+    pub training_s: f64,
+    /// Version of the policy the `ddpg` trials ran (none: they fell back to SPID).
+    pub policy_version: Option<u64>,
 }
 
 fn mean(xs: impl Iterator<Item = f64>) -> f64 {
@@ -148,6 +155,24 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         .iter()
         .flat_map(|c| (0..cfg.trials as u64).map(move |i| (*c, cfg.first_seed + i)))
         .collect();
+    let mut policy = None;
+    if let (Some(train_s), true) = (cfg.train_s, cfg.controllers.contains(&ControllerKind::Ddpg)) {
+        let mut sc = Scenario::new(1001, ControllerKind::Ddpg, cfg.delay.clone());
+        sc.duration_s = Some(train_s);
+        sc.spid = cfg.spid.clone();
+        // Exploration: the paper's σ₀ in action units, decaying ξ = 0.9996 per RL step.
+        sc.explore = Some((40f64.sqrt() / 100.0, 0.9996, 0.01));
+        if cfg.progress {
+            eprintln!("training ddpg online for {train_s:.0} simulated s ...");
+        }
+        policy = sc.train_inproc(Arc::clone(&mission))?;
+        if cfg.progress {
+            eprintln!(
+                "trained: policy version {:?}",
+                policy.as_ref().map(|p| p.version)
+            );
+        }
+    }
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<(ControllerKind, TrialMetrics)>> = Mutex::new(Vec::new());
@@ -162,6 +187,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
                 let mut sc = Scenario::new(seed, controller, cfg.delay.clone());
                 sc.duration_s = Some(cfg.duration_s);
                 sc.spid = cfg.spid.clone();
+                sc.policy = policy.clone();
                 match sc.run_inproc(Arc::clone(&mission)) {
                     Ok(trace) => {
                         if let Some(dir) = &cfg.trace_dir {
@@ -225,6 +251,8 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         simulated_s,
         real_time_factor: simulated_s / wall_s.max(1e-9),
         threads,
+        training_s: cfg.train_s.unwrap_or(0.0),
+        policy_version: policy.as_ref().map(|p| p.version),
     })
 }
 

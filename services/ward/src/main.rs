@@ -125,6 +125,9 @@ struct EvalArgs {
     /// Write every trial's trace as CSV into this folder.
     #[arg(long)]
     trace_dir: Option<std::path::PathBuf>,
+    /// Train `ddpg` online for this many simulated seconds before evaluating it.
+    #[arg(long)]
+    train_s: Option<f64>,
 }
 
 #[derive(Args)]
@@ -236,6 +239,7 @@ fn main() -> anyhow::Result<()> {
                 progress: true,
                 spid: spid_gains(&a.spid_gains)?,
                 trace_dir: a.trace_dir,
+                train_s: a.train_s,
             })?;
             if a.json {
                 println!("{}", serde_json::to_string(&report)?);

@@ -26,6 +26,10 @@ pub struct Scenario {
     pub spid: ward_robot_agent::spid::SpidGains,
     /// The learner's checkpoint file (resumed from when present).
     pub learner_checkpoint: Option<std::path::PathBuf>,
+    /// `ddpg`: start from this policy (evaluation of a trained policy).
+    pub policy: Option<ward_proto::PolicyUpdate>,
+    /// `ddpg`: explore around the actor (σ₀, decay per step, σ_min), for training.
+    pub explore: Option<(f64, f64, f64)>,
 }
 
 impl Scenario {
@@ -42,6 +46,8 @@ impl Scenario {
             operator: OperatorParams::default(),
             spid: ward_robot_agent::spid::SpidGains::default(),
             learner_checkpoint: None,
+            policy: None,
+            explore: None,
         }
     }
 
@@ -112,6 +118,10 @@ impl Scenario {
         })?;
         let mut acfg = AgentConfig::new(self.site.clone(), self.robot.clone(), self.controller);
         acfg.spid = self.spid.clone();
+        acfg.initial_policy = self.policy.clone();
+        acfg.explore = self
+            .explore
+            .map(|(s0, d, m)| (s0, d, m, self.seed ^ 0x5eed));
         if self.lockstep {
             acfg.lockstep_upstreams = Some(vec![
                 (Id::new(ward_sim_service::task::SERVICE)?, main_id()),
@@ -146,6 +156,64 @@ impl Scenario {
         let out = trace
             .lock()
             .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
+            .clone();
+        Ok(out)
+    }
+}
+
+/// Keeps the newest policy the learner published.
+struct PolicyTap {
+    id: ward_runtime::TaskId,
+    key: String,
+    last: std::sync::Arc<std::sync::Mutex<Option<ward_proto::PolicyUpdate>>>,
+}
+
+impl ward_runtime::Task for PolicyTap {
+    fn id(&self) -> &ward_runtime::TaskId {
+        &self.id
+    }
+    fn subscriptions(&self) -> Vec<String> {
+        vec![self.key.clone()]
+    }
+    fn on_message(&mut self, key: &str, payload: &[u8], _out: &mut ward_runtime::Outbox) {
+        if let Ok(env) = ward_proto::decode::<ward_proto::PolicyUpdate>(key, payload) {
+            if let Ok(mut l) = self.last.lock() {
+                *l = Some(env.body);
+            }
+        }
+    }
+}
+
+impl Scenario {
+    /// Trains `ddpg` online for `duration_s` simulated seconds (learner and
+    /// robot agent on the in-process bus, exactly as deployed), exploring;
+    /// returns the last policy the learner published.
+    pub fn train_inproc(
+        &self,
+        mission: Arc<Mission>,
+    ) -> anyhow::Result<Option<ward_proto::PolicyUpdate>> {
+        let mut s = self.clone();
+        s.lockstep = true;
+        s.controller = ControllerKind::Ddpg;
+        let tasks = s.build(mission)?;
+        let learner = s.learner()?;
+        let last = std::sync::Arc::new(std::sync::Mutex::new(None));
+        let mut bus = ward_runtime::InProc::new();
+        bus.add(Box::new(tasks.sim));
+        bus.add(Box::new(tasks.sensors));
+        bus.add(Box::new(tasks.teleop));
+        bus.add(Box::new(tasks.agent));
+        bus.add(Box::new(learner));
+        bus.add(Box::new(PolicyTap {
+            id: ward_runtime::TaskId::new("policy-tap", "eval")?,
+            key: ward_proto::Keys::new(s.site.clone()).learner_policy(),
+            last: last.clone(),
+        }));
+        bus.start();
+        bus.run();
+        let out = last
+            .lock()
+            .map_err(|_| anyhow::anyhow!("policy lock poisoned"))?
             .clone();
         Ok(out)
     }

@@ -70,6 +70,7 @@ pub fn tune(
                     progress: false,
                     spid: gains,
                     trace_dir: None,
+                    train_s: None,
                 })?;
                 let c = r
                     .controllers
