@@ -333,14 +333,9 @@ impl Crowd {
     /// Distance along the ray to the first person's body, capped at `max_range_m`
     /// (0 when the origin is inside a body).
     pub fn raycast(&self, x_m: f64, y_m: f64, theta_rad: f64, max_range_m: f64) -> f64 {
-        let max = if max_range_m.is_finite() {
-            max_range_m.max(0.0)
-        } else {
-            0.0
-        };
-        if !(x_m.is_finite() && y_m.is_finite() && theta_rad.is_finite()) {
+        let Some(max) = crate::doors::ray_limit(x_m, y_m, theta_rad, max_range_m) else {
             return 0.0;
-        }
+        };
         let d = [theta_rad.cos(), theta_rad.sin()];
         let mut best = max;
         for person in &self.people {

@@ -61,6 +61,19 @@ fn uniform(rng: &mut impl Rng, range: [f64; 2]) -> f64 {
 }
 
 /// Distance from a point to an axis-aligned rectangle (0 inside), m.
+/// A ray query's usable range: `None` (answer 0, i.e. "blocked") for a
+/// non-finite origin or angle; a non-finite range counts as 0.
+pub fn ray_limit(x_m: f64, y_m: f64, theta_rad: f64, max_range_m: f64) -> Option<f64> {
+    if !(x_m.is_finite() && y_m.is_finite() && theta_rad.is_finite()) {
+        return None;
+    }
+    Some(if max_range_m.is_finite() {
+        max_range_m.max(0.0)
+    } else {
+        0.0
+    })
+}
+
 pub fn rect_distance_m(rect: &Rect, p: [f64; 2]) -> f64 {
     let dx = (rect.min_m[0] - p[0]).max(0.0).max(p[0] - rect.max_m[0]);
     let dy = (rect.min_m[1] - p[1]).max(0.0).max(p[1] - rect.max_m[1]);
@@ -226,14 +239,9 @@ impl Doors {
 
     /// Distance along the ray to the nearest blocking door, capped at `max_range_m`.
     pub fn raycast(&self, x_m: f64, y_m: f64, theta_rad: f64, max_range_m: f64) -> f64 {
-        let max = if max_range_m.is_finite() {
-            max_range_m.max(0.0)
-        } else {
-            0.0
-        };
-        if !(x_m.is_finite() && y_m.is_finite() && theta_rad.is_finite()) {
+        let Some(max) = ray_limit(x_m, y_m, theta_rad, max_range_m) else {
             return 0.0;
-        }
+        };
         self.doors
             .iter()
             .filter(|d| self.is_blocking(d))

@@ -165,16 +165,11 @@ fn estop_stops_the_robot_on_the_next_tick_whatever_the_controller() {
 #[test]
 fn estop_brings_the_simulated_robot_to_rest() {
     // The whole loop in-process: an E-stop lands mid-corridor; the robot stops and stays stopped.
-    use ward_runtime::InProc;
     let mission = Mission::embedded_ward();
     let sc = scenario(3, ControllerKind::Spid, 30.0, 200.0);
     let tasks = sc.build(mission.clone()).expect("tasks");
     let trace = tasks.sim.trace();
-    let mut bus = InProc::new();
-    bus.add(Box::new(tasks.sim));
-    bus.add(Box::new(tasks.sensors));
-    bus.add(Box::new(tasks.teleop));
-    bus.add(Box::new(tasks.agent));
+    let mut bus = tasks.into_bus();
     bus.start();
     // Run until the robot cruises.
     bus.run_until(|| {

@@ -8,7 +8,7 @@ use std::sync::{Arc, Mutex};
 use ward_learner::{LearnerConfig, LearnerTask, LearnerTaskConfig};
 use ward_nav::Mission;
 use ward_proto::{decode, ControllerKind, Keys, Telemetry};
-use ward_runtime::{InProc, Outbox, Task, TaskId};
+use ward_runtime::{Outbox, Task, TaskId};
 use ward_tests::{id, scenario};
 
 struct Versions {
@@ -57,11 +57,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
     let lost = learner.lost_batches.clone();
     let seen = Arc::new(Mutex::new(Vec::new()));
     let keys = Keys::new(id("gh1"));
-    let mut bus = InProc::new();
-    bus.add(Box::new(tasks.sim));
-    bus.add(Box::new(tasks.sensors));
-    bus.add(Box::new(tasks.teleop));
-    bus.add(Box::new(tasks.agent));
+    let mut bus = tasks.into_bus();
     bus.add(Box::new(learner));
     bus.add(Box::new(Versions {
         id: TaskId::new("probe", "p").expect("id"),

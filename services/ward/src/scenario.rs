@@ -74,6 +74,18 @@ pub struct Tasks {
     pub agent: RobotAgent,
 }
 
+impl Tasks {
+    /// The four tasks on an in-process bus, in a fixed order.
+    pub fn into_bus(self) -> ward_runtime::InProc {
+        let mut bus = ward_runtime::InProc::new();
+        bus.add(Box::new(self.sim));
+        bus.add(Box::new(self.sensors));
+        bus.add(Box::new(self.teleop));
+        bus.add(Box::new(self.agent));
+        bus
+    }
+}
+
 fn main_id() -> Id {
     Id::new("main").expect("literal id")
 }
@@ -146,11 +158,7 @@ impl Scenario {
         s.lockstep = true;
         let tasks = s.build(mission)?;
         let trace = tasks.sim.trace();
-        let mut bus = ward_runtime::InProc::new();
-        bus.add(Box::new(tasks.sim));
-        bus.add(Box::new(tasks.sensors));
-        bus.add(Box::new(tasks.teleop));
-        bus.add(Box::new(tasks.agent));
+        let mut bus = tasks.into_bus();
         bus.start();
         bus.run();
         let out = trace
@@ -198,11 +206,7 @@ impl Scenario {
         let tasks = s.build(mission)?;
         let learner = s.learner()?;
         let last = std::sync::Arc::new(std::sync::Mutex::new(None));
-        let mut bus = ward_runtime::InProc::new();
-        bus.add(Box::new(tasks.sim));
-        bus.add(Box::new(tasks.sensors));
-        bus.add(Box::new(tasks.teleop));
-        bus.add(Box::new(tasks.agent));
+        let mut bus = tasks.into_bus();
         bus.add(Box::new(learner));
         bus.add(Box::new(PolicyTap {
             id: ward_runtime::TaskId::new("policy-tap", "eval")?,
