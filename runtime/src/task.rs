@@ -56,6 +56,12 @@ impl Outbox {
 
     /// Encodes `body` in an envelope stamped `stamp_s` with the next sequence number for `key`.
     pub fn publish<T: Message>(&mut self, key: &str, stamp_s: f64, body: &T) {
+        self.publish_numbered(key, stamp_s, body);
+    }
+
+    /// Like [`Outbox::publish`], returning the envelope's sequence number (a
+    /// receiver's acknowledgement names it, e.g. for the audit trail).
+    pub fn publish_numbered<T: Message>(&mut self, key: &str, stamp_s: f64, body: &T) -> u64 {
         let seq = match self.seqs.get_mut(key) {
             Some(s) => {
                 *s += 1;
@@ -72,6 +78,7 @@ impl Outbox {
             key: key.to_string(),
             payload,
         });
+        seq
     }
 
     /// Publishes bytes as they are (the network emulator forwards, it does not re-sign).
@@ -109,6 +116,14 @@ pub trait Task: Send {
     fn timer_period_s(&self) -> Option<f64> {
         None
     }
+
+    /// Work handed to the task from outside the bus (e.g. an HTTP API): the
+    /// Zenoh runner calls [`Task::on_wake`] whenever this is notified.
+    fn wake(&self) -> Option<std::sync::Arc<tokio::sync::Notify>> {
+        None
+    }
+
+    fn on_wake(&mut self, _out: &mut Outbox) {}
 
     /// Called once before the first message (e.g. to publish a first frame).
     fn on_start(&mut self, _out: &mut Outbox) {}

@@ -174,6 +174,7 @@ pub async fn run_task<T: Task + 'static>(
         t.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         t
     });
+    let wake = task.wake();
     while !task.finished() {
         tokio::select! {
             msg = rx.recv() => {
@@ -182,6 +183,9 @@ pub async fn run_task<T: Task + 'static>(
             }
             _ = async { match timer.as_mut() { Some(t) => { t.tick().await; } None => std::future::pending().await } } => {
                 task.on_timer(started.elapsed().as_secs_f64(), &mut out);
+            }
+            _ = async { match wake.as_ref() { Some(n) => n.notified().await, None => std::future::pending().await } } => {
+                task.on_wake(&mut out);
             }
             _ = shutdown.changed() => {
                 if *shutdown.borrow() { break; }

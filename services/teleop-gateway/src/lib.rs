@@ -1,132 +1,114 @@
-//! The teleop gateway: the operator's side of the platform. It takes the
-//! operator's input (here the scripted operator on `sim/operator/<robot>`;
-//! the dashboard's HTTP API plugs into [`TeleopGateway::submit`] next),
-//! validates it, and publishes it as an [`OperatorCommand`] on the robot's
-//! command key — through the emulated uplink (`netem/up/...`) in simulation,
-//! directly in a deployment. It keeps the latest (downlink-delayed) telemetry
-//! and acks the robot sends back.
+//! The teleop gateway: the operator's side of the platform. The bus task
+//! ([`task::TeleopGateway`]) sends operator commands and E-stops towards the
+//! robot and keeps the operator's view of it; with a dashboard attached,
+//! [`run`] also serves the authenticated HTTP/WebSocket API and the web page
+//! ([`http`]), records presence from liveliness tokens, and audits every
+//! command in SQLite ([`audit`]). Pure logic — roles and the control lease
+//! ([`control`]), sessions and login throttling ([`auth`]), the users file
+//! ([`users`]), snapshots and frames ([`state`]) — is free of I/O.
 
-use ward_proto::{decode, Action, Id, Keys, OperatorCommand, RejectReason, Telemetry, Watermark};
-use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
+pub mod audit;
+pub mod auth;
+pub mod control;
+pub mod http;
+pub mod state;
+pub mod task;
+pub mod users;
 
-pub const SERVICE: &str = "teleop-gateway";
+use std::sync::Arc;
+use std::time::Instant;
 
-#[derive(Debug, Clone)]
-pub struct TeleopConfig {
-    pub site: Id,
-    pub instance: Id,
-    pub robot: Id,
-    /// Send commands through the simulated network (`netem/up/...`).
-    pub via_netem: bool,
-    /// Take operator input from the scripted operator.
-    pub scripted: bool,
-    pub lockstep: bool,
-    /// Control tick of the lockstep clock, s (maps intent stamps to ticks).
-    pub tick_s: f64,
-}
+use tokio::sync::watch;
+use ward_nav::Mission;
+use ward_proto::{KeyKind, Keys};
+use ward_runtime::{run_task, RunOptions};
+use zenoh::Session;
 
-pub struct TeleopGateway {
-    id: TaskId,
-    keys: Keys,
-    cfg: TeleopConfig,
-    cmd_key: String,
-    intent_key: String,
-    telemetry_key: String,
-    pub last_telemetry: Option<Telemetry>,
-    pub rejections: Rejections,
-    pub sent: Counter,
-}
+pub use http::DashboardConfig;
+pub use task::{TeleopConfig, TeleopGateway, SERVICE};
 
-impl TeleopGateway {
-    pub fn new(cfg: TeleopConfig) -> Result<Self, ward_proto::IdError> {
-        let keys = Keys::new(cfg.site.clone());
-        let raw_cmd = keys.robot_cmd(&cfg.robot);
-        let cmd_key = if cfg.via_netem {
-            keys.netem_up(&raw_cmd).unwrap_or(raw_cmd)
-        } else {
-            raw_cmd
-        };
-        let raw_tel = keys.robot_telemetry(&cfg.robot);
-        let telemetry_key = if cfg.via_netem {
-            keys.netem_down(&raw_tel).unwrap_or(raw_tel)
-        } else {
-            raw_tel
-        };
-        Ok(TeleopGateway {
-            id: TaskId {
-                service: Id::new(SERVICE)?,
-                instance: cfg.instance.clone(),
-            },
-            intent_key: keys.sim_operator(&cfg.robot),
-            cmd_key,
-            telemetry_key,
-            keys,
-            cfg,
-            last_telemetry: None,
-            rejections: Rejections::default(),
-            sent: Counter::default(),
-        })
-    }
+use crate::state::{unix_now_s, Presence, Shared, View, WardClock};
 
-    /// Sends one operator action to the robot.
-    pub fn submit(&mut self, operator: &str, now_s: f64, action: Action, out: &mut Outbox) {
-        let cmd = OperatorCommand {
-            robot: self.cfg.robot.clone(),
-            operator: operator.to_string(),
-            issued_at_s: now_s,
-            action,
-        };
-        out.publish(&self.cmd_key, now_s, &cmd);
-        self.sent.inc();
-    }
-}
+/// Runs the teleop task on `session` with its dashboard until `shutdown`:
+/// binds the HTTP address first (so a taken port fails at once), then
+/// serves the API while the task runs; flushes the audit trail on the way out.
+pub async fn run(
+    session: &Session,
+    mut task: TeleopGateway,
+    mission: Arc<Mission>,
+    dash: DashboardConfig,
+    opts: RunOptions,
+    shutdown: watch::Receiver<bool>,
+) -> anyhow::Result<TeleopGateway> {
+    let cfg = task.config().clone();
+    let listener = http::bind(&dash).await?;
+    let run_id = format!("{:.0}-{:08x}", unix_now_s(), rand::random::<u32>());
+    let (audit, writer) = audit::Audit::start(&dash.audit_db, &run_id)?;
+    tracing::info!(
+        "dashboard: users {}, audit trail {} (run {run_id})",
+        dash.users_file.display(),
+        dash.audit_db.display()
+    );
+    let clock = if cfg.via_netem {
+        WardClock::simulated()
+    } else {
+        WardClock::unix()
+    };
+    let link = Shared::new(
+        cfg.site.clone(),
+        cfg.robot.clone(),
+        View::new(clock, cfg.scripted),
+        audit,
+    );
+    let shared = Arc::clone(&link.shared);
+    task.attach(link);
+    let app = http::App::new(Arc::clone(&shared), mission, dash)?;
 
-impl Task for TeleopGateway {
-    fn id(&self) -> &TaskId {
-        &self.id
-    }
-
-    fn subscriptions(&self) -> Vec<String> {
-        let mut s = vec![self.telemetry_key.clone()];
-        if self.cfg.scripted {
-            s.push(self.intent_key.clone());
-        }
-        s
-    }
-
-    fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
-        if key == self.intent_key {
-            match decode::<OperatorCommand>(key, payload) {
-                Ok(env) => {
-                    let c = env.body;
-                    self.submit(&c.operator, c.issued_at_s, c.action, out);
-                    if self.cfg.lockstep {
-                        let tick = (env.stamp_s / self.cfg.tick_s).round().max(0.0) as u64;
-                        out.publish(
-                            &self.keys.sync(&self.id.service, &self.id.instance),
-                            env.stamp_s,
-                            &Watermark {
-                                service: self.id.service.clone(),
-                                instance: self.id.instance.clone(),
-                                tick,
-                            },
-                        );
-                    }
-                }
-                Err(e) => self.rejections.reject(SERVICE, key, &e),
-            }
-        } else if key == self.telemetry_key {
-            match decode::<Telemetry>(&Keys::strip_netem(key), payload) {
-                Ok(env) => self.last_telemetry = Some(env.body),
-                Err(e) => self.rejections.reject(SERVICE, key, &e),
-            }
-        } else {
-            self.rejections.reject_reason(
-                SERVICE,
-                key,
-                RejectReason::KeyMismatch,
-                "unexpected key",
+    // Presence (SPEC §7): every service's liveliness token, with history so
+    // services already up are seen at once.
+    let keys = Keys::new(cfg.site.clone());
+    let sh = Arc::clone(&shared);
+    let presence = session
+        .liveliness()
+        .declare_subscriber(keys.all_alive())
+        .history(true)
+        .callback(move |sample| {
+            let Ok(p) = Keys::parse(sample.key_expr().as_str()) else { return };
+            let KeyKind::Alive { service, instance } = p.kind else { return };
+            let alive = sample.kind() == zenoh::sample::SampleKind::Put;
+            let mut v = sh.view();
+            v.presence.insert(
+                format!("{service}/{instance}"),
+                Presence {
+                    service: service.to_string(),
+                    instance: instance.to_string(),
+                    alive,
+                    since_unix_s: unix_now_s(),
+                },
             );
-        }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("liveliness subscriber: {e}"))?;
+
+    let server = tokio::spawn(http::serve(app, listener, shutdown.clone()));
+    let started = Instant::now();
+    let result = run_task(session, task, opts, shutdown).await;
+    let _ = presence.undeclare().await;
+    if result.is_err() {
+        // The task failed: nothing left to serve.
+        server.abort();
     }
+    // Otherwise the server stops on the same shutdown signal.
+    let served = server.await;
+    drop(shared);
+    let mut task = result?;
+    // Dropping the last audit handle lets the writer drain its queue and end.
+    task.detach();
+    writer.join();
+    tracing::debug!(
+        "teleop gateway ran {:.0} s",
+        started.elapsed().as_secs_f64()
+    );
+    served??;
+    Ok(task)
 }

@@ -96,7 +96,7 @@ pub async fn run_on(
         mesh.len()
     );
     let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
-    let tasks = scenario.build(mission)?;
+    let tasks = scenario.build(mission.clone())?;
     let learner_task = scenario.learner()?;
     let handles = Handles {
         sim: tasks.sim.rejections.clone(),
@@ -144,10 +144,20 @@ pub async fn run_on(
         let o = plain.clone();
         async move { run_task(&s1, tasks.sensors, o, rx).await.map(|_| ()) }
     });
-    let teleop = tokio::spawn({
+    let dashboard = scenario.dashboard.clone();
+    let mut teleop = tokio::spawn({
         let rx = stop_rx.clone();
         let o = plain.clone();
-        async move { run_task(&s2, tasks.teleop, o, rx).await.map(|_| ()) }
+        async move {
+            match dashboard {
+                Some(d) if !lock => {
+                    ward_teleop_gateway::run(&s2, tasks.teleop, mission, d, o, rx)
+                        .await
+                        .map(|_| ())
+                }
+                _ => run_task(&s2, tasks.teleop, o, rx).await.map(|_| ()),
+            }
+        }
     });
     let agent = tokio::spawn({
         let rx = stop_rx.clone();
@@ -174,19 +184,26 @@ pub async fn run_on(
         let rx = stop_rx.clone();
         async move { run_task(&s0, tasks.sim, sim_opts, rx).await.map(|_| ()) }
     });
-    // Until the trial ends or we are told to stop.
+    // Until the trial ends, we are told to stop, or the teleop gateway fails
+    // (e.g. its dashboard cannot listen): the sim would wait for it forever.
+    let mut teleop_early = None;
     let sim_result = tokio::select! {
         r = &mut sim => Some(r),
+        r = &mut teleop => { teleop_early = Some(r); None }
         _ = async { while shutdown.changed().await.is_ok() { if *shutdown.borrow() { break; } } } => None,
     };
     let _ = stop_tx.send(true);
+    let teleop_result = match teleop_early {
+        Some(r) => r,
+        None => teleop.await,
+    };
+    teleop_result??;
     let sim_result = match sim_result {
         Some(r) => r,
         None => sim.await,
     };
     sim_result??;
     sensors.await??;
-    teleop.await??;
     let agent = agent.await??;
     monitor.await??;
     learner.await??;

@@ -4,8 +4,10 @@
 //! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
 //! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics;
 //! - [`metrics`]: the paper's metrics over a recorded trace (pure);
-//! - [`tune`]: the reproducible SPID gain search.
+//! - [`tune`]: the reproducible SPID gain search;
+//! - [`bench_dash`]: `ward bench-dashboard`, dashboard clients against the live control loop.
 
+pub mod bench_dash;
 pub mod embedded;
 pub mod eval;
 pub mod metrics;

@@ -38,12 +38,154 @@ enum Cmd {
     Sim(ServiceArgs),
     /// Run the sensor gateway alone.
     SensorGateway(ServiceArgs),
-    /// Run the teleop gateway alone.
-    TeleopGateway(ServiceArgs),
+    /// Run the teleop gateway alone (with the operator dashboard).
+    TeleopGateway(TeleopArgs),
     /// Run the robot agent alone.
     RobotAgent(ServiceArgs),
     /// Run the learner alone (trains DDPG from the robots' experience, streams weights).
     Learner(ServiceArgs),
+    /// Manage dashboard users (the users file with argon2 hashes and roles).
+    User(UserArgs),
+    /// Benchmark: many dashboard clients on the WebSocket while the control loop runs.
+    BenchDashboard(ward::bench_dash::BenchArgs),
+}
+
+#[derive(Args, Clone)]
+struct DashArgs {
+    /// Address the operator dashboard listens on.
+    #[arg(long, env = "WARD_HTTP_LISTEN", default_value = "127.0.0.1:8080")]
+    http_listen: std::net::SocketAddr,
+    /// Do not serve the dashboard.
+    #[arg(long, env = "WARD_NO_DASHBOARD")]
+    no_dashboard: bool,
+    /// Dashboard users file (TOML, argon2 hashes; see `ward user`).
+    #[arg(long, env = "WARD_USERS_FILE", default_value = "ward-data/users.toml")]
+    users_file: std::path::PathBuf,
+    /// Audit trail database (SQLite).
+    #[arg(long, env = "WARD_AUDIT_DB", default_value = "ward-data/audit.db")]
+    audit_db: std::path::PathBuf,
+    /// Further origins the dashboard accepts (e.g. a reverse proxy's https://host); repeatable.
+    #[arg(long, env = "WARD_HTTP_ALLOWED_ORIGINS", value_delimiter = ',')]
+    http_allowed_origin: Vec<String>,
+    /// Mark the session cookie Secure (when served behind TLS).
+    #[arg(long, env = "WARD_HTTP_SECURE_COOKIE")]
+    http_secure_cookie: bool,
+}
+
+impl DashArgs {
+    /// The dashboard's config; creates the first admin (printing its password once) if there are no users.
+    fn config(&self) -> anyhow::Result<Option<ward_teleop_gateway::DashboardConfig>> {
+        if self.no_dashboard {
+            return Ok(None);
+        }
+        // Fail before starting anything if the port is taken.
+        drop(std::net::TcpListener::bind(self.http_listen).with_context(|| {
+            format!(
+                "dashboard: cannot listen on {} (choose another with --http-listen or WARD_HTTP_LISTEN, or --no-dashboard)",
+                self.http_listen
+            )
+        })?);
+        if let Some(pw) = ward_teleop_gateway::users::bootstrap_admin(&self.users_file)? {
+            println!(
+                "Dashboard first start: created user `admin` with password  {pw}\n  (shown only this once; stored as an argon2 hash in {}; change it with `ward user add admin --role admin`)",
+                self.users_file.display()
+            );
+        }
+        println!("Dashboard: http://{}/", self.http_listen);
+        let mut c = ward_teleop_gateway::DashboardConfig::new(
+            self.http_listen,
+            self.users_file.clone(),
+            self.audit_db.clone(),
+        );
+        c.allowed_origins = self.http_allowed_origin.clone();
+        c.secure_cookie = self.http_secure_cookie;
+        Ok(Some(c))
+    }
+}
+
+#[derive(Args)]
+struct TeleopArgs {
+    #[command(flatten)]
+    service: ServiceArgs,
+    #[command(flatten)]
+    dash: DashArgs,
+}
+
+#[derive(Args)]
+struct UserArgs {
+    #[command(subcommand)]
+    cmd: UserCmd,
+    /// Dashboard users file.
+    #[arg(long, env = "WARD_USERS_FILE", default_value = "ward-data/users.toml", global = true)]
+    users_file: std::path::PathBuf,
+}
+
+#[derive(Subcommand)]
+enum UserCmd {
+    /// Add a user, or set a user's password and role.
+    Add {
+        name: String,
+        /// viewer, operator or admin.
+        #[arg(long, default_value = "operator")]
+        role: ward_teleop_gateway::control::Role,
+        /// Read the password from this environment variable (otherwise: prompt, or one line of stdin).
+        #[arg(long)]
+        password_env: Option<String>,
+    },
+    /// Remove a user (their sessions end).
+    Remove { name: String },
+    /// List users and roles.
+    List,
+}
+
+fn read_password(env: &Option<String>) -> anyhow::Result<String> {
+    if let Some(var) = env {
+        return std::env::var(var).with_context(|| format!("environment variable {var} is not set"));
+    }
+    if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
+        let a = rpassword::prompt_password("Password: ")?;
+        let b = rpassword::prompt_password("Again: ")?;
+        anyhow::ensure!(a == b, "the passwords differ");
+        Ok(a)
+    } else {
+        let mut line = String::new();
+        std::io::stdin().read_line(&mut line)?;
+        Ok(line.trim_end_matches(['\r', '\n']).to_string())
+    }
+}
+
+fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
+    use ward_teleop_gateway::users::Users;
+    let path = &a.users_file;
+    let mut users = Users::load(path)?;
+    match a.cmd {
+        UserCmd::Add {
+            name,
+            role,
+            password_env,
+        } => {
+            let pw = read_password(&password_env)?;
+            let new = users.upsert(&name, role, &pw)?;
+            users.save(path)?;
+            println!(
+                "{} user `{name}` ({role}) in {}",
+                if new { "added" } else { "updated" },
+                path.display()
+            );
+        }
+        UserCmd::Remove { name } => {
+            anyhow::ensure!(users.remove(&name), "no user `{name}` in {}", path.display());
+            users.save(path)?;
+            println!("removed user `{name}` from {}", path.display());
+        }
+        UserCmd::List => {
+            println!("{:<24} role", "user");
+            for u in &users.users {
+                println!("{:<24} {}", u.name, u.role);
+            }
+        }
+    }
+    Ok(())
 }
 
 #[derive(Args, Clone)]
@@ -78,6 +220,8 @@ struct Common {
 struct UpArgs {
     #[command(flatten)]
     common: Common,
+    #[command(flatten)]
+    dash: DashArgs,
 }
 
 #[derive(Args)]
@@ -183,7 +327,11 @@ fn shutdown_on_ctrl_c() -> watch::Receiver<bool> {
     rx
 }
 
-async fn run_service(which: &str, a: ServiceArgs) -> anyhow::Result<()> {
+async fn run_service(
+    which: &str,
+    a: ServiceArgs,
+    dash: Option<ward_teleop_gateway::DashboardConfig>,
+) -> anyhow::Result<()> {
     let sc = scenario(&a.common, false)?;
     let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
     let tasks = sc.build(Arc::clone(&mission))?;
@@ -202,9 +350,14 @@ async fn run_service(which: &str, a: ServiceArgs) -> anyhow::Result<()> {
         "sensor-gateway" => run_task(&session, tasks.sensors, o, stop)
             .await
             .map(|_| ())?,
-        "teleop-gateway" => run_task(&session, tasks.teleop, o, stop)
-            .await
-            .map(|_| ())?,
+        "teleop-gateway" => match dash {
+            Some(d) => ward_teleop_gateway::run(&session, tasks.teleop, mission, d, o, stop)
+                .await
+                .map(|_| ())?,
+            None => run_task(&session, tasks.teleop, o, stop)
+                .await
+                .map(|_| ())?,
+        },
         "learner" => run_task(&session, sc.learner()?, o, stop)
             .await
             .map(|_| ())?,
@@ -248,6 +401,7 @@ fn main() -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Cmd::User(a) => user_cmd(a),
         Cmd::TuneSpid(a) => {
             let base = ward_robot_agent::spid::SpidGains::default();
             let (cands, best) = ward::tune::tune(a.seeds, a.duration_s, threads(a.threads), &base)?;
@@ -270,7 +424,8 @@ fn main() -> anyhow::Result<()> {
             rt.block_on(async move {
                 match cmd {
                     Cmd::Up(a) => {
-                        let sc = scenario(&a.common, false)?;
+                        let mut sc = scenario(&a.common, false)?;
+                        sc.dashboard = a.dash.config()?;
                         tracing::info!(
                             "ward up: site {} robot {} controller {} delay {} (Ctrl-C to stop)",
                             sc.site,
@@ -283,12 +438,16 @@ fn main() -> anyhow::Result<()> {
                         tracing::info!("stopped cleanly after {} control ticks", out.agent_ticks);
                         Ok(())
                     }
-                    Cmd::Sim(a) => run_service("sim", a).await,
-                    Cmd::SensorGateway(a) => run_service("sensor-gateway", a).await,
-                    Cmd::TeleopGateway(a) => run_service("teleop-gateway", a).await,
-                    Cmd::RobotAgent(a) => run_service("robot-agent", a).await,
-                    Cmd::Learner(a) => run_service("learner", a).await,
-                    Cmd::Eval(_) | Cmd::TuneSpid(_) => unreachable!("handled above"),
+                    Cmd::Sim(a) => run_service("sim", a, None).await,
+                    Cmd::SensorGateway(a) => run_service("sensor-gateway", a, None).await,
+                    Cmd::TeleopGateway(a) => {
+                        let d = a.dash.config()?;
+                        run_service("teleop-gateway", a.service, d).await
+                    }
+                    Cmd::RobotAgent(a) => run_service("robot-agent", a, None).await,
+                    Cmd::Learner(a) => run_service("learner", a, None).await,
+                    Cmd::BenchDashboard(a) => ward::bench_dash::run(a).await,
+                    Cmd::Eval(_) | Cmd::TuneSpid(_) | Cmd::User(_) => unreachable!("handled above"),
                 }
             })
         }

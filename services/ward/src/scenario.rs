@@ -30,6 +30,8 @@ pub struct Scenario {
     pub policy: Option<ward_proto::PolicyUpdate>,
     /// `ddpg`: explore around the actor (σ₀, decay per step, σ_min), for training.
     pub explore: Option<(f64, f64, f64)>,
+    /// Serve the operator dashboard from the teleop gateway (real-time runs only).
+    pub dashboard: Option<ward_teleop_gateway::DashboardConfig>,
 }
 
 impl Scenario {
@@ -48,6 +50,7 @@ impl Scenario {
             learner_checkpoint: None,
             policy: None,
             explore: None,
+            dashboard: None,
         }
     }
 

@@ -1,0 +1,429 @@
+//! The audit trail (SPEC §7): every command and E-stop the gateway sends, who
+//! sent it and when, updated with when the robot applied it once its ack
+//! comes back over Zenoh, so each row shows the command's real delay; plus
+//! logins, control changes and refused requests. SQLite (WAL), written by one
+//! thread in batched transactions so the control path never waits on a disk.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use rusqlite::{params, Connection};
+use serde::Serialize;
+use ward_runtime::Counter;
+
+/// What the gateway records. Times `*_at_s` are on the Ward clock; `wall_unix_s` is Unix time.
+#[derive(Debug, Clone, PartialEq)]
+pub enum AuditEvent {
+    /// A command or E-stop published towards the robot.
+    Sent {
+        user: String,
+        role: Option<String>,
+        kind: &'static str,
+        action: String,
+        detail: String,
+        key: String,
+        seq: u64,
+        sent_at_s: f64,
+        wall_unix_s: f64,
+    },
+    /// The robot's acknowledgement of (`seq`, `issued_at_s`).
+    Ack {
+        seq: u64,
+        issued_at_s: f64,
+        applied_at_s: f64,
+        acked_at_s: f64,
+        outcome: String,
+    },
+    /// Anything else: login, logout, control, a refused request.
+    Note {
+        user: String,
+        role: Option<String>,
+        kind: &'static str,
+        action: String,
+        detail: String,
+        outcome: String,
+        wall_unix_s: f64,
+    },
+}
+
+/// One row as the API returns it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AuditRow {
+    pub id: i64,
+    pub run: String,
+    pub wall_unix_s: f64,
+    pub user: String,
+    pub role: Option<String>,
+    pub kind: String,
+    pub action: String,
+    pub detail: Option<String>,
+    pub key: Option<String>,
+    pub seq: Option<i64>,
+    pub sent_at_s: Option<f64>,
+    pub applied_at_s: Option<f64>,
+    pub acked_at_s: Option<f64>,
+    /// `applied_at_s − sent_at_s`: how late the robot applied it, s.
+    pub delay_s: Option<f64>,
+    pub outcome: String,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AuditError {
+    #[error("audit database {path}: {source}")]
+    Db {
+        path: PathBuf,
+        source: rusqlite::Error,
+    },
+    #[error("audit database {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("audit writer thread: {0}")]
+    Thread(String),
+}
+
+const SCHEMA: &str = "
+CREATE TABLE IF NOT EXISTS audit (
+    id INTEGER PRIMARY KEY,
+    run TEXT NOT NULL,
+    wall_unix_s REAL NOT NULL,
+    user TEXT NOT NULL,
+    role TEXT,
+    kind TEXT NOT NULL,
+    action TEXT NOT NULL,
+    detail TEXT,
+    key TEXT,
+    seq INTEGER,
+    sent_at_s REAL,
+    applied_at_s REAL,
+    acked_at_s REAL,
+    outcome TEXT NOT NULL
+);
+CREATE INDEX IF NOT EXISTS audit_ack ON audit(run, seq, sent_at_s);
+";
+
+fn open(path: &Path) -> Result<Connection, AuditError> {
+    let db = |source| AuditError::Db {
+        path: path.to_path_buf(),
+        source,
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| AuditError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    }
+    let c = Connection::open(path).map_err(db)?;
+    c.busy_timeout(Duration::from_secs(5)).map_err(db)?;
+    c.pragma_update(None, "journal_mode", "WAL").map_err(db)?;
+    c.pragma_update(None, "synchronous", "NORMAL").map_err(db)?;
+    c.execute_batch(SCHEMA).map_err(db)?;
+    Ok(c)
+}
+
+/// Handle on the writer: cheap to clone, sends never block.
+#[derive(Debug, Clone)]
+pub struct Audit {
+    tx: mpsc::Sender<AuditEvent>,
+    path: PathBuf,
+    run: String,
+    pub written: Counter,
+    pub acks_matched: Counter,
+    pub acks_unmatched: Counter,
+    pub failures: Counter,
+}
+
+/// Owns the writer thread; dropping every [`Audit`] and calling
+/// [`AuditWriter::join`] flushes what is queued.
+pub struct AuditWriter {
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl AuditWriter {
+    pub fn join(mut self) {
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Audit {
+    /// Opens (creating) the database and starts the writer. `run` tags this
+    /// gateway run's rows: envelope sequence numbers restart with each run.
+    pub fn start(path: &Path, run: &str) -> Result<(Audit, AuditWriter), AuditError> {
+        let conn = open(path)?;
+        let (tx, rx) = mpsc::channel();
+        let a = Audit {
+            tx,
+            path: path.to_path_buf(),
+            run: run.to_string(),
+            written: Counter::default(),
+            acks_matched: Counter::default(),
+            acks_unmatched: Counter::default(),
+            failures: Counter::default(),
+        };
+        let w = a.clone_counters();
+        let run = run.to_string();
+        let thread = std::thread::Builder::new()
+            .name("audit-writer".into())
+            .spawn(move || writer(conn, rx, &run, w))
+            .map_err(|e| AuditError::Thread(e.to_string()))?;
+        Ok((
+            a,
+            AuditWriter {
+                thread: Some(thread),
+            },
+        ))
+    }
+
+    fn clone_counters(&self) -> [Counter; 4] {
+        [
+            self.written.clone(),
+            self.acks_matched.clone(),
+            self.acks_unmatched.clone(),
+            self.failures.clone(),
+        ]
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    pub fn run(&self) -> &str {
+        &self.run
+    }
+
+    pub fn record(&self, e: AuditEvent) {
+        if self.tx.send(e).is_err() {
+            // Only after shutdown; say so rather than lose it silently.
+            self.failures.inc();
+            tracing::error!("audit writer is gone; event not recorded");
+        }
+    }
+
+    /// The newest `limit` rows (newest first), optionally of one user, or of
+    /// people only (`humans`: not the scripted operator's 10 Hz stream).
+    /// Blocking: call off the async threads.
+    pub fn recent(&self, limit: usize, user: Option<&str>, humans: bool) -> Result<Vec<AuditRow>, AuditError> {
+        self.select(
+            "WHERE (?1 IS NULL OR user = ?1) AND (?3 = 0 OR user != ?4) ORDER BY id DESC LIMIT ?2",
+            params![user, limit as i64, humans as i64, crate::task::SCRIPT_USER],
+        )
+    }
+
+    /// The row of this run's message (`seq`, `sent_at_s`), if written yet. Blocking.
+    pub fn find_sent(&self, seq: u64, sent_at_s: f64) -> Result<Option<AuditRow>, AuditError> {
+        Ok(self
+            .select(
+                "WHERE run = ?1 AND seq = ?2 AND sent_at_s = ?3",
+                params![self.run, seq as i64, sent_at_s],
+            )?
+            .into_iter()
+            .next())
+    }
+
+    fn select(&self, tail: &str, p: impl rusqlite::Params) -> Result<Vec<AuditRow>, AuditError> {
+        let c = open(&self.path)?;
+        let db = |source| AuditError::Db {
+            path: self.path.clone(),
+            source,
+        };
+        let mut st = c
+            .prepare(&format!(
+                "SELECT id, run, wall_unix_s, user, role, kind, action, detail, key, seq, sent_at_s,
+                        applied_at_s, acked_at_s, outcome FROM audit {tail}"
+            ))
+            .map_err(db)?;
+        let rows = st
+            .query_map(p, |r| {
+                let sent: Option<f64> = r.get(10)?;
+                let applied: Option<f64> = r.get(11)?;
+                Ok(AuditRow {
+                    id: r.get(0)?,
+                    run: r.get(1)?,
+                    wall_unix_s: r.get(2)?,
+                    user: r.get(3)?,
+                    role: r.get(4)?,
+                    kind: r.get(5)?,
+                    action: r.get(6)?,
+                    detail: r.get(7)?,
+                    key: r.get(8)?,
+                    seq: r.get(9)?,
+                    sent_at_s: sent,
+                    applied_at_s: applied,
+                    acked_at_s: r.get(12)?,
+                    delay_s: sent.zip(applied).map(|(s, a)| a - s),
+                    outcome: r.get(13)?,
+                })
+            })
+            .map_err(db)?;
+        rows.collect::<Result<Vec<_>, _>>().map_err(db)
+    }
+}
+
+fn apply(tx: &rusqlite::Transaction<'_>, run: &str, e: &AuditEvent) -> rusqlite::Result<usize> {
+    match e {
+        AuditEvent::Sent {
+            user,
+            role,
+            kind,
+            action,
+            detail,
+            key,
+            seq,
+            sent_at_s,
+            wall_unix_s,
+        } => tx.execute(
+            "INSERT INTO audit (run, wall_unix_s, user, role, kind, action, detail, key, seq, sent_at_s, outcome)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, 'sent')",
+            params![run, wall_unix_s, user, role, kind, action, detail, key, *seq as i64, sent_at_s],
+        ),
+        AuditEvent::Ack {
+            seq,
+            issued_at_s,
+            applied_at_s,
+            acked_at_s,
+            outcome,
+        } => tx.execute(
+            "UPDATE audit SET applied_at_s = ?1, acked_at_s = ?2, outcome = ?3
+             WHERE run = ?4 AND seq = ?5 AND sent_at_s = ?6 AND applied_at_s IS NULL",
+            params![applied_at_s, acked_at_s, outcome, run, *seq as i64, issued_at_s],
+        ),
+        AuditEvent::Note {
+            user,
+            role,
+            kind,
+            action,
+            detail,
+            outcome,
+            wall_unix_s,
+        } => tx.execute(
+            "INSERT INTO audit (run, wall_unix_s, user, role, kind, action, detail, outcome)
+             VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+            params![run, wall_unix_s, user, role, kind, action, detail, outcome],
+        ),
+    }
+}
+
+fn writer(mut conn: Connection, rx: mpsc::Receiver<AuditEvent>, run: &str, c: [Counter; 4]) {
+    let [written, matched, unmatched, failures] = c;
+    let mut batch = Vec::with_capacity(256);
+    // Blocks for the first event, then takes whatever else is queued: one
+    // transaction per burst keeps 10 Hz of commands and acks cheap.
+    while let Ok(first) = rx.recv() {
+        batch.push(first);
+        while batch.len() < 1024 {
+            match rx.try_recv() {
+                Ok(e) => batch.push(e),
+                Err(_) => break,
+            }
+        }
+        let mut tries = 0;
+        loop {
+            tries += 1;
+            let res = (|| -> rusqlite::Result<(u64, u64, u64)> {
+                let tx = conn.transaction()?;
+                let (mut w, mut m, mut u) = (0, 0, 0);
+                for e in &batch {
+                    let n = apply(&tx, run, e)?;
+                    match e {
+                        AuditEvent::Ack { .. } if n > 0 => m += 1,
+                        AuditEvent::Ack { .. } => u += 1,
+                        _ => w += 1,
+                    }
+                }
+                tx.commit()?;
+                Ok((w, m, u))
+            })();
+            match res {
+                Ok((w, m, u)) => {
+                    written.add(w);
+                    matched.add(m);
+                    unmatched.add(u);
+                    break;
+                }
+                Err(e) if tries < 5 => {
+                    tracing::warn!("audit write failed (try {tries}), retrying: {e}");
+                    std::thread::sleep(Duration::from_millis(100 * tries));
+                }
+                Err(e) => {
+                    // Still not lost: every event goes to the log in full.
+                    failures.add(batch.len() as u64);
+                    for ev in &batch {
+                        tracing::error!(event = ?ev, "audit write failed: {e}");
+                    }
+                    break;
+                }
+            }
+        }
+        batch.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sent_then_ack_gives_the_delay() {
+        let dir = std::env::temp_dir().join(format!("ward-audit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("a.db");
+        let (a, w) = Audit::start(&path, "run1").expect("start");
+        a.record(AuditEvent::Note {
+            user: "ann".into(),
+            role: Some("operator".into()),
+            kind: "login",
+            action: "login".into(),
+            detail: String::new(),
+            outcome: "ok".into(),
+            wall_unix_s: 1.0,
+        });
+        a.record(AuditEvent::Sent {
+            user: "ann".into(),
+            role: Some("operator".into()),
+            kind: "command",
+            action: "speed 0.50 m/s".into(),
+            detail: "{}".into(),
+            key: "ward/gh1/robot/r1/cmd".into(),
+            seq: 3,
+            sent_at_s: 100.25,
+            wall_unix_s: 2.0,
+        });
+        a.record(AuditEvent::Ack {
+            seq: 3,
+            issued_at_s: 100.25,
+            applied_at_s: 130.3,
+            acked_at_s: 160.4,
+            outcome: "applied".into(),
+        });
+        // An ack of something this run never sent is counted, not invented.
+        a.record(AuditEvent::Ack {
+            seq: 4,
+            issued_at_s: 1.0,
+            applied_at_s: 2.0,
+            acked_at_s: 3.0,
+            outcome: "applied".into(),
+        });
+        let reader = a.clone();
+        drop(a);
+        w.join();
+        let rows = reader.recent(10, None, false).expect("rows");
+        assert_eq!(reader.recent(10, None, true).expect("rows").len(), 2, "no script rows here");
+        assert_eq!(rows.len(), 2);
+        let cmd = &rows[0];
+        assert_eq!(cmd.kind, "command");
+        assert_eq!(cmd.outcome, "applied");
+        assert!((cmd.delay_s.expect("delay") - 30.05).abs() < 1e-9);
+        assert_eq!(cmd.acked_at_s, Some(160.4));
+        assert_eq!(reader.acks_matched.get(), 1);
+        assert_eq!(reader.acks_unmatched.get(), 1);
+        assert_eq!(reader.written.get(), 2);
+        assert_eq!(reader.recent(10, Some("nobody"), false).expect("rows").len(), 0);
+        let found = reader.find_sent(3, 100.25).expect("q").expect("row");
+        assert_eq!(found.id, cmd.id);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

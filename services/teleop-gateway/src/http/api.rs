@@ -1,0 +1,394 @@
+//! REST handlers: login/logout, state, map, sensors, presence, policy, audit,
+//! control, driving commands and the E-stop. Order of checks on every
+//! driving route: session (401) → role (403) → body and range (400) →
+//! control lease (409); every refusal past the session check is audited.
+
+use std::net::SocketAddr;
+use std::time::{Duration, Instant};
+
+use axum::extract::{ConnectInfo, Query, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode, Uri};
+use axum::response::{IntoResponse, Response};
+use axum::Json;
+use serde::{Deserialize, Serialize};
+use tokio::sync::oneshot;
+use ward_proto::Action;
+
+use super::{App, ApiError, Authed, Body};
+use crate::audit::AuditEvent;
+use crate::auth::{COOKIE, LIFETIME};
+use crate::control::{self, Refusal, Role};
+use crate::state::{self, unix_now_s, Input, Sent};
+
+/// How long a handler waits for the task to take its command.
+const SUBMIT_TIMEOUT: Duration = Duration::from_secs(5);
+
+pub async fn healthz() -> &'static str {
+    "ok"
+}
+
+pub async fn fallback(uri: Uri) -> ApiError {
+    ApiError::not_found(uri.path())
+}
+
+fn note(app: &App, user: &str, role: Option<Role>, kind: &'static str, action: &str, detail: String, outcome: String) {
+    app.shared.audit.record(AuditEvent::Note {
+        user: user.to_string(),
+        role: role.map(|r| r.as_str().to_string()),
+        kind,
+        action: action.to_string(),
+        detail,
+        outcome,
+        wall_unix_s: unix_now_s(),
+    });
+}
+
+#[derive(Debug, Deserialize)]
+pub struct LoginReq {
+    pub username: String,
+    pub password: String,
+}
+
+#[derive(Debug, Serialize)]
+pub struct Me {
+    pub user: String,
+    pub role: Role,
+    pub driver: bool,
+    pub robot: String,
+    pub site: String,
+}
+
+fn me_of(app: &App, user: &str, role: Role) -> Me {
+    Me {
+        user: user.to_string(),
+        role,
+        driver: app.shared.control().is_driver(user),
+        robot: app.shared.robot.to_string(),
+        site: app.shared.site.to_string(),
+    }
+}
+
+pub async fn login(
+    State(app): State<App>,
+    ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    Body(req): Body<LoginReq>,
+) -> Result<Response, ApiError> {
+    if req.username.len() > 64 || req.password.len() > 1024 {
+        return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_body", "username or password too long"));
+    }
+    let now = Instant::now();
+    if let Err(wait) = app.limiter().attempt(peer.ip(), &req.username, now) {
+        note(&app, &req.username, None, "login", "login", format!("{{\"from\":\"{}\"}}", peer.ip()), "throttled".into());
+        let mut e = ApiError::new(
+            StatusCode::TOO_MANY_REQUESTS,
+            "rate_limited",
+            format!("too many login attempts; try again in {} s", wait.as_secs()),
+        );
+        e.retry_after_s = Some(wait.as_secs().max(1));
+        return Err(e);
+    }
+    let users = app.users();
+    let (name, pw) = (req.username.clone(), req.password);
+    // argon2 is deliberately slow: keep it off the async threads.
+    let role = tokio::task::spawn_blocking(move || users.authenticate(&name, &pw))
+        .await
+        .map_err(|e| ApiError::internal(format!("login check failed: {e}")))?;
+    let Some(role) = role else {
+        app.limiter().failed(&req.username, now);
+        note(&app, &req.username, None, "login", "login", format!("{{\"from\":\"{}\"}}", peer.ip()), "failed".into());
+        return Err(ApiError::new(StatusCode::UNAUTHORIZED, "bad_credentials", "wrong username or password"));
+    };
+    app.limiter().succeeded(&req.username);
+    let token = app.sessions().create(&req.username, role, now);
+    note(&app, &req.username, Some(role), "login", "login", format!("{{\"from\":\"{}\"}}", peer.ip()), "ok".into());
+    let cookie = format!(
+        "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
+        LIFETIME.as_secs(),
+        if app.cfg.secure_cookie { "; Secure" } else { "" }
+    );
+    let mut r = Json(me_of(&app, &req.username, role)).into_response();
+    r.headers_mut().insert(
+        header::SET_COOKIE,
+        HeaderValue::from_str(&cookie).map_err(|e| ApiError::internal(e.to_string()))?,
+    );
+    Ok(r)
+}
+
+pub async fn logout(State(app): State<App>, a: Authed) -> Response {
+    app.sessions().remove(&a.token);
+    let still = app.sessions().user_has_session(&a.user);
+    if !still && app.shared.control().drop_user(&a.user) {
+        note(&app, &a.user, Some(a.role), "control", "release (logout)", String::new(), "ok".into());
+    }
+    note(&app, &a.user, Some(a.role), "login", "logout", String::new(), "ok".into());
+    let mut r = StatusCode::NO_CONTENT.into_response();
+    r.headers_mut().insert(
+        header::SET_COOKIE,
+        HeaderValue::from_static("ward_session=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0"),
+    );
+    r
+}
+
+pub async fn me(State(app): State<App>, a: Authed) -> Json<Me> {
+    Json(me_of(&app, &a.user, a.role))
+}
+
+pub async fn state(State(app): State<App>, _a: Authed) -> Json<state::StateDto> {
+    Json(state::state_dto(&app.shared, Instant::now()))
+}
+
+#[derive(Debug, Serialize)]
+pub struct MapDto<'a> {
+    pub image: &'static str,
+    pub resolution_m: f64,
+    pub width_px: usize,
+    pub height_px: usize,
+    pub origin_m: [f64; 2],
+    pub width_m: f64,
+    pub height_m: f64,
+    /// The A → B route (the way back is the same path reversed), map frame, m.
+    pub route_m: Vec<[f64; 2]>,
+    pub route_len_m: f64,
+    pub layout: &'a ward_nav::Layout,
+}
+
+pub async fn map(State(app): State<App>, _a: Authed) -> Response {
+    let g = &app.mission.grid;
+    let path = &app.mission.legs[0].path;
+    // Every 5th point is plenty for drawing (the planner's cells are 5 cm).
+    let mut route: Vec<[f64; 2]> = path.points_m.iter().step_by(5).copied().collect();
+    if let Some(last) = path.points_m.last() {
+        route.push(*last);
+    }
+    Json(MapDto {
+        image: "/api/v1/map.png",
+        resolution_m: g.resolution_m,
+        width_px: g.width,
+        height_px: g.height,
+        origin_m: g.origin_m,
+        width_m: g.width_m(),
+        height_m: g.height_m(),
+        route_m: route,
+        route_len_m: path.length_m(),
+        layout: &app.mission.layout,
+    })
+    .into_response()
+}
+
+pub async fn sensors(State(app): State<App>, _a: Authed) -> Json<Vec<state::SensorDto>> {
+    Json(state::sensors_dto(&app.shared.view(), Instant::now()))
+}
+
+pub async fn presence(State(app): State<App>, _a: Authed) -> Json<Vec<state::Presence>> {
+    Json(app.shared.view().presence.values().cloned().collect())
+}
+
+#[derive(Debug, Serialize)]
+pub struct PolicyDto {
+    pub version: Option<u64>,
+    pub history: Vec<state::PolicyPoint>,
+}
+
+pub async fn policy(State(app): State<App>, _a: Authed) -> Json<PolicyDto> {
+    let v = app.shared.view();
+    Json(PolicyDto {
+        version: v.policy.back().map(|p| p.version),
+        history: v.policy.iter().cloned().collect(),
+    })
+}
+
+#[derive(Debug, Deserialize)]
+pub struct AuditQuery {
+    pub limit: Option<usize>,
+    pub user: Option<String>,
+    /// Leave out the scripted operator's rows.
+    #[serde(default)]
+    pub humans: bool,
+}
+
+pub async fn audit(
+    State(app): State<App>,
+    a: Authed,
+    q: Result<Query<AuditQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Vec<crate::audit::AuditRow>>, ApiError> {
+    if !control::may_read_audit(a.role) {
+        return Err(ApiError::forbidden(format!("role `{}` may not read the audit trail", a.role)));
+    }
+    let Query(q) = q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    let limit = q.limit.unwrap_or(100);
+    if !(1..=10_000).contains(&limit) {
+        return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", "limit must be 1 … 10000"));
+    }
+    let audit = app.shared.audit.clone();
+    let rows = tokio::task::spawn_blocking(move || audit.recent(limit, q.user.as_deref(), q.humans))
+        .await
+        .map_err(|e| ApiError::internal(e.to_string()))?
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    Ok(Json(rows))
+}
+
+#[derive(Debug, Deserialize)]
+pub struct TakeQuery {
+    #[serde(default)]
+    pub force: bool,
+}
+
+#[derive(Debug, Serialize)]
+pub struct ControlDto {
+    pub driver: state::Driver,
+}
+
+fn control_dto(app: &App) -> ControlDto {
+    let scripted = app.shared.view().scripted;
+    ControlDto {
+        driver: state::driver(&app.shared.control(), scripted),
+    }
+}
+
+pub async fn take_control(
+    State(app): State<App>,
+    a: Authed,
+    q: Result<Query<TakeQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<ControlDto>, ApiError> {
+    let Query(q) = q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    let before = app.shared.control().holder().cloned();
+    let r = app.shared.control().take(&a.user, a.role, q.force, unix_now_s());
+    let detail = format!("{{\"force\":{},\"from\":{:?}}}", q.force, before.map(|h| h.user));
+    match r {
+        Ok(()) => {
+            note(&app, &a.user, Some(a.role), "control", "take", detail, "ok".into());
+            Ok(Json(control_dto(&app)))
+        }
+        Err(e) => {
+            note(&app, &a.user, Some(a.role), "control", "take", detail, format!("refused: {e}"));
+            Err(e.into())
+        }
+    }
+}
+
+pub async fn release_control(State(app): State<App>, a: Authed) -> Result<Json<ControlDto>, ApiError> {
+    let r = app.shared.control().release(&a.user, a.role);
+    match r {
+        Ok(()) => {
+            note(&app, &a.user, Some(a.role), "control", "release", String::new(), "ok".into());
+            Ok(Json(control_dto(&app)))
+        }
+        Err(e) => {
+            note(&app, &a.user, Some(a.role), "control", "release", String::new(), format!("refused: {e}"));
+            Err(e.into())
+        }
+    }
+}
+
+/// Answer to an accepted command: it is on its way (202), not yet applied.
+#[derive(Debug, Serialize)]
+pub struct Accepted {
+    #[serde(flatten)]
+    pub sent: Sent,
+    pub status: &'static str,
+}
+
+fn refuse(app: &App, a: &Authed, kind: &'static str, what: &str, detail: String, r: Refusal) -> ApiError {
+    note(app, &a.user, Some(a.role), kind, what, detail, format!("refused: {r}"));
+    r.into()
+}
+
+async fn send(app: &App, a: &Authed, action: Result<Action, Refusal>, what: &str, detail: String) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    if a.role < Role::Operator {
+        return Err(refuse(app, a, "command", what, detail, Refusal::Forbidden { role: a.role, what: "drive" }));
+    }
+    let action = action.map_err(|r| refuse(app, a, "command", what, detail, r))?;
+    let (tx, rx) = oneshot::channel();
+    let ok = app.shared.submit(Input::Command {
+        user: a.user.clone(),
+        role: a.role,
+        action,
+        reply: tx,
+    });
+    wait_sent(ok, rx).await
+}
+
+async fn wait_sent(ok: bool, rx: oneshot::Receiver<Result<Sent, Refusal>>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    if !ok {
+        return Err(ApiError::unavailable("the teleop gateway is shutting down"));
+    }
+    match tokio::time::timeout(SUBMIT_TIMEOUT, rx).await {
+        Ok(Ok(Ok(sent))) => Ok((
+            StatusCode::ACCEPTED,
+            Json(Accepted {
+                sent,
+                status: "sent; the robot acknowledges it when it arrives (see the audit trail)",
+            }),
+        )),
+        // The task audited the refusal itself.
+        Ok(Ok(Err(r))) => Err(r.into()),
+        Ok(Err(_)) => Err(ApiError::unavailable("the teleop gateway stopped before sending")),
+        Err(_) => Err(ApiError::unavailable("the teleop gateway did not take the command in time")),
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedReq {
+    pub v_mps: f64,
+}
+
+pub async fn cmd_speed(State(app): State<App>, a: Authed, Body(r): Body<SpeedReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    send(&app, &a, control::speed_action(r.v_mps), "speed", format!("{{\"v_mps\":{}}}", r.v_mps)).await
+}
+
+pub async fn cmd_stop(State(app): State<App>, a: Authed) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    send(&app, &a, Ok(Action::Stop), "stop", String::new()).await
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModeReq {
+    pub mode: String,
+}
+
+pub async fn cmd_mode(State(app): State<App>, a: Authed, Body(r): Body<ModeReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    let d = serde_json::json!({"mode": r.mode}).to_string();
+    send(&app, &a, control::mode_action(&r.mode), "mode", d).await
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalReq {
+    pub goal: String,
+}
+
+pub async fn cmd_goal(State(app): State<App>, a: Authed, Body(r): Body<GoalReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    let d = serde_json::json!({"goal": r.goal}).to_string();
+    send(&app, &a, control::goal_action(&r.goal), "goal", d).await
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EStopReq {
+    pub engaged: bool,
+    pub reason: Option<String>,
+}
+
+pub async fn estop(State(app): State<App>, a: Authed, Body(r): Body<EStopReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    let what = if r.engaged { "e-stop engage" } else { "e-stop release" };
+    let detail = serde_json::json!({"engaged": r.engaged, "reason": r.reason}).to_string();
+    if a.role < Role::Operator {
+        return Err(refuse(&app, &a, "estop", what, detail, Refusal::Forbidden { role: a.role, what: "use the E-stop" }));
+    }
+    let reason = control::estop_reason(r.reason.as_deref()).map_err(|e| refuse(&app, &a, "estop", what, detail, e))?;
+    let (tx, rx) = oneshot::channel();
+    let ok = app.shared.submit(Input::EStop {
+        user: a.user.clone(),
+        role: a.role,
+        engaged: r.engaged,
+        reason,
+        reply: tx,
+    });
+    wait_sent(ok, rx).await
+}
+
+/// Reads the `Origin` header, if any.
+pub fn origin(headers: &HeaderMap) -> Option<&str> {
+    headers.get(header::ORIGIN).and_then(|o| o.to_str().ok())
+}

@@ -1,0 +1,481 @@
+//! The teleop gateway task: the operator's side on the bus. It takes operator
+//! input — the scripted operator on `sim/operator/<robot>` in simulation, and
+//! dashboard users through [`crate::state::Shared`] — validates it, and
+//! publishes it as an [`OperatorCommand`] or [`EStop`] towards the robot:
+//! through the emulated uplink (`netem/up/...`) in simulation, directly in a
+//! deployment. While a human holds control the scripted operator yields.
+//!
+//! With a dashboard attached it also keeps the operator's view of the robot
+//! (downlink telemetry, acks, IoT readings, policy updates, in simulation the
+//! true people positions), audits every command it sends, matches the
+//! robot's acks to the audit rows, and broadcasts a live frame per telemetry
+//! frame. Without one (evaluation runs) it only forwards the scripted operator.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use ward_proto::{
+    decode, AckOutcome, Action, CommandAck, EStop, Id, IotReading, Keys, OperatorCommand,
+    PolicyUpdate, RejectReason, Telemetry, Truth, Watermark,
+};
+use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
+
+use crate::audit::AuditEvent;
+use crate::control::{action_label, Refusal, Role};
+use crate::state::{
+    tick_frame, unix_now_s, HumanCmd, Input, PolicyPoint, SensorView, Sent, TaskLink, TelView,
+    TruthView, VRef, POLICY_HISTORY,
+};
+
+pub const SERVICE: &str = "teleop-gateway";
+
+/// The scripted operator's name in commands and the audit trail.
+pub const SCRIPT_USER: &str = "script";
+
+#[derive(Debug, Clone)]
+pub struct TeleopConfig {
+    pub site: Id,
+    pub instance: Id,
+    pub robot: Id,
+    /// Send commands through the simulated network (`netem/up/...`).
+    pub via_netem: bool,
+    /// Take operator input from the scripted operator.
+    pub scripted: bool,
+    pub lockstep: bool,
+    /// Control tick of the lockstep clock, s (maps intent stamps to ticks).
+    pub tick_s: f64,
+}
+
+pub struct TeleopGateway {
+    id: TaskId,
+    keys: Keys,
+    cfg: TeleopConfig,
+    cmd_key: String,
+    estop_key: String,
+    intent_key: String,
+    telemetry_key: String,
+    ack_key: String,
+    pub last_telemetry: Option<Telemetry>,
+    pub rejections: Rejections,
+    pub sent: Counter,
+    link: Option<TaskLink>,
+}
+
+impl TeleopGateway {
+    pub fn new(cfg: TeleopConfig) -> Result<Self, ward_proto::IdError> {
+        let keys = Keys::new(cfg.site.clone());
+        let up = |k: String| {
+            if cfg.via_netem {
+                keys.netem_up(&k).unwrap_or(k)
+            } else {
+                k
+            }
+        };
+        let down = |k: String| {
+            if cfg.via_netem {
+                keys.netem_down(&k).unwrap_or(k)
+            } else {
+                k
+            }
+        };
+        Ok(TeleopGateway {
+            id: TaskId {
+                service: Id::new(SERVICE)?,
+                instance: cfg.instance.clone(),
+            },
+            intent_key: keys.sim_operator(&cfg.robot),
+            cmd_key: up(keys.robot_cmd(&cfg.robot)),
+            estop_key: up(keys.robot_estop(&cfg.robot)),
+            telemetry_key: down(keys.robot_telemetry(&cfg.robot)),
+            ack_key: down(keys.robot_ack(&cfg.robot)),
+            keys,
+            cfg,
+            last_telemetry: None,
+            rejections: Rejections::default(),
+            sent: Counter::default(),
+            link: None,
+        })
+    }
+
+    pub fn config(&self) -> &TeleopConfig {
+        &self.cfg
+    }
+
+    /// Attaches a dashboard: from now on the task serves it (see the module doc).
+    pub fn attach(&mut self, link: TaskLink) {
+        self.link = Some(link);
+    }
+
+    /// Detaches the dashboard (e.g. to release its audit handle at shutdown).
+    pub fn detach(&mut self) -> Option<TaskLink> {
+        self.link.take()
+    }
+
+    /// Sends one operator action to the robot; returns its envelope sequence number.
+    pub fn submit(&mut self, operator: &str, now_s: f64, action: Action, out: &mut Outbox) -> u64 {
+        let cmd = OperatorCommand {
+            robot: self.cfg.robot.clone(),
+            operator: operator.to_string(),
+            issued_at_s: now_s,
+            action,
+        };
+        let seq = out.publish_numbered(&self.cmd_key, now_s, &cmd);
+        self.sent.inc();
+        seq
+    }
+
+    fn on_intent(&mut self, env: ward_proto::Envelope<OperatorCommand>, out: &mut Outbox) {
+        let now = Instant::now();
+        let c = env.body;
+        let muted = match &self.link {
+            Some(l) => {
+                l.shared.view().clock.observe(c.issued_at_s, now);
+                l.shared.control().human_driving()
+            }
+            None => false,
+        };
+        if muted {
+            if let Some(l) = &self.link {
+                l.shared.view().counts.script_muted += 1;
+            }
+        } else {
+            let seq = self.submit(&c.operator, c.issued_at_s, c.action, out);
+            if let Some(l) = &self.link {
+                l.shared.audit.record(AuditEvent::Sent {
+                    user: SCRIPT_USER.into(),
+                    role: None,
+                    kind: "command",
+                    action: action_label(&c.action),
+                    detail: serde_json::to_string(&c.action).unwrap_or_default(),
+                    key: self.cmd_key.clone(),
+                    seq,
+                    sent_at_s: c.issued_at_s,
+                    wall_unix_s: unix_now_s(),
+                });
+                let mut v = l.shared.view();
+                v.counts.script_sent += 1;
+                if let Some(r) = speed_of(&c.action) {
+                    v.push_v_ref(VRef {
+                        v_mps: r,
+                        by: SCRIPT_USER.into(),
+                        issued_at_s: c.issued_at_s,
+                    });
+                }
+            }
+        }
+        if self.cfg.lockstep {
+            let tick = (env.stamp_s / self.cfg.tick_s).round().max(0.0) as u64;
+            out.publish(
+                &self.keys.sync(&self.id.service, &self.id.instance),
+                env.stamp_s,
+                &Watermark {
+                    service: self.id.service.clone(),
+                    instance: self.id.instance.clone(),
+                    tick,
+                },
+            );
+        }
+    }
+
+    fn on_telemetry(&mut self, tel: Telemetry) {
+        if let Some(l) = &self.link {
+            let now = Instant::now();
+            let frame = {
+                let mut v = l.shared.view();
+                let downlink_delay_s = v.clock.now_s(now).map(|n| n - tel.t_s);
+                v.counts.telemetry += 1;
+                v.telemetry = Some(TelView {
+                    tel: tel.clone(),
+                    received: now,
+                    downlink_delay_s,
+                });
+                tick_frame(&v, now)
+            };
+            if let Some(f) = frame {
+                // No dashboard connected is not an error.
+                let _ = l.shared.frames.send(f.into());
+            }
+        }
+        self.last_telemetry = Some(tel);
+    }
+
+    fn on_ack(&mut self, ack: CommandAck) {
+        let Some(l) = &self.link else { return };
+        let now = Instant::now();
+        let outcome = match &ack.outcome {
+            AckOutcome::Applied => "applied".to_string(),
+            AckOutcome::Rejected { reason } => format!("rejected: {reason}"),
+        };
+        let acked_at_s = {
+            let mut v = l.shared.view();
+            v.counts.acks += 1;
+            v.uplink_delay_s = Some(ack.applied_at_s - ack.issued_at_s);
+            if let Some(h) = v.last_human.as_mut() {
+                if h.seq == ack.cmd_seq && h.issued_at_s == ack.issued_at_s {
+                    h.applied_at_s = Some(ack.applied_at_s);
+                    h.outcome = Some(outcome.clone());
+                }
+            }
+            v.clock.now_s(now).unwrap_or(ack.applied_at_s)
+        };
+        // Only this gateway's own messages have rows to update.
+        if ack.cmd_src == self.id.src() {
+            l.shared.audit.record(AuditEvent::Ack {
+                seq: ack.cmd_seq,
+                issued_at_s: ack.issued_at_s,
+                applied_at_s: ack.applied_at_s,
+                acked_at_s,
+                outcome,
+            });
+        }
+    }
+
+    /// A dashboard command or E-stop: checked against the control lease under
+    /// its lock, stamped, published, audited.
+    fn on_input(&mut self, input: Input, out: &mut Outbox) {
+        let Some(l) = &self.link else { return };
+        let shared = Arc::clone(&l.shared);
+        let now = Instant::now();
+        let (user, role, kind, label, detail, check) = match &input {
+            Input::Command {
+                user, role, action, ..
+            } => (
+                user.clone(),
+                *role,
+                "command",
+                action_label(action),
+                serde_json::to_string(action).unwrap_or_default(),
+                shared.control().check_drive(user, *role),
+            ),
+            Input::EStop {
+                user,
+                role,
+                engaged,
+                reason,
+                ..
+            } => (
+                user.clone(),
+                *role,
+                "estop",
+                if *engaged { "e-stop engage" } else { "e-stop release" }.to_string(),
+                serde_json::json!({"engaged": engaged, "reason": reason}).to_string(),
+                shared.control().check_estop(user, *role, *engaged),
+            ),
+        };
+        let stamp = check.and_then(|()| {
+            shared
+                .view()
+                .clock
+                .issue(now)
+                .ok_or_else(|| Refusal::NotReady("the gateway has not learnt the Ward clock yet (no simulator stamp seen)".into()))
+        });
+        let result = stamp.map(|issued_at_s| {
+            let (key, seq) = match &input {
+                Input::Command { action, .. } => {
+                    let seq = self.submit(&user, issued_at_s, *action, out);
+                    (self.cmd_key.clone(), seq)
+                }
+                Input::EStop {
+                    engaged, reason, ..
+                } => {
+                    let e = EStop {
+                        robot: self.cfg.robot.clone(),
+                        engaged: *engaged,
+                        operator: user.clone(),
+                        issued_at_s,
+                        reason: reason.clone(),
+                    };
+                    let seq = out.publish_numbered(&self.estop_key, issued_at_s, &e);
+                    self.sent.inc();
+                    (self.estop_key.clone(), seq)
+                }
+            };
+            Sent {
+                seq,
+                issued_at_s,
+                key,
+            }
+        });
+        let wall = unix_now_s();
+        match &result {
+            Ok(s) => {
+                shared.audit.record(AuditEvent::Sent {
+                    user: user.clone(),
+                    role: Some(role.as_str().into()),
+                    kind,
+                    action: label.clone(),
+                    detail,
+                    key: s.key.clone(),
+                    seq: s.seq,
+                    sent_at_s: s.issued_at_s,
+                    wall_unix_s: wall,
+                });
+                let mut v = shared.view();
+                v.counts.human_sent += 1;
+                v.last_human = Some(HumanCmd {
+                    user: user.clone(),
+                    kind,
+                    action: label,
+                    seq: s.seq,
+                    issued_at_s: s.issued_at_s,
+                    applied_at_s: None,
+                    outcome: None,
+                });
+                if let Input::Command { action, .. } = &input {
+                    if let Some(r) = speed_of(action) {
+                        v.push_v_ref(VRef {
+                            v_mps: r,
+                            by: user.clone(),
+                            issued_at_s: s.issued_at_s,
+                        });
+                    }
+                }
+            }
+            Err(r) => shared.audit.record(AuditEvent::Note {
+                user: user.clone(),
+                role: Some(role_str(role)),
+                kind,
+                action: label,
+                detail,
+                outcome: format!("refused: {r}"),
+                wall_unix_s: wall,
+            }),
+        }
+        let reply = match input {
+            Input::Command { reply, .. } | Input::EStop { reply, .. } => reply,
+        };
+        // The requester may have gone (closed connection): nothing to tell.
+        let _ = reply.send(result);
+    }
+}
+
+fn role_str(r: Role) -> String {
+    r.as_str().to_string()
+}
+
+/// The speed an action asks for (a stop asks for 0).
+fn speed_of(a: &Action) -> Option<f64> {
+    match a {
+        Action::Speed { v_mps } => Some(*v_mps),
+        Action::Stop => Some(0.0),
+        _ => None,
+    }
+}
+
+impl Task for TeleopGateway {
+    fn id(&self) -> &TaskId {
+        &self.id
+    }
+
+    fn subscriptions(&self) -> Vec<String> {
+        let mut s = vec![self.telemetry_key.clone()];
+        if self.cfg.scripted {
+            s.push(self.intent_key.clone());
+        }
+        if self.link.is_some() {
+            s.push(self.ack_key.clone());
+            s.push(self.keys.all_iot());
+            s.push(self.keys.learner_policy());
+            if self.cfg.via_netem {
+                s.push(self.keys.sim_truth());
+            }
+        }
+        s
+    }
+
+    fn wake(&self) -> Option<Arc<tokio::sync::Notify>> {
+        self.link.as_ref().map(|l| Arc::clone(&l.shared.wake))
+    }
+
+    fn on_wake(&mut self, out: &mut Outbox) {
+        loop {
+            let next = match &self.link {
+                Some(l) => l.inbox.try_recv().ok(),
+                None => None,
+            };
+            let Some(input) = next else { break };
+            self.on_input(input, out);
+        }
+    }
+
+    fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
+        if key == self.intent_key {
+            match decode::<OperatorCommand>(key, payload) {
+                Ok(env) => self.on_intent(env, out),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if key == self.telemetry_key {
+            match decode::<Telemetry>(&Keys::strip_netem(key), payload) {
+                Ok(env) => self.on_telemetry(env.body),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if key == self.ack_key && self.link.is_some() {
+            match decode::<CommandAck>(&Keys::strip_netem(key), payload) {
+                Ok(env) => self.on_ack(env.body),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if let Some(l) = &self.link {
+            let now = Instant::now();
+            match Keys::parse(key).map(|p| p.kind) {
+                Ok(ward_proto::KeyKind::Iot { .. }) => match decode::<IotReading>(key, payload) {
+                    Ok(env) => {
+                        let mut v = l.shared.view();
+                        v.counts.sensor_readings += 1;
+                        v.sensors.insert(
+                            env.body.sensor.to_string(),
+                            SensorView {
+                                reading: env.body,
+                                received: now,
+                            },
+                        );
+                    }
+                    Err(e) => self.rejections.reject(SERVICE, key, &e),
+                },
+                Ok(ward_proto::KeyKind::SimTruth) => match decode::<Truth>(key, payload) {
+                    Ok(env) => {
+                        let t = env.body;
+                        let mut v = l.shared.view();
+                        v.clock.observe(t.t_s, now);
+                        let robot = t.robots.iter().find(|r| r.robot == self.cfg.robot).cloned();
+                        v.truth = Some(TruthView {
+                            t_s: t.t_s,
+                            people: t.people,
+                            robot,
+                        });
+                    }
+                    Err(e) => self.rejections.reject(SERVICE, key, &e),
+                },
+                Ok(ward_proto::KeyKind::LearnerPolicy) => {
+                    match decode::<PolicyUpdate>(key, payload) {
+                        Ok(env) => {
+                            let mut v = l.shared.view();
+                            v.counts.policies += 1;
+                            v.policy.push_back(PolicyPoint {
+                                version: env.body.version,
+                                received_unix_s: unix_now_s(),
+                                stats: env.body.stats,
+                            });
+                            while v.policy.len() > POLICY_HISTORY {
+                                v.policy.pop_front();
+                            }
+                        }
+                        Err(e) => self.rejections.reject(SERVICE, key, &e),
+                    }
+                }
+                _ => self.rejections.reject_reason(
+                    SERVICE,
+                    key,
+                    RejectReason::KeyMismatch,
+                    "unexpected key",
+                ),
+            }
+        } else {
+            self.rejections.reject_reason(
+                SERVICE,
+                key,
+                RejectReason::KeyMismatch,
+                "unexpected key",
+            );
+        }
+    }
+}
