@@ -18,7 +18,7 @@ pub const IDLE: Duration = Duration::from_secs(2 * 3600);
 pub const LIFETIME: Duration = Duration::from_secs(12 * 3600);
 
 /// Login attempts allowed per client address per [`WINDOW`].
-pub const MAX_ATTEMPTS_PER_IP: usize = 10;
+pub const MAX_ATTEMPTS_PER_IP: usize = 30;
 /// Failed logins allowed per username per [`WINDOW`].
 pub const MAX_FAILURES_PER_USER: usize = 5;
 pub const WINDOW: Duration = Duration::from_secs(60);

@@ -16,7 +16,7 @@ use std::time::{Instant, SystemTime};
 use axum::extract::{DefaultBodyLimit, FromRequestParts};
 use axum::http::request::Parts;
 use axum::http::{header, HeaderMap, Method};
-use axum::routing::{get, post};
+use axum::routing::{get, post, MethodRouter};
 use axum::Router;
 use tokio::sync::watch;
 use ward_nav::Mission;
@@ -208,31 +208,46 @@ impl FromRequestParts<App> for Authed {
     }
 }
 
-/// Every route of the dashboard. Keep `openapi.yaml` in step (a test checks both ways).
+/// Every route of the dashboard, as (method, path, handler). The router is
+/// built from exactly this table; `openapi.yaml` documents it (a test checks
+/// both ways).
+fn table() -> Vec<(Method, &'static str, MethodRouter<App>)> {
+    vec![
+        (Method::GET, "/", get(assets::index)),
+        (Method::GET, "/assets/{file}", get(assets::asset)),
+        (Method::GET, "/healthz", get(api::healthz)),
+        (Method::POST, "/api/v1/login", post(api::login)),
+        (Method::POST, "/api/v1/logout", post(api::logout)),
+        (Method::GET, "/api/v1/me", get(api::me)),
+        (Method::GET, "/api/v1/state", get(api::state)),
+        (Method::GET, "/api/v1/map", get(api::map)),
+        (Method::GET, "/api/v1/map.png", get(assets::map_png)),
+        (Method::GET, "/api/v1/sensors", get(api::sensors)),
+        (Method::GET, "/api/v1/presence", get(api::presence)),
+        (Method::GET, "/api/v1/policy", get(api::policy)),
+        (Method::GET, "/api/v1/audit", get(api::audit)),
+        (Method::POST, "/api/v1/control/take", post(api::take_control)),
+        (Method::POST, "/api/v1/control/release", post(api::release_control)),
+        (Method::POST, "/api/v1/cmd/speed", post(api::cmd_speed)),
+        (Method::POST, "/api/v1/cmd/stop", post(api::cmd_stop)),
+        (Method::POST, "/api/v1/cmd/mode", post(api::cmd_mode)),
+        (Method::POST, "/api/v1/cmd/goal", post(api::cmd_goal)),
+        (Method::POST, "/api/v1/estop", post(api::estop)),
+        (Method::GET, "/api/v1/ws", get(ws::upgrade)),
+    ]
+}
+
+/// (method, path) of every route the server has.
+pub fn routes() -> Vec<(Method, &'static str)> {
+    table().into_iter().map(|(m, p, _)| (m, p)).collect()
+}
+
 pub fn router(app: App) -> Router {
-    Router::new()
-        .route("/", get(assets::index))
-        .route("/assets/{file}", get(assets::asset))
-        .route("/healthz", get(api::healthz))
-        .route("/api/v1/login", post(api::login))
-        .route("/api/v1/logout", post(api::logout))
-        .route("/api/v1/me", get(api::me))
-        .route("/api/v1/state", get(api::state))
-        .route("/api/v1/map", get(api::map))
-        .route("/api/v1/map.png", get(assets::map_png))
-        .route("/api/v1/sensors", get(api::sensors))
-        .route("/api/v1/presence", get(api::presence))
-        .route("/api/v1/policy", get(api::policy))
-        .route("/api/v1/audit", get(api::audit))
-        .route("/api/v1/control/take", post(api::take_control))
-        .route("/api/v1/control/release", post(api::release_control))
-        .route("/api/v1/cmd/speed", post(api::cmd_speed))
-        .route("/api/v1/cmd/stop", post(api::cmd_stop))
-        .route("/api/v1/cmd/mode", post(api::cmd_mode))
-        .route("/api/v1/cmd/goal", post(api::cmd_goal))
-        .route("/api/v1/estop", post(api::estop))
-        .route("/api/v1/ws", get(ws::upgrade))
-        .fallback(api::fallback)
+    let mut r = Router::new();
+    for (_, path, handler) in table() {
+        r = r.route(path, handler);
+    }
+    r.fallback(api::fallback)
         .layer(DefaultBodyLimit::max(16 * 1024))
         .with_state(app)
 }

@@ -1,0 +1,412 @@
+openapi: 3.0.3
+info:
+  title: Ward teleop gateway — operator API
+  version: "1"
+  description: |
+    The operator dashboard's API, served by the teleop gateway (`ward up`,
+    `ward teleop-gateway`). Log in with `POST /api/v1/login`; the answer sets
+    an HttpOnly, SameSite=Strict cookie `ward_session` that every other
+    `/api/v1` call and the WebSocket need (401 otherwise). Roles: `viewer`
+    watches; `operator` also drives while holding control and may engage the
+    E-stop at any time; `admin` may also take control from another driver and
+    release an E-stop without holding control. Units are SI with the unit in
+    the field name; `*_at_s` times are on the Ward clock (simulated seconds in
+    simulation, Unix seconds in a deployment). Every error is
+    `{"error": "<message>", "code": "<code>"}`.
+
+    `x-min-role` on an operation is the least role that may call it: a lower
+    role gets 403. State-changing calls carrying an `Origin` header must come
+    from the server's own origin (403 `bad_origin` otherwise); the WebSocket
+    requires it.
+components:
+  securitySchemes:
+    session:
+      type: apiKey
+      in: cookie
+      name: ward_session
+  schemas:
+    Error:
+      type: object
+      required: [error, code]
+      properties:
+        error: { type: string }
+        code: { type: string, example: unauthenticated }
+    Me:
+      type: object
+      required: [user, role, driver, robot, site]
+      properties:
+        user: { type: string }
+        role: { type: string, enum: [viewer, operator, admin] }
+        driver: { type: boolean, description: this user holds control }
+        robot: { type: string }
+        site: { type: string }
+    Driver:
+      type: object
+      required: [kind]
+      properties:
+        kind: { type: string, enum: [human, script, nobody] }
+        user: { type: string }
+        since_unix_s: { type: number }
+    Control:
+      type: object
+      required: [driver]
+      properties:
+        driver: { $ref: "#/components/schemas/Driver" }
+    State:
+      type: object
+      required: [site, robot, now_s, clock, telemetry, telemetry_age_s, driver, lateness, counts]
+      properties:
+        site: { type: string }
+        robot: { type: string }
+        now_s: { type: number, nullable: true, description: Ward clock now, s }
+        clock: { type: string, enum: [sim, unix] }
+        telemetry:
+          type: object
+          nullable: true
+          description: The robot's newest telemetry as it reached the operator (the `Telemetry` message of proto/README.md, as JSON)
+          properties:
+            pose:
+              type: object
+              properties: { x_m: { type: number }, y_m: { type: number }, theta_rad: { type: number } }
+            v_mps: { type: number }
+            v_target_mps: { type: number }
+            v_plan_mps: { type: number }
+            estop: { type: boolean }
+        telemetry_age_s: { type: number, nullable: true, description: "Ward-clock age of that telemetry (now − its stamp), s" }
+        telemetry_received_ago_s: { type: number, nullable: true, description: wall time since it arrived, s }
+        downlink_delay_s: { type: number, nullable: true }
+        uplink_delay_s: { type: number, nullable: true, description: applied_at − issued_at of the newest ack, s }
+        driver: { $ref: "#/components/schemas/Driver" }
+        v_ref: { type: object, nullable: true }
+        last_human_command: { type: object, nullable: true }
+        lateness:
+          type: object
+          required: [late, message]
+          properties:
+            late: { type: boolean }
+            robot_cmd_age_s: { type: number, nullable: true }
+            unacked_s: { type: number, nullable: true }
+            telemetry_age_s: { type: number, nullable: true }
+            message: { type: string }
+        counts: { type: object }
+    Map:
+      type: object
+      required: [image, resolution_m, width_px, height_px, origin_m, width_m, height_m, route_m, route_len_m, layout]
+      properties:
+        image: { type: string, example: /api/v1/map.png }
+        resolution_m: { type: number }
+        width_px: { type: integer }
+        height_px: { type: integer }
+        origin_m: { type: array, items: { type: number } }
+        width_m: { type: number }
+        height_m: { type: number }
+        route_m: { type: array, items: { type: array, items: { type: number } } }
+        route_len_m: { type: number }
+        layout: { type: object, description: sim/maps/ward_layout.yaml as JSON }
+    Sensor:
+      type: object
+      required: [sensor, kind, value, measured_at_s, age_s, stale]
+      properties:
+        sensor: { type: string }
+        kind: { type: string, enum: [occupancy, door, range, vitals] }
+        value: { type: object, description: the IotReading value (proto/README.md) }
+        measured_at_s: { type: number }
+        age_s: { type: number, nullable: true }
+        stale: { type: boolean }
+    Presence:
+      type: object
+      required: [service, instance, alive, since_unix_s]
+      properties:
+        service: { type: string }
+        instance: { type: string }
+        alive: { type: boolean }
+        since_unix_s: { type: number }
+    Policy:
+      type: object
+      required: [version, history]
+      properties:
+        version: { type: integer, nullable: true }
+        history:
+          type: array
+          items:
+            type: object
+            properties:
+              version: { type: integer }
+              received_unix_s: { type: number }
+              updates: { type: integer }
+              transitions: { type: integer }
+              episodes: { type: integer }
+              avg_reward: { type: number }
+              avg_q: { type: number }
+              critic_loss: { type: number }
+    AuditRow:
+      type: object
+      required: [id, run, wall_unix_s, user, kind, action, outcome]
+      properties:
+        id: { type: integer }
+        run: { type: string }
+        wall_unix_s: { type: number }
+        user: { type: string }
+        role: { type: string, nullable: true }
+        kind: { type: string, enum: [command, estop, control, login] }
+        action: { type: string }
+        detail: { type: string, nullable: true }
+        key: { type: string, nullable: true }
+        seq: { type: integer, nullable: true }
+        sent_at_s: { type: number, nullable: true }
+        applied_at_s: { type: number, nullable: true, description: when the robot applied it (from its ack) }
+        acked_at_s: { type: number, nullable: true }
+        delay_s: { type: number, nullable: true, description: applied_at_s − sent_at_s }
+        outcome: { type: string, description: "sent | applied | rejected: … | refused: … | ok | failed | throttled" }
+    Accepted:
+      type: object
+      required: [seq, issued_at_s, key, status]
+      properties:
+        seq: { type: integer, description: envelope sequence number; the robot's ack names it }
+        issued_at_s: { type: number }
+        key: { type: string, description: the Zenoh key it was published on }
+        status: { type: string }
+  responses:
+    Unauthenticated:
+      description: no valid session cookie
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    Forbidden:
+      description: the role may not do this, or the Origin is not accepted
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    Conflict:
+      description: another user holds control, or this user does not
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    BadRequest:
+      description: malformed body or value out of range
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    Unavailable:
+      description: the gateway cannot send now (e.g. it has not learnt the Ward clock yet)
+      content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
+    Accepted:
+      description: published towards the robot; its ack updates the audit trail
+      content: { application/json: { schema: { $ref: "#/components/schemas/Accepted" } } }
+security:
+  - session: []
+paths:
+  /:
+    get:
+      summary: The dashboard page (shows a login form without a session)
+      security: []
+      responses:
+        "200": { description: HTML page, content: { text/html: {} } }
+  /assets/{file}:
+    get:
+      summary: The page's script, styles and the vendored uPlot
+      security: []
+      parameters:
+        - { name: file, in: path, required: true, schema: { type: string, enum: [app.js, app.css, uPlot.iife.min.js, uPlot.min.css] }, example: app.js }
+      responses:
+        "200": { description: the asset, content: { text/javascript: {}, text/css: {} } }
+        "404": { description: no such asset, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+  /healthz:
+    get:
+      summary: Liveness of the gateway's HTTP side
+      security: []
+      responses:
+        "200": { description: "`ok`", content: { text/plain: {} } }
+  /api/v1/login:
+    post:
+      summary: Log in; sets the session cookie
+      security: []
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              required: [username, password]
+              properties: { username: { type: string }, password: { type: string } }
+      responses:
+        "200":
+          description: logged in; `Set-Cookie ward_session=…; HttpOnly; SameSite=Strict`
+          content: { application/json: { schema: { $ref: "#/components/schemas/Me" } } }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { description: wrong username or password, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "415": { description: body is not JSON, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "422": { description: JSON of the wrong shape, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "429": { description: "too many attempts (30 per minute per address, 5 failures per minute per user); `Retry-After` says when", content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+  /api/v1/logout:
+    post:
+      summary: End the session (releases control if this was the user's last session)
+      x-min-role: viewer
+      responses:
+        "204": { description: logged out; the cookie is cleared }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/me:
+    get:
+      summary: Who is logged in
+      x-min-role: viewer
+      responses:
+        "200": { description: the user, content: { application/json: { schema: { $ref: "#/components/schemas/Me" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/state:
+    get:
+      summary: The robot as the operator sees it now, its age, who drives, and whether commands are late
+      x-min-role: viewer
+      responses:
+        "200": { description: state, content: { application/json: { schema: { $ref: "#/components/schemas/State" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/map:
+    get:
+      summary: The floor map's geometry, the route and the ward layout (doors, beacons, bed, zones)
+      x-min-role: viewer
+      responses:
+        "200": { description: map, content: { application/json: { schema: { $ref: "#/components/schemas/Map" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/map.png:
+    get:
+      summary: The occupancy grid as a PNG (top row = largest y)
+      x-min-role: viewer
+      responses:
+        "200": { description: PNG, content: { image/png: {} } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/sensors:
+    get:
+      summary: Newest reading of every IoT sensor, with its age and staleness (> 3 s)
+      x-min-role: viewer
+      responses:
+        "200": { description: sensors, content: { application/json: { schema: { type: array, items: { $ref: "#/components/schemas/Sensor" } } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/presence:
+    get:
+      summary: Services seen through their Zenoh liveliness tokens
+      x-min-role: viewer
+      responses:
+        "200": { description: presence, content: { application/json: { schema: { type: array, items: { $ref: "#/components/schemas/Presence" } } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/policy:
+    get:
+      summary: The learner's newest policy version and the training curve (stats per version)
+      x-min-role: viewer
+      responses:
+        "200": { description: policy, content: { application/json: { schema: { $ref: "#/components/schemas/Policy" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/audit:
+    get:
+      summary: The audit trail, newest first
+      x-min-role: operator
+      parameters:
+        - { name: limit, in: query, schema: { type: integer, minimum: 1, maximum: 10000, default: 100 } }
+        - { name: user, in: query, schema: { type: string } }
+        - { name: humans, in: query, description: leave out the scripted operator, schema: { type: boolean, default: false } }
+      responses:
+        "200": { description: rows, content: { application/json: { schema: { type: array, items: { $ref: "#/components/schemas/AuditRow" } } } } }
+        "400": { description: bad query, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+  /api/v1/control/take:
+    post:
+      summary: Take control of the robot (one driver at a time; the scripted operator yields)
+      x-min-role: operator
+      parameters:
+        - { name: force, in: query, description: admin only, take it from another driver, schema: { type: boolean, default: false } }
+      responses:
+        "200": { description: you drive, content: { application/json: { schema: { $ref: "#/components/schemas/Control" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/control/release:
+    post:
+      summary: Give control back (the holder, or an admin)
+      x-min-role: viewer
+      responses:
+        "200": { description: released, content: { application/json: { schema: { $ref: "#/components/schemas/Control" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "409": { $ref: "#/components/responses/Conflict" }
+  /api/v1/cmd/speed:
+    post:
+      summary: Speed setpoint, m/s (0 … 1.5; the robot's zone limits still apply)
+      x-min-role: operator
+      x-needs-control: true
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { type: object, required: [v_mps], properties: { v_mps: { type: number, minimum: 0, maximum: 1.5 } } }
+            example: { v_mps: 0.4 }
+      responses:
+        "202": { $ref: "#/components/responses/Accepted" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/cmd/stop:
+    post:
+      summary: Controlled stop (speed 0; not an E-stop)
+      x-min-role: operator
+      x-needs-control: true
+      responses:
+        "202": { $ref: "#/components/responses/Accepted" }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/cmd/mode:
+    post:
+      summary: Driving mode
+      x-min-role: operator
+      x-needs-control: true
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { type: object, required: [mode], properties: { mode: { type: string, enum: [manual, assisted, autonomous] } } }
+            example: { mode: assisted }
+      responses:
+        "202": { $ref: "#/components/responses/Accepted" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/cmd/goal:
+    post:
+      summary: Destination, A (reception) or B (cardiology)
+      x-min-role: operator
+      x-needs-control: true
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { type: object, required: [goal], properties: { goal: { type: string, enum: [a, b] } } }
+            example: { goal: b }
+      responses:
+        "202": { $ref: "#/components/responses/Accepted" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/estop:
+    post:
+      summary: Engage (any operator) or release (the driver or an admin) the E-stop; Zenoh express, real-time priority
+      x-min-role: operator
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema: { type: object, required: [engaged], properties: { engaged: { type: boolean }, reason: { type: string, maxLength: 128 } } }
+            example: { engaged: true, reason: conformance test }
+      responses:
+        "202": { $ref: "#/components/responses/Accepted" }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }
+        "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
+  /api/v1/ws:
+    get:
+      summary: "Live frames: `tick` (every telemetry frame, 10 Hz) and `slow` (1 Hz: state, sensors, presence, policy)"
+      description: WebSocket upgrade; needs the session cookie and an Origin of this server. Closes with code 4401 when the session ends.
+      x-min-role: viewer
+      responses:
+        "101": { description: switching to the WebSocket protocol }
+        "400": { description: not a WebSocket upgrade request, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { $ref: "#/components/responses/Forbidden" }

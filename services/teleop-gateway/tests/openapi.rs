@@ -1,0 +1,352 @@
+//! The running server against `openapi.yaml`: every route the router has is
+//! documented and every documented operation exists; unauthenticated calls
+//! get the documented 401, roles below `x-min-role` the documented 403,
+//! allowed calls the documented success status with the schema's required
+//! fields; driving needs control (409 without); bad input is a 4xx JSON
+//! error; the WebSocket checks the cookie and the Origin; logins are
+//! throttled (429). Every command lands in the SQLite audit trail.
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use common::{login, pw, Server};
+use serde_yaml::Value as Y;
+
+fn spec() -> Y {
+    serde_yaml::from_str(include_str!("../openapi.yaml")).expect("openapi.yaml parses")
+}
+
+fn resolve<'a>(spec: &'a Y, v: &'a Y) -> &'a Y {
+    match v.get("$ref").and_then(|r| r.as_str()) {
+        Some(r) => {
+            let mut cur = spec;
+            for part in r.trim_start_matches("#/").split('/') {
+                cur = &cur[part];
+            }
+            resolve(spec, cur)
+        }
+        None => v,
+    }
+}
+
+/// The schema's `required` fields are present (for arrays: in every item).
+fn check_required(spec: &Y, schema: &Y, body: &serde_json::Value, what: &str) {
+    let schema = resolve(spec, schema);
+    if schema.get("type").and_then(|t| t.as_str()) == Some("array") {
+        let items = &schema["items"];
+        for (i, b) in body.as_array().unwrap_or_else(|| panic!("{what}: not an array: {body}")).iter().enumerate() {
+            check_required(spec, items, b, &format!("{what}[{i}]"));
+        }
+        return;
+    }
+    if let Some(req) = schema.get("required").and_then(|r| r.as_sequence()) {
+        for f in req {
+            let f = f.as_str().expect("field name");
+            assert!(body.get(f).is_some(), "{what}: required field `{f}` missing in {body}");
+        }
+    }
+}
+
+fn role_rank(r: &str) -> u8 {
+    match r {
+        "viewer" => 0,
+        "operator" => 1,
+        "admin" => 2,
+        other => panic!("unknown x-min-role {other}"),
+    }
+}
+
+struct Op {
+    method: String,
+    path: String,
+    op: Y,
+}
+
+fn ops(spec: &Y) -> Vec<Op> {
+    let mut out = Vec::new();
+    for (path, item) in spec["paths"].as_mapping().expect("paths") {
+        for (method, op) in item.as_mapping().expect("path item") {
+            out.push(Op {
+                method: method.as_str().expect("method").to_uppercase(),
+                path: path.as_str().expect("path").to_string(),
+                op: op.clone(),
+            });
+        }
+    }
+    out
+}
+
+fn concrete(o: &Op) -> String {
+    let mut p = o.path.clone();
+    if let Some(params) = o.op.get("parameters").and_then(|p| p.as_sequence()) {
+        for prm in params {
+            if prm["in"] == Y::from("path") {
+                let name = prm["name"].as_str().expect("name");
+                let ex = prm["example"].as_str().expect("path parameter example");
+                p = p.replace(&format!("{{{name}}}"), ex);
+            }
+        }
+    }
+    p
+}
+
+fn example_body(o: &Op) -> Option<serde_json::Value> {
+    let ex = o.op.get("requestBody")?.get("content")?.get("application/json")?.get("example")?;
+    Some(serde_json::to_value(ex).expect("example as JSON"))
+}
+
+fn secured(o: &Op) -> bool {
+    !matches!(o.op.get("security").and_then(|s| s.as_sequence()), Some(s) if s.is_empty())
+}
+
+fn documents(o: &Op, status: u16) -> bool {
+    o.op["responses"].get(status.to_string()).is_some()
+}
+
+async fn call(http: &reqwest::Client, s: &Server, o: &Op, cookie: Option<&str>, body: Option<serde_json::Value>) -> reqwest::Response {
+    let url = s.url(&concrete(o));
+    let mut rb = match o.method.as_str() {
+        "GET" => http.get(url),
+        "POST" => http.post(url),
+        m => panic!("method {m} not handled by the test"),
+    };
+    if let Some(c) = cookie {
+        rb = rb.header("Cookie", c);
+    }
+    if let Some(b) = body {
+        rb = rb.json(&b);
+    }
+    rb.send().await.expect("request")
+}
+
+async fn error_json(r: reqwest::Response, want: u16, what: &str) -> serde_json::Value {
+    assert_eq!(r.status().as_u16(), want, "{what}");
+    let ct = r.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
+    assert!(ct.starts_with("application/json"), "{what}: error content-type {ct}");
+    let v: serde_json::Value = r.json().await.expect("error body is JSON");
+    assert!(v["error"].as_str().is_some_and(|e| !e.is_empty()), "{what}: {v}");
+    assert!(v["code"].as_str().is_some_and(|e| !e.is_empty()), "{what}: {v}");
+    v
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn openapi_matches_the_running_server() {
+    let spec = spec();
+    let all = ops(&spec);
+    // Both ways: documented ⇔ routed.
+    let documented: BTreeSet<(String, String)> = all.iter().map(|o| (o.method.clone(), o.path.clone())).collect();
+    let routed: BTreeSet<(String, String)> = ward_teleop_gateway::http::routes()
+        .into_iter()
+        .map(|(m, p)| (m.to_string(), p.to_string()))
+        .collect();
+    assert_eq!(documented, routed, "openapi.yaml and the router disagree");
+
+    let s = Server::start("openapi").await;
+    let http = reqwest::Client::new();
+    let viewer = login(&http, &s, "nurse", pw("nurse")).await;
+    let op_cookie = login(&http, &s, "op", pw("op")).await;
+
+    for o in &all {
+        let what = format!("{} {}", o.method, o.path);
+        let body = example_body(o);
+        if secured(o) {
+            assert!(documents(o, 401), "{what}: 401 not documented");
+            let r = call(&http, &s, o, None, body.clone()).await;
+            error_json(r, 401, &format!("{what} without a session")).await;
+            // A made-up cookie is no better.
+            let r = call(&http, &s, o, Some("ward_session=00ff"), body.clone()).await;
+            error_json(r, 401, &format!("{what} with a forged cookie")).await;
+        }
+        if o.path == "/api/v1/logout" || o.path == "/api/v1/login" || o.path == "/api/v1/ws" {
+            continue; // exercised below
+        }
+        let min = o.op.get("x-min-role").and_then(|r| r.as_str()).unwrap_or("viewer");
+        let r = call(&http, &s, o, secured(o).then_some(viewer.as_str()), body.clone()).await;
+        if role_rank(min) > 0 {
+            assert!(documents(o, 403), "{what}: 403 not documented");
+            let v = error_json(r, 403, &format!("{what} as a viewer")).await;
+            assert_eq!(v["code"], "forbidden", "{what}");
+            continue;
+        }
+        let ok: u16 = o.op["responses"]
+            .as_mapping()
+            .expect("responses")
+            .keys()
+            .filter_map(|k| k.as_str().and_then(|k| k.parse().ok()))
+            .filter(|c: &u16| (200..300).contains(c))
+            .min()
+            .expect("a 2xx response");
+        let status = r.status().as_u16();
+        if o.path == "/api/v1/control/release" {
+            // A viewer holds no control: releasing nothing is fine.
+            assert_eq!(status, 200, "{what}");
+        } else {
+            assert_eq!(status, ok, "{what} as a viewer");
+        }
+        let ct = r.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
+        let content = resolve(&spec, &o.op["responses"][ok.to_string()])["content"].clone();
+        let types: Vec<String> = content.as_mapping().map(|m| m.keys().filter_map(|k| k.as_str().map(String::from)).collect()).unwrap_or_default();
+        assert!(types.iter().any(|t| ct.starts_with(t.as_str())), "{what}: content-type {ct} not in {types:?}");
+        if ct.starts_with("application/json") {
+            let v: serde_json::Value = r.json().await.expect("json");
+            if let Some(schema) = content.get("application/json").and_then(|c| c.get("schema")) {
+                check_required(&spec, schema, &v, &what);
+            }
+        }
+    }
+
+    // Driving needs control: 409 first, 202 once taken.
+    let cmds: Vec<&Op> = all.iter().filter(|o| o.op.get("x-needs-control").is_some()).collect();
+    assert_eq!(cmds.len(), 4, "speed, stop, mode, goal");
+    for o in &cmds {
+        let r = call(&http, &s, o, Some(&op_cookie), example_body(o)).await;
+        let v = error_json(r, 409, &format!("{} without control", o.path)).await;
+        assert_eq!(v["code"], "not_driver");
+    }
+    let take = http.post(s.url("/api/v1/control/take")).header("Cookie", &op_cookie).send().await.expect("take");
+    assert_eq!(take.status(), 200);
+    let t: serde_json::Value = take.json().await.expect("json");
+    assert_eq!(t["driver"]["user"], "op");
+    let mut seqs = Vec::new();
+    for o in &cmds {
+        let r = call(&http, &s, o, Some(&op_cookie), example_body(o)).await;
+        assert_eq!(r.status(), 202, "{} as the driver", o.path);
+        let v: serde_json::Value = r.json().await.expect("json");
+        check_required(&spec, &spec["components"]["schemas"]["Accepted"], &v, &o.path);
+        seqs.push(v["seq"].as_u64().expect("seq"));
+    }
+    assert_eq!(seqs, vec![0, 1, 2, 3], "one envelope sequence per command key");
+    // Another operator cannot take it; an admin can force it.
+    let adm = login(&http, &s, "adm", pw("adm")).await;
+    let r = http.post(s.url("/api/v1/control/take")).header("Cookie", &adm).send().await.expect("take");
+    let v = error_json(r, 409, "take held control without force").await;
+    assert_eq!(v["code"], "control_held");
+    let r = http.post(s.url("/api/v1/control/take?force=true")).header("Cookie", &adm).send().await.expect("take");
+    assert_eq!(r.status(), 200, "admin forces");
+    let o = cmds[0];
+    let r = call(&http, &s, o, Some(&op_cookie), example_body(o)).await;
+    let v = error_json(r, 409, "op after the admin took over").await;
+    assert_eq!(v["code"], "control_held");
+    // E-stop: any operator engages; releasing needs control (or admin).
+    let estop = |c: &str, engaged: bool| {
+        http.post(s.url("/api/v1/estop"))
+            .header("Cookie", c.to_string())
+            .json(&serde_json::json!({"engaged": engaged, "reason": "test"}))
+            .send()
+    };
+    assert_eq!(estop(&op_cookie, true).await.expect("estop").status(), 202, "any operator may stop the robot");
+    error_json(estop(&op_cookie, false).await.expect("estop"), 409, "release without control").await;
+    assert_eq!(estop(&adm, false).await.expect("estop").status(), 202, "admin releases");
+
+    // Bad input: typed 4xx JSON errors.
+    let post = |path: &str, body: &str, ct: Option<&str>| {
+        let mut rb = http.post(s.url(path)).header("Cookie", adm.clone()).body(body.to_string());
+        if let Some(ct) = ct {
+            rb = rb.header("Content-Type", ct.to_string());
+        }
+        rb.send()
+    };
+    let j = Some("application/json");
+    let v = error_json(post("/api/v1/cmd/speed", r#"{"v_mps": 9}"#, j).await.expect("req"), 400, "speed 9 m/s").await;
+    assert_eq!(v["code"], "invalid_command");
+    error_json(post("/api/v1/cmd/speed", r#"{"v_mps": -1}"#, j).await.expect("req"), 400, "negative speed").await;
+    let v = error_json(post("/api/v1/cmd/speed", "{not json", j).await.expect("req"), 400, "malformed").await;
+    assert_eq!(v["code"], "malformed_json");
+    error_json(post("/api/v1/cmd/speed", r#"{"v_mps": "fast"}"#, j).await.expect("req"), 422, "wrong type").await;
+    error_json(post("/api/v1/cmd/speed", r#"{"v_mps": 0.2}"#, None).await.expect("req"), 415, "no content type").await;
+    error_json(post("/api/v1/cmd/mode", r#"{"mode": "turbo"}"#, j).await.expect("req"), 400, "unknown mode").await;
+    error_json(post("/api/v1/cmd/goal", r#"{"goal": "c"}"#, j).await.expect("req"), 400, "unknown goal").await;
+    error_json(post("/api/v1/estop", &format!(r#"{{"engaged": true, "reason": "{}"}}"#, "x".repeat(200)), j).await.expect("req"), 400, "long reason").await;
+    let big = format!(r#"{{"v_mps": 0.1, "pad": "{}"}}"#, "x".repeat(20_000));
+    let r = post("/api/v1/cmd/speed", &big, j).await.expect("req");
+    assert_eq!(r.status(), 413, "bodies over 16 KiB are refused");
+    error_json(http.get(s.url("/api/v1/nothing")).send().await.expect("req"), 404, "unknown path").await;
+    error_json(http.get(s.url("/assets/secret.txt")).send().await.expect("req"), 404, "unknown asset").await;
+    // Cross-site state change refused even with a valid cookie.
+    let r = http
+        .post(s.url("/api/v1/cmd/stop"))
+        .header("Cookie", &adm)
+        .header("Origin", "http://evil.example")
+        .send()
+        .await
+        .expect("req");
+    let v = error_json(r, 403, "foreign Origin").await;
+    assert_eq!(v["code"], "bad_origin");
+
+    // The WebSocket: cookie and Origin.
+    use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+    let ws_req = |cookie: Option<&str>, origin: Option<&str>| {
+        let mut req = format!("ws://{}/api/v1/ws", s.addr).into_client_request().expect("req");
+        if let Some(c) = cookie {
+            req.headers_mut().insert("Cookie", c.parse().expect("hdr"));
+        }
+        if let Some(o) = origin {
+            req.headers_mut().insert("Origin", o.parse().expect("hdr"));
+        }
+        req
+    };
+    let own = format!("http://{}", s.addr);
+    for (c, o, want) in [
+        (None, Some(own.as_str()), 401u16),
+        (Some(viewer.as_str()), None, 403),
+        (Some(viewer.as_str()), Some("http://evil.example"), 403),
+    ] {
+        match tokio_tungstenite::connect_async(ws_req(c, o)).await {
+            Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
+                assert_eq!(resp.status().as_u16(), want, "ws cookie={c:?} origin={o:?}")
+            }
+            other => panic!("ws cookie={c:?} origin={o:?}: expected HTTP {want}, got {:?}", other.map(|_| ())),
+        }
+    }
+    let (mut ws, resp) = tokio_tungstenite::connect_async(ws_req(Some(&viewer), Some(&own))).await.expect("ws upgrade");
+    assert_eq!(resp.status().as_u16(), 101);
+    use futures_util::StreamExt;
+    let first = tokio::time::timeout(std::time::Duration::from_secs(5), ws.next()).await.expect("a frame").expect("open").expect("ok");
+    let f: serde_json::Value = serde_json::from_str(first.to_text().expect("text")).expect("json");
+    assert_eq!(f["type"], "slow");
+    assert_eq!(f["state"]["driver"]["user"], "adm");
+    // Logging out ends the socket too.
+    let r = http.post(s.url("/api/v1/logout")).header("Cookie", &viewer).send().await.expect("logout");
+    assert_eq!(r.status(), 204);
+    let closed = tokio::time::timeout(std::time::Duration::from_secs(5), async {
+        while let Some(m) = ws.next().await {
+            match m {
+                Ok(tokio_tungstenite::tungstenite::Message::Close(Some(c))) => return Some(u16::from(c.code)),
+                Ok(_) => continue,
+                Err(_) => return None,
+            }
+        }
+        None
+    })
+    .await
+    .expect("socket closes after logout");
+    assert_eq!(closed, Some(4401));
+    error_json(http.get(s.url("/api/v1/me")).header("Cookie", &viewer).send().await.expect("req"), 401, "after logout").await;
+
+    // Login throttling.
+    for i in 0..ward_teleop_gateway::auth::MAX_FAILURES_PER_USER {
+        let r = http.post(s.url("/api/v1/login")).json(&serde_json::json!({"username": "op", "password": format!("wrong{i}")})).send().await.expect("req");
+        error_json(r, 401, "wrong password").await;
+    }
+    let r = http.post(s.url("/api/v1/login")).json(&serde_json::json!({"username": "op", "password": pw("op")})).send().await.expect("req");
+    assert!(r.headers().get("retry-after").is_some(), "Retry-After on 429");
+    let v = error_json(r, 429, "throttled even with the right password").await;
+    assert_eq!(v["code"], "rate_limited");
+
+    // The audit trail has what happened, refusals included.
+    let r = http.get(s.url("/api/v1/audit?limit=500")).header("Cookie", &adm).send().await.expect("audit");
+    assert_eq!(r.status(), 200);
+    let rows: Vec<serde_json::Value> = r.json().await.expect("json");
+    let has = |user: &str, kind: &str, outcome: &str| {
+        rows.iter().any(|r| r["user"] == user && r["kind"] == kind && r["outcome"].as_str().is_some_and(|o| o.starts_with(outcome)))
+    };
+    assert!(has("op", "command", "sent"), "op's commands audited");
+    assert!(has("op", "estop", "sent"), "op's E-stop audited");
+    assert!(has("nurse", "command", "refused"), "the viewer's refused drive audited");
+    assert!(has("op", "command", "refused"), "op's refused (no control) drive audited");
+    assert!(has("op", "login", "failed"), "failed logins audited");
+    assert!(has("op", "login", "throttled"), "throttled logins audited");
+    assert!(has("adm", "control", "ok"), "control changes audited");
+    s.stop().await;
+}
