@@ -184,11 +184,9 @@ async fn dashboard_in_a_real_browser() {
     let c = until("chromedriver to accept a session", Duration::from_secs(30), || {
         let caps = caps.clone();
         async move {
-            ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new())
-                .capabilities(caps)
-                .connect(&format!("http://127.0.0.1:{port}"))
-                .await
-                .ok()
+            let mut b = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new());
+            b.capabilities(caps);
+            b.connect(&format!("http://127.0.0.1:{port}")).await.ok()
         }
     })
     .await;
