@@ -277,7 +277,7 @@ async fn dashboard_in_a_real_browser() {
     assert!(tail.iter().all(|v| v.abs() < 0.01), "simulated robot stopped: last speeds {tail:?}");
 
     // The audit trail: doc's speed command, applied at the robot one uplink delay after it was sent.
-    let a = ward_teleop_gateway::audit::Audit::start(&audit_db, "reader").expect("audit db").0;
+    let a = ward_teleop_gateway::audit::AuditReader::open(&audit_db, "any").expect("audit db");
     let rows = a.recent(10_000, Some("doc"), false).expect("rows");
     let speed = rows.iter().find(|r| r.action == "speed 0.30 m/s").expect("speed command audited");
     assert_eq!(speed.outcome, "applied", "{speed:?}");

@@ -195,12 +195,39 @@ impl Audit {
         &self.run
     }
 
+    /// Reads this database (holds no writer handle, so the writer can finish).
+    pub fn reader(&self) -> AuditReader {
+        AuditReader {
+            path: self.path.clone(),
+            run: self.run.clone(),
+        }
+    }
+
     pub fn record(&self, e: AuditEvent) {
         if self.tx.send(e).is_err() {
             // Only after shutdown; say so rather than lose it silently.
             self.failures.inc();
             tracing::error!("audit writer is gone; event not recorded");
         }
+    }
+
+}
+
+/// Reads the audit trail (its own connection per call).
+#[derive(Debug, Clone)]
+pub struct AuditReader {
+    path: PathBuf,
+    run: String,
+}
+
+impl AuditReader {
+    /// Reads `path`; `run` names the run [`AuditReader::find_sent`] looks in.
+    pub fn open(path: &Path, run: &str) -> Result<AuditReader, AuditError> {
+        open(path)?;
+        Ok(AuditReader {
+            path: path.to_path_buf(),
+            run: run.to_string(),
+        })
     }
 
     /// The newest `limit` rows (newest first), optionally of one user, or of
@@ -407,7 +434,8 @@ mod tests {
             acked_at_s: 3.0,
             outcome: "applied".into(),
         });
-        let reader = a.clone();
+        let reader = a.reader();
+        let (matched, unmatched, written) = (a.acks_matched.clone(), a.acks_unmatched.clone(), a.written.clone());
         drop(a);
         w.join();
         let rows = reader.recent(10, None, false).expect("rows");
@@ -418,9 +446,9 @@ mod tests {
         assert_eq!(cmd.outcome, "applied");
         assert!((cmd.delay_s.expect("delay") - 30.05).abs() < 1e-9);
         assert_eq!(cmd.acked_at_s, Some(160.4));
-        assert_eq!(reader.acks_matched.get(), 1);
-        assert_eq!(reader.acks_unmatched.get(), 1);
-        assert_eq!(reader.written.get(), 2);
+        assert_eq!(matched.get(), 1);
+        assert_eq!(unmatched.get(), 1);
+        assert_eq!(written.get(), 2);
         assert_eq!(reader.recent(10, Some("nobody"), false).expect("rows").len(), 0);
         let found = reader.find_sent(3, 100.25).expect("q").expect("row");
         assert_eq!(found.id, cmd.id);

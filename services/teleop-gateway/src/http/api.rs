@@ -219,7 +219,7 @@ pub async fn audit(
     if !(1..=10_000).contains(&limit) {
         return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", "limit must be 1 … 10000"));
     }
-    let audit = app.shared.audit.clone();
+    let audit = app.shared.audit.reader();
     let rows = tokio::task::spawn_blocking(move || audit.recent(limit, q.user.as_deref(), q.humans))
         .await
         .map_err(|e| ApiError::internal(e.to_string()))?
