@@ -178,7 +178,7 @@ async fn dashboard_in_a_real_browser() {
         "goog:chromeOptions".into(),
         serde_json::json!({
             "binary": CHROMIUM,
-            "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1440,1100", "--hide-scrollbars"],
+            "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1440,2000", "--hide-scrollbars"],
         }),
     );
     let c = until("chromedriver to accept a session", Duration::from_secs(30), || {
@@ -282,7 +282,9 @@ async fn dashboard_in_a_real_browser() {
     let speed = rows.iter().find(|r| r.action == "speed 0.30 m/s").expect("speed command audited");
     assert_eq!(speed.outcome, "applied", "{speed:?}");
     let d = speed.delay_s.expect("delay known from the ack");
-    assert!((DELAY_S - 0.05..DELAY_S + 0.3).contains(&d), "applied {d:.3} s after sending (link delay {DELAY_S} s)");
+    // The emulated link and the robot both work on the simulator's 0.1 s
+    // ticks, and the command's stamp falls anywhere inside a tick.
+    assert!((DELAY_S - 0.15..DELAY_S + 0.35).contains(&d), "applied {d:.3} s after sending (link delay {DELAY_S} s)");
     let estop = rows.iter().find(|r| r.kind == "estop").expect("E-stop audited");
     assert_eq!(estop.outcome, "applied", "{estop:?}");
     let refused = a.recent(10_000, Some("nurse"), false).expect("rows");

@@ -42,7 +42,11 @@ function toast(msg) {
   toast.timer = setTimeout(() => t.classList.add('hidden'), 5000);
 }
 
-const fmt = (x, d = 2) => (x === null || x === undefined || !isFinite(x)) ? '—' : Number(x).toFixed(d);
+const fmt = (x, d = 2) => {
+  if (x === null || x === undefined || !isFinite(x)) return '—';
+  const t = Number(x).toFixed(d);
+  return Number(t) === 0 ? (0).toFixed(d) : t; // no "-0.00"
+};
 
 // ---------- login ----------
 
@@ -131,9 +135,9 @@ function plotOpts(el, series, extra) {
     width: Math.max(200, el.clientWidth),
     height: 170,
     scales: { x: { time: false } },
-    series: [{ label: 't (s)' }].concat(series),
+    series: [{ label: 't (s)' }].concat(series.map((x) => Object.assign({ points: { show: false } }, x))),
     axes: [{ label: 'Ward time, s' }, {}],
-    legend: { show: true },
+    legend: { show: true, live: false },
     cursor: { drag: { x: false, y: false } },
   }, extra || {});
 }

@@ -322,6 +322,8 @@ pub fn driver(control: &Control, scripted: bool) -> Driver {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Lateness {
     pub late: bool,
+    /// How late the newest acknowledged command reached the robot (applied − issued), s.
+    pub uplink_delay_s: Option<f64>,
     /// Age of the newest operator command at the robot when it last reported, s.
     pub robot_cmd_age_s: Option<f64>,
     /// How long the newest human command has been waiting for its ack, s.
@@ -331,9 +333,14 @@ pub struct Lateness {
     pub message: String,
 }
 
+/// Commands are late when they reach the robot more than [`LATE_S`] after
+/// they were sent, when a human's command waits that long for its ack, or
+/// when this view of the robot is that old. The message always gives the
+/// age of the robot's newest command and who and what drives.
 pub fn lateness(
     tel: Option<&Telemetry>,
     telemetry_age_s: Option<f64>,
+    uplink_delay_s: Option<f64>,
     last_human: Option<&HumanCmd>,
     now_s: Option<f64>,
     driver: &Driver,
@@ -359,32 +366,41 @@ pub fn lateness(
         },
     );
     let mut why = Vec::new();
-    match (tel, robot_cmd_age_s) {
-        (None, _) => why.push("no telemetry from the robot yet".to_string()),
-        (Some(_), None) => why.push("the robot has received no command yet".to_string()),
-        (Some(_), Some(a)) if a > LATE_S => {
-            why.push(format!("the robot's newest command was {a:.1} s old"))
-        }
-        _ => {}
+    if tel.is_none() {
+        why.push("no telemetry from the robot yet".to_string());
+    }
+    if let Some(d) = uplink_delay_s.filter(|d| *d > LATE_S) {
+        why.push(format!("commands reach the robot {d:.1} s after they are sent"));
     }
     if let Some(u) = unacked_s.filter(|u| *u > LATE_S) {
-        why.push(format!("your last command is unacknowledged after {u:.1} s"));
+        why.push(format!("the last command is unacknowledged after {u:.1} s"));
     }
     if let Some(a) = telemetry_age_s.filter(|a| *a > LATE_S) {
         why.push(format!("this view of the robot is {a:.1} s old"));
     }
-    let late = !why.is_empty();
-    let message = if late {
-        format!("Commands are late: {}; {ctl}, {who} commands.", why.join("; "))
-    } else {
-        format!("Commands on time; {ctl}, {who} commands.")
+    let newest = match robot_cmd_age_s {
+        Some(a) => format!("the robot's newest command is {a:.1} s old"),
+        None if tel.is_some() => "the robot has received no command yet".to_string(),
+        None => String::new(),
     };
+    let late = !why.is_empty();
+    let mut parts = Vec::new();
+    if late {
+        parts.push(format!("Commands are late: {}", why.join("; ")));
+    } else {
+        parts.push("Commands on time".to_string());
+    }
+    if !newest.is_empty() {
+        parts.push(newest);
+    }
+    parts.push(format!("{ctl}, {who} commands."));
     Lateness {
         late,
+        uplink_delay_s,
         robot_cmd_age_s,
         unacked_s,
         telemetry_age_s,
-        message,
+        message: parts.join("; "),
     }
 }
 
@@ -423,6 +439,7 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
     let late = lateness(
         tel.map(|t| &t.tel),
         telemetry_age_s,
+        v.uplink_delay_s,
         v.last_human.as_ref(),
         now_s,
         &drv,
@@ -581,15 +598,21 @@ mod tests {
 
     #[test]
     fn banner_says_why_and_who() {
+        // 30 s uplink: late, with the command's age, the controller and the driver.
         let t = tel(Some(30.0));
-        let l = lateness(Some(&t), Some(30.0), None, Some(40.0), &Driver::Script);
+        let l = lateness(Some(&t), Some(30.0), Some(30.0), None, Some(40.0), &Driver::Script);
         assert!(l.late);
-        assert!(l.message.contains("30.0 s old"), "{}", l.message);
+        assert!(l.message.contains("reach the robot 30.0 s after"), "{}", l.message);
+        assert!(l.message.contains("newest command is 30.0 s old"), "{}", l.message);
         assert!(l.message.contains("controller spid (assisted)"), "{}", l.message);
         assert!(l.message.contains("scripted operator"), "{}", l.message);
+        // Fast link: on time.
         let t = tel(Some(0.1));
-        let l = lateness(Some(&t), Some(0.1), None, Some(10.1), &Driver::Script);
+        let l = lateness(Some(&t), Some(0.1), Some(0.1), None, Some(10.1), &Driver::Script);
         assert!(!l.late, "{}", l.message);
+        // A human who sent one command a while ago on a fast link: not late, but its age is shown.
+        let l = lateness(Some(&tel(Some(12.0))), Some(0.1), Some(0.1), None, Some(10.1), &Driver::Script);
+        assert!(!l.late && l.message.contains("12.0 s old"), "{}", l.message);
         let h = HumanCmd {
             user: "ann".into(),
             kind: "command",
@@ -603,11 +626,13 @@ mod tests {
             user: "ann".into(),
             since_unix_s: 0.0,
         };
-        let l = lateness(Some(&t), Some(0.1), Some(&h), Some(10.0), &d);
+        let l = lateness(Some(&t), Some(0.1), Some(0.1), Some(&h), Some(10.0), &d);
         assert!(l.late);
         assert_eq!(l.unacked_s, Some(5.0));
         assert!(l.message.contains("operator ann"), "{}", l.message);
-        let l = lateness(None, None, None, None, &Driver::Nobody);
+        let l = lateness(Some(&t), Some(4.0), None, None, Some(14.0), &d);
+        assert!(l.late && l.message.contains("4.0 s old"), "{}", l.message);
+        let l = lateness(None, None, None, None, None, &Driver::Nobody);
         assert!(l.late && l.message.contains("no telemetry"), "{}", l.message);
     }
 

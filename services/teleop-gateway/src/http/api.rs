@@ -155,11 +155,7 @@ pub struct MapDto<'a> {
 pub async fn map(State(app): State<App>, _a: Authed) -> Response {
     let g = &app.mission.grid;
     let path = &app.mission.legs[0].path;
-    // Every 5th point is plenty for drawing (the planner's cells are 5 cm).
-    let mut route: Vec<[f64; 2]> = path.points_m.iter().step_by(5).copied().collect();
-    if let Some(last) = path.points_m.last() {
-        route.push(*last);
-    }
+    let route = path.points_m.clone();
     Json(MapDto {
         image: "/api/v1/map.png",
         resolution_m: g.resolution_m,

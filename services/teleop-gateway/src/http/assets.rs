@@ -60,7 +60,7 @@ pub fn grid_png(g: &OccupancyGrid) -> Vec<u8> {
         px.extend(
             g.occupied[row * g.width..(row + 1) * g.width]
                 .iter()
-                .map(|&o| if o { 60u8 } else { 248u8 }),
+                .map(|&o| if o { 176u8 } else { 252u8 }),
         );
     }
     let mut out = Vec::new();
