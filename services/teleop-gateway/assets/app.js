@@ -11,7 +11,7 @@ let mapInfo = null, mapImg = null;
 let ws = null, wsRetry = null;
 let lastTick = null, lastSlow = null;
 let speedPlot = null, delayPlot = null, trainPlot = null;
-let policySeen = null;
+let policySeen; // undefined until the first slow frame, so the first one fetches the curve
 let dirty = false;
 let auditTimer = null;
 const buf = { t: [], v: [], vt: [], vr: [], vc: [], vp: [], up: [], down: [] };
@@ -336,7 +336,7 @@ function onSlow(f) {
   $('presence').replaceChildren(...f.presence.map((p) => {
     const li = document.createElement('li');
     li.className = p.alive ? 'alive' : '';
-    li.textContent = `${p.service}/${p.instance} — ${p.alive ? 'up' : 'DOWN'} since ${new Date(p.since_unix_s * 1000).toLocaleTimeString()}`;
+    li.textContent = `${p.service}/${p.instance} — ${p.alive ? 'up' : 'DOWN'} (seen ${new Date(p.since_unix_s * 1000).toLocaleTimeString()})`;
     return li;
   }));
   // Policy.
