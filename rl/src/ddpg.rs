@@ -83,6 +83,10 @@ pub struct DdpgConfig {
     pub adam_beta1: f32,
     pub adam_beta2: f32,
     pub adam_eps: f32,
+    /// Actor output layer drawn from U(±limit) instead of Glorot, so the untrained actor
+    /// outputs ≈ 0 (Lillicrap et al. 2016, §7: 3·10⁻³). `None`: Glorot like every layer.
+    #[serde(default)]
+    pub actor_out_init: Option<f32>,
     /// Seed of every random choice (init, exploration, smoothing): same seed, same run.
     pub seed: u64,
 }
@@ -116,6 +120,7 @@ impl DdpgConfig {
             adam_beta1: 0.9,
             adam_beta2: 0.999,
             adam_eps: 1e-8,
+            actor_out_init: Some(3e-3),
             seed: 0,
         }
     }
@@ -144,6 +149,7 @@ impl DdpgConfig {
             twin_critics: true,
             target_smoothing: true,
             policy_delay: 2,
+            actor_out_init: None,
             ..Self::paper(3, 1)
         }
     }
@@ -247,7 +253,10 @@ impl Ddpg {
             acts.push(out_act);
             Mlp::new(&sizes, &acts, rng)
         };
-        let actor = net(s, &cfg.actor_hidden, a, Activation::Tanh, &mut rng)?;
+        let mut actor = net(s, &cfg.actor_hidden, a, Activation::Tanh, &mut rng)?;
+        if let Some(limit) = cfg.actor_out_init {
+            actor.init_output_layer_uniform(limit, &mut rng);
+        }
         let n_critics = if cfg.twin_critics { 2 } else { 1 };
         let mut critic = Vec::new();
         for _ in 0..n_critics {

@@ -224,6 +224,16 @@ impl Mlp {
         Ok(m)
     }
 
+    /// Redraws the output layer's weights and biases from U(−limit, limit).
+    pub fn init_output_layer_uniform<R: Rng + ?Sized>(&mut self, limit: f32, rng: &mut R) {
+        if let Some(l) = self.layers.last_mut() {
+            let limit = limit.abs().max(f32::MIN_POSITIVE);
+            for w in l.w.iter_mut().chain(l.b.iter_mut()) {
+                *w = rng.random_range(-limit..limit);
+            }
+        }
+    }
+
     /// All-zero network of the given shape (`sizes` = [n_in, h1, ..., n_out]).
     pub fn zeros(sizes: &[usize], acts: &[Activation]) -> Result<Self, RlError> {
         if sizes.len() < 2 || sizes.iter().any(|&s| s == 0) {

@@ -93,6 +93,8 @@ pub enum Phase {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intent {
     pub v_ref_mps: f64,
+    /// The route's planned speed where the operator looks (0 while stopped at an end).
+    pub v_plan_mps: f64,
     pub leg: usize,
     pub phase: Phase,
 }
@@ -258,8 +260,15 @@ impl ScriptedOperator {
     }
 
     fn intent(&self, v: f64) -> Intent {
+        let v_plan_mps = match self.phase {
+            Phase::Dwelling { .. } => 0.0,
+            _ => self.mission.legs[self.leg]
+                .profile
+                .at(self.s_m + PLAN_LOOKAHEAD_M),
+        };
         Intent {
             v_ref_mps: v,
+            v_plan_mps,
             leg: self.leg,
             phase: self.phase,
         }

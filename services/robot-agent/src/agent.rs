@@ -133,7 +133,10 @@ pub struct RobotAgent {
     // The learned controller.
     pub policy: PolicySlot,
     exploration: Option<Exploration>,
-    rl_target_mps: f64,
+    /// Gain on the planned speed chosen at the last RL step (`ddpg`).
+    rl_gain: f64,
+    /// Person detector range at the previous RL step, m.
+    person_range_prev_m: f64,
     episode: u64,
     step_index: u64,
     steps: Vec<ExperienceStep>,
@@ -184,7 +187,8 @@ impl RobotAgent {
             exploration: cfg
                 .explore
                 .map(|(s0, d, m, seed)| Exploration::new(s0, d, m, seed)),
-            rl_target_mps: 0.0,
+            rl_gain: 1.0,
+            person_range_prev_m: f64::INFINITY,
             episode: 0,
             step_index: 0,
             steps: Vec::new(),
@@ -392,7 +396,7 @@ impl RobotAgent {
             (_, ControllerKind::Oracle) => self.oracle_v_ref,
             // The learned controller arrives with the learner; until a policy
             // is loaded the robot falls back to SPID (SPEC §7).
-            (_, ControllerKind::Ddpg) if self.policy.actor().is_some() => self.rl_target_mps,
+            (_, ControllerKind::Ddpg) if self.policy.actor().is_some() => self.rl_gain * v_plan,
             (_, ControllerKind::Spid) | (_, ControllerKind::Ddpg) => v_plan,
         };
         (r, last)
@@ -405,11 +409,10 @@ impl RobotAgent {
                     self.cfg.controller,
                     ControllerKind::Naive | ControllerKind::Oracle
                 ))
-            || (self.cfg.controller == ControllerKind::Ddpg && self.policy.actor().is_some())
     }
 
     /// What the actor sees now.
-    fn observe(&self, hw: &HwState, v: f64, t: f64, dwelling: bool) -> Observation {
+    fn observe(&self, hw: &HwState, v: f64, dwelling: bool) -> Observation {
         let leg = &self.mission.legs[self.leg];
         let v_now = leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M);
         let reach = v_now.max(0.3);
@@ -456,15 +459,12 @@ impl RobotAgent {
                 plan(2.0),
                 plan(3.0),
             ],
-            last_cmd_mps: self.last_cmd.map(|c| c.0),
-            last_cmd_age_s: self.last_cmd.map_or(2.0 * 30.0, |c| t - c.1),
             door_ahead,
             person_range_m: hw.person_range_m,
+            person_range_prev_m: self.person_range_prev_m,
             front_range_m: hw.front_range_m,
             beacon_range_m,
             zone_occupancy,
-            dwelling,
-            since_arrival_s: self.arrived_at_s.map_or(0.0, |a| t - a),
         }
     }
 
@@ -475,22 +475,23 @@ impl RobotAgent {
         v: f64,
         t: f64,
         dwelling: bool,
-        v_plan: f64,
         out: &mut Outbox,
     ) {
-        let obs = self.observe(hw, v, t, dwelling).to_vec();
+        let obs = self.observe(hw, v, dwelling).to_vec();
+        self.person_range_prev_m = hw.person_range_m;
         let mut a = [0f32; rl::ACTION_DIM];
         let acted = match self.policy.actor() {
             Some(actor) => actor.forward_one(&obs, &mut a).is_ok(),
             None => false,
         };
         if !acted {
-            // No policy yet: SPID drives, and what it did is still experience.
-            a[0] = rl::speed_to_action(v_plan);
+            // No policy yet: SPID drives, which is action 0 (gain 1), and
+            // what it did is still experience.
+            a[0] = 0.0;
         } else if let Some(x) = self.exploration.as_mut() {
             a[0] = x.perturb(a[0]);
         }
-        self.rl_target_mps = rl::action_to_speed(a[0]);
+        self.rl_gain = rl::action_to_gain(a[0]);
         self.steps.push(ExperienceStep {
             index: self.step_index,
             t_s: t,
@@ -589,8 +590,13 @@ impl RobotAgent {
         } else {
             leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M)
         };
-        if self.cfg.controller == ControllerKind::Ddpg && hw.tick % rl::RL_STEP_TICKS == 0 {
-            self.rl_step(&hw, v, t, dwelling, v_plan, out);
+        // The policy shapes the speed while driving; departures keep the
+        // mission's dwell schedule, as with `spid`.
+        if self.cfg.controller == ControllerKind::Ddpg
+            && !dwelling
+            && hw.tick % rl::RL_STEP_TICKS == 0
+        {
+            self.rl_step(&hw, v, t, dwelling, out);
         }
         let (v_ref, last) = self.reference_mps(v_plan, t);
         // Nobody may drive past the end of the route: cap by the stopping distance.

@@ -3,11 +3,25 @@
 //!
 //! The actor acts from what the robot knows *now* — its speed and
 //! acceleration, the planned speed now and 1, 2, 3 s ahead (paper: "current
-//! and the following three-second goal speeds"), the last operator command
-//! received and its age, and the IoT readings ahead. Its action is a target
-//! speed that the low-level tracker follows; the safety layer stays after it.
-//! The late operator commands are not inputs to the action's meaning: the
-//! learner turns them into the reward.
+//! and the following three-second goal speeds"), the people detector now and
+//! one step ago, the front range and the IoT readings ahead (door sensors,
+//! corridor beacons, zone occupancy). Its action is a *gain on
+//! the planned speed*: the tracker follows `gain · v_plan`, recomputed every
+//! control tick from the gain of the last RL step; the safety layer stays
+//! after it. Action 0 is gain 1, i.e. exactly what `spid` does, so
+//!
+//! * an untrained actor (output ≈ 0) already drives the route, and exploration
+//!   perturbs a sensible behaviour instead of a standstill;
+//! * the SPID fallback's experience (before the first policy arrives) is
+//!   on-policy data for action 0, not a different action space;
+//! * what is learnt is where the operator departs from the plan: slowing for
+//!   people and closed doors, pauses, their personal pace.
+//!
+//! The late operator commands are not inputs at all (SPEC §3): 30 s old, they
+//! say little about now, and an early policy latched onto them (it stopped
+//! until the first command arrived). The learner turns them into the reward.
+//! Nor is time since arrival: it only let the actor memorise the training
+//! world's timetable.
 
 use std::path::PathBuf;
 
@@ -18,16 +32,15 @@ use ward_proto::PolicyUpdate;
 use ward_rl::{Mlp, PolicyError, PolicyWeights};
 
 /// Observation size; see [`Observation::to_vec`] for the order.
-pub const STATE_DIM: usize = 16;
+pub const STATE_DIM: usize = 13;
 pub const ACTION_DIM: usize = 1;
 /// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
 pub const RL_STEP_TICKS: u64 = 5;
-/// Speed that action +1 stands for, m/s (action −1 is standstill).
-pub const V_MAX_MPS: f64 = 1.0;
+/// Gain on the planned speed that action +1 stands for (action 0: 1, action −1: standstill).
+pub const GAIN_MAX: f64 = 1.1;
 /// Normalisers, so every feature is O(1).
 const RANGE_NORM_M: f64 = 8.0;
 const PERSON_NORM_M: f64 = 4.0;
-const AGE_NORM_S: f64 = 30.0;
 const DOOR_LOOK_M: f64 = 10.0;
 
 /// What the robot knows at an RL step, in SI units.
@@ -37,19 +50,17 @@ pub struct Observation {
     pub accel_mps2: f64,
     /// Planned speed now and 1, 2, 3 s ahead along the route.
     pub v_plan_mps: [f64; 4],
-    /// Last operator speed command received and how old it was on arrival-now.
-    pub last_cmd_mps: Option<f64>,
-    pub last_cmd_age_s: f64,
     /// Nearest door ahead on the route within 10 m: its distance and sensor's open fraction.
     pub door_ahead: Option<(f64, f64)>,
     pub person_range_m: f64,
+    /// The same one RL step (0.5 s) earlier: the operator reacts to people with a
+    /// human delay, so what the detector saw a moment ago predicts their hand.
+    pub person_range_prev_m: f64,
     pub front_range_m: f64,
     /// Smallest corridor-beacon range among beacons ahead within 10 m.
     pub beacon_range_m: Option<f64>,
     /// People counted in the robot's zone.
     pub zone_occupancy: Option<u32>,
-    pub dwelling: bool,
-    pub since_arrival_s: f64,
 }
 
 impl Observation {
@@ -63,32 +74,36 @@ impl Observation {
             self.v_plan_mps[1],
             self.v_plan_mps[2],
             self.v_plan_mps[3],
-            self.last_cmd_mps.unwrap_or(0.0),
-            (self.last_cmd_age_s / AGE_NORM_S).clamp(0.0, 2.0),
             (door_d / DOOR_LOOK_M).clamp(0.0, 1.0),
             door_open.clamp(0.0, 1.0),
             (self.person_range_m / PERSON_NORM_M).clamp(0.0, 1.0),
+            (self.person_range_prev_m / PERSON_NORM_M).clamp(0.0, 1.0),
             (self.front_range_m / RANGE_NORM_M).clamp(0.0, 1.0),
             (self.beacon_range_m.unwrap_or(RANGE_NORM_M) / RANGE_NORM_M).clamp(0.0, 1.0),
             f64::from(self.zone_occupancy.unwrap_or(0)).min(10.0) / 5.0,
-            if self.dwelling { 1.0 } else { 0.0 },
-            (self.since_arrival_s / AGE_NORM_S).clamp(0.0, 2.0),
         ];
         f.map(|x| if x.is_finite() { x as f32 } else { 0.0 })
     }
 }
 
-/// Action in [−1, 1] → target speed in [0, V_MAX]; a non-finite action means stop.
-pub fn action_to_speed(a: f32) -> f64 {
+/// Action in [−1, 1] → gain on the planned speed: piecewise linear through
+/// (−1, 0), (0, 1), (1, [`GAIN_MAX`]); a non-finite action means stop.
+pub fn action_to_gain(a: f32) -> f64 {
     if !a.is_finite() {
         return 0.0;
     }
-    (f64::from(a).clamp(-1.0, 1.0) + 1.0) / 2.0 * V_MAX_MPS
+    let a = f64::from(a).clamp(-1.0, 1.0);
+    if a <= 0.0 {
+        1.0 + a
+    } else {
+        1.0 + a * (GAIN_MAX - 1.0)
+    }
 }
 
-/// Target speed → action (for recording what a fallback controller did).
-pub fn speed_to_action(v_mps: f64) -> f32 {
-    ((2.0 * v_mps / V_MAX_MPS) - 1.0).clamp(-1.0, 1.0) as f32
+/// Gain → action (inverse of [`action_to_gain`] on [0, GAIN_MAX]).
+pub fn gain_to_action(g: f64) -> f32 {
+    let g = g.clamp(0.0, GAIN_MAX);
+    (if g <= 1.0 { g - 1.0 } else { (g - 1.0) / (GAIN_MAX - 1.0) }) as f32
 }
 
 /// Gaussian exploration around the actor's output, σ decaying each RL step (paper eq. 8–9).
@@ -316,11 +331,15 @@ mod tests {
     }
 
     #[test]
-    fn actions_map_to_speeds_and_back() {
-        assert_eq!(action_to_speed(-1.0), 0.0);
-        assert_eq!(action_to_speed(1.0), V_MAX_MPS);
-        assert!((action_to_speed(speed_to_action(0.37)) - 0.37).abs() < 1e-6);
-        assert_eq!(action_to_speed(f32::NAN), 0.0);
-        assert_eq!(action_to_speed(7.0), V_MAX_MPS);
+    fn actions_map_to_gains_and_back() {
+        assert_eq!(action_to_gain(-1.0), 0.0);
+        assert_eq!(action_to_gain(0.0), 1.0, "action 0 is what spid does");
+        assert_eq!(action_to_gain(1.0), GAIN_MAX);
+        for g in [0.0, 0.3, 0.99, 1.0, 1.1, GAIN_MAX] {
+            assert!((action_to_gain(gain_to_action(g)) - g).abs() < 1e-6, "{g}");
+        }
+        assert_eq!(action_to_gain(f32::NAN), 0.0);
+        assert_eq!(action_to_gain(7.0), GAIN_MAX);
+        assert_eq!(gain_to_action(1.0), 0.0);
     }
 }

@@ -29,6 +29,8 @@ pub struct SimConfig {
     pub lockstep: bool,
     /// Stop after this much simulated time.
     pub duration_s: Option<f64>,
+    /// Stop once the operator has reached this many goals (episodes of training).
+    pub stop_after_goals: Option<u32>,
     /// The teleop gateway instance whose watermarks gate lockstep ticks.
     pub teleop_instance: Id,
 }
@@ -43,6 +45,8 @@ pub struct TickRecord {
     pub theta_rad: f64,
     pub v_mps: f64,
     pub v_ref_mps: f64,
+    /// The route's planned speed at the robot (Fig. 7's v_plan).
+    pub v_plan_mps: f64,
     pub collisions: u32,
     pub clearance_m: f64,
     pub goals_reached: u32,
@@ -157,6 +161,7 @@ impl SimTask {
                     theta_rad: r.pose.theta_rad,
                     v_mps: r.v_mps,
                     v_ref_mps: intent.v_ref_mps,
+                    v_plan_mps: intent.v_plan_mps,
                     collisions: r.collisions,
                     clearance_m: r.min_clearance_m,
                     goals_reached: self.goals,
@@ -194,6 +199,9 @@ impl SimTask {
             if self.world.t_s() >= d - 1e-9 {
                 self.done = true;
             }
+        }
+        if self.cfg.stop_after_goals.is_some_and(|n| self.goals >= n) {
+            self.done = true;
         }
     }
 

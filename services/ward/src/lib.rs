@@ -2,12 +2,18 @@
 //!
 //! - [`scenario`]: one trial's configuration and the tasks it needs;
 //! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
-//! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics;
+//! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics, the paper's tables;
+//! - [`figures`]: the paper's figures from an evaluation;
 //! - [`metrics`]: the paper's metrics over a recorded trace (pure);
+//! - [`plots`]: the paper's figures as SVG + PNG;
+//! - [`train`]: online DDPG training in the loop, per-episode curves;
 //! - [`tune`]: the reproducible SPID gain search.
 
 pub mod embedded;
 pub mod eval;
+pub mod figures;
 pub mod metrics;
+pub mod plots;
 pub mod scenario;
+pub mod train;
 pub mod tune;

@@ -32,6 +32,8 @@ enum Cmd {
     Up(UpArgs),
     /// Evaluate controllers over many simulated trials (SPEC §5).
     Eval(EvalArgs),
+    /// Train `ddpg` online in the loop for some episodes; print the per-episode curve.
+    Train(TrainArgs),
     /// Re-run the SPID gain search on the training scenario and write the gains.
     TuneSpid(TuneArgs),
     /// Run the simulator service alone (world, scripted operator, network emulator).
@@ -125,9 +127,78 @@ struct EvalArgs {
     /// Write every trial's trace as CSV into this folder.
     #[arg(long)]
     trace_dir: Option<std::path::PathBuf>,
-    /// Train `ddpg` online for this many simulated seconds before evaluating it.
+    /// Train `ddpg` online in the loop for this many episodes (mission legs)
+    /// before evaluating it (learner and robot agent as deployed, exploring).
     #[arg(long)]
-    train_s: Option<f64>,
+    train_episodes: Option<u32>,
+    /// Gradient updates per transition while training.
+    #[arg(long, default_value_t = ward::train::UPDATES_PER_TRANSITION)]
+    updates_per_transition: f32,
+    /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
+    #[arg(long)]
+    replay_study: bool,
+    /// Noise-decay study: train once per ξ, e.g. `0.999,0.9996,0.9999,0.99999`.
+    #[arg(long, value_delimiter = ',')]
+    noise_study: Vec<f64>,
+    /// Write the paper's figures (SVG + PNG) into this folder.
+    #[arg(long)]
+    plots_dir: Option<std::path::PathBuf>,
+    /// Evaluate `ddpg` with this policy file (from `ward train --policy-out`).
+    #[arg(long)]
+    policy: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+struct TrainArgs {
+    /// Training episodes (mission legs, ~2 min simulated each).
+    #[arg(long, default_value_t = 60)]
+    episodes: u32,
+    #[arg(long, default_value = "30")]
+    delay: DelayProfile,
+    #[arg(long, default_value_t = ward::train::TRAIN_SEED)]
+    seed: u64,
+    /// Per-RL-step decay ξ of the exploration std (paper: 0.9996).
+    #[arg(long, default_value_t = 0.9996)]
+    noise_decay: f64,
+    /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
+    #[arg(long)]
+    sigma0: Option<f64>,
+    /// Replay weighting: algorithm1, eq10 or none.
+    #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
+    weighting: ward_rl::Weighting,
+    /// Gradient updates per transition.
+    #[arg(long, default_value_t = ward::train::UPDATES_PER_TRANSITION)]
+    updates_per_transition: f32,
+    /// TD3 options on top of DDPG (twin critics, target smoothing, delayed actor).
+    #[arg(long)]
+    td3: bool,
+    /// One JSON object on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Write the last published policy (JSON, checksummed) here.
+    #[arg(long)]
+    policy_out: Option<std::path::PathBuf>,
+    #[arg(long)]
+    spid_gains: Option<std::path::PathBuf>,
+}
+
+/// A policy file (`PolicyWeights` JSON), checked like a received policy.
+fn load_policy(path: &std::path::Path) -> anyhow::Result<ward_proto::PolicyUpdate> {
+    let text = std::fs::read(path).with_context(|| format!("read {}", path.display()))?;
+    let w: ward_rl::PolicyWeights =
+        serde_json::from_slice(&text).with_context(|| format!("parse {}", path.display()))?;
+    w.validate()
+        .with_context(|| format!("check {}", path.display()))?;
+    Ok(w.to_update(ward_proto::TrainingStats::default()))
+}
+
+fn parse_weighting(s: &str) -> Result<ward_rl::Weighting, String> {
+    match s.to_ascii_lowercase().as_str() {
+        "algorithm1" | "alg1" | "weighted" => Ok(ward_rl::Weighting::Algorithm1),
+        "eq10" => Ok(ward_rl::Weighting::Eq10),
+        "none" | "plain" => Ok(ward_rl::Weighting::None),
+        _ => Err(format!("unknown weighting {s:?}: algorithm1, eq10 or none")),
+    }
 }
 
 #[derive(Args)]
@@ -232,19 +303,57 @@ fn main() -> anyhow::Result<()> {
             let report = eval::run(&EvalConfig {
                 trials: a.trials,
                 first_seed: a.seed,
-                delay: a.delay,
+                delay: a.delay.clone(),
                 controllers: a.controllers,
                 duration_s: a.duration_s,
                 threads: threads(a.threads),
                 progress: true,
                 spid: spid_gains(&a.spid_gains)?,
                 trace_dir: a.trace_dir,
-                train_s: a.train_s,
+                train: a.train_episodes.map(|n| {
+                    let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
+                    t.updates_per_transition = a.updates_per_transition;
+                    t.progress = true;
+                    t
+                }),
+                replay_study: a.replay_study,
+                noise_study: a.noise_study,
+                plots_dir: a.plots_dir,
+                policy: match &a.policy {
+                    Some(p) => Some(load_policy(p)?),
+                    None => None,
+                },
             })?;
             if a.json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
                 print!("{}", eval::table(&report));
+            }
+            Ok(())
+        }
+        Cmd::Train(a) => {
+            let mission = Mission::embedded_ward();
+            let mut cfg = ward::train::TrainConfig::paper(a.episodes, a.delay);
+            cfg.seed = a.seed;
+            cfg.spid = spid_gains(&a.spid_gains)?;
+            cfg.noise_decay = a.noise_decay;
+            if let Some(s0) = a.sigma0 {
+                cfg.sigma0 = s0;
+            }
+            cfg.weighting = a.weighting;
+            cfg.updates_per_transition = a.updates_per_transition;
+            cfg.td3 = a.td3;
+            cfg.progress = true;
+            let (report, policy) = ward::train::train(&cfg, mission)?;
+            if let (Some(path), Some(p)) = (&a.policy_out, &policy) {
+                let w = ward_rl::PolicyWeights::from_update(p)?;
+                std::fs::write(path, serde_json::to_vec(&w)?)
+                    .with_context(|| format!("write {}", path.display()))?;
+            }
+            if a.json {
+                println!("{}", serde_json::to_string(&report)?);
+            } else {
+                print!("{}", ward::train::table(&report));
             }
             Ok(())
         }
@@ -288,7 +397,7 @@ fn main() -> anyhow::Result<()> {
                     Cmd::TeleopGateway(a) => run_service("teleop-gateway", a).await,
                     Cmd::RobotAgent(a) => run_service("robot-agent", a).await,
                     Cmd::Learner(a) => run_service("learner", a).await,
-                    Cmd::Eval(_) | Cmd::TuneSpid(_) => unreachable!("handled above"),
+                    Cmd::Eval(_) | Cmd::TuneSpid(_) | Cmd::Train(_) => unreachable!("handled above"),
                 }
             })
         }

@@ -119,6 +119,54 @@ pub fn trial_metrics(seed: u64, trace: &[TickRecord]) -> TrialMetrics {
     }
 }
 
+/// The indices of one training episode: the ticks between two goals.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct EpisodeMetrics {
+    /// 0 for the first leg (A → B), 1 for the way back, …
+    pub episode: u32,
+    pub n_error: f64,
+    pub mean_abs_diff: f64,
+    pub std_diff: f64,
+    pub duration_s: f64,
+}
+
+/// [`trial_metrics`]' indices per episode, the trace cut at every goal
+/// (`goals_reached` counts up as the operator arrives). The 0.5 s sampling
+/// runs over the whole trace, so the episodes' samples are exactly the trial's.
+pub fn episode_metrics(trace: &[TickRecord]) -> Vec<EpisodeMetrics> {
+    let mut out = Vec::new();
+    let mut next_t = SAMPLE_PERIOD_S;
+    let mut cur: Vec<(f64, f64)> = Vec::new();
+    let mut ep = trace.first().map_or(0, |r| r.goals_reached);
+    let mut t0 = trace.first().map_or(0.0, |r| r.t_s);
+    let mut close = |ep: u32, cur: &mut Vec<(f64, f64)>, dur: f64| {
+        let (el, eh) = error_runs(cur);
+        let st = stats(cur.iter(), el + eh);
+        out.push(EpisodeMetrics {
+            episode: ep,
+            n_error: st.n_error,
+            mean_abs_diff: st.mean_abs_diff,
+            std_diff: st.std_diff,
+            duration_s: dur,
+        });
+        cur.clear();
+    };
+    for r in trace {
+        if r.goals_reached != ep {
+            close(ep, &mut cur, r.t_s - t0);
+            ep = r.goals_reached;
+            t0 = r.t_s;
+        }
+        if r.t_s + 1e-9 >= next_t {
+            cur.push(((r.v_mps - r.v_ref_mps).abs() * 100.0, r.v_ref_mps * 100.0));
+            next_t += SAMPLE_PERIOD_S;
+        }
+    }
+    // The last episode is complete only if the run stopped at a goal.
+    let _ = trace.last().map(|r| r.t_s - t0);
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -132,6 +180,7 @@ mod tests {
             theta_rad: 0.0,
             v_mps: v,
             v_ref_mps: vref,
+            v_plan_mps: vref,
             collisions: 0,
             clearance_m: 1.0,
             goals_reached: 0,
@@ -159,6 +208,29 @@ mod tests {
         assert!((m.mean_abs_diff - 110.0 / 9.0).abs() < 1e-9);
         assert_eq!(m.high_speed.n_error, 2.0);
         assert_eq!(m.low_speed.samples, 0);
+    }
+
+    #[test]
+    fn episodes_are_cut_at_goals_and_keep_the_trials_samples() {
+        // 10 s in episode 0 (all exact), 10 s in episode 1 (diff 20 cm/s), then 2 s of a third.
+        let trace: Vec<_> = (1..=220)
+            .map(|i| {
+                let t = 0.1 * i as f64;
+                let mut r = rec(t, 0.5, 0.5);
+                r.goals_reached = (t / 10.0 - 1e-9).floor() as u32;
+                if r.goals_reached == 1 {
+                    r.v_mps = 0.7;
+                }
+                r
+            })
+            .collect();
+        let eps = episode_metrics(&trace);
+        assert_eq!(eps.len(), 2, "the unfinished third episode is not reported");
+        assert_eq!(eps[0].episode, 0);
+        assert_eq!(eps[0].n_error, 0.0);
+        assert_eq!(eps[1].n_error, 1.0);
+        assert!((eps[1].mean_abs_diff - 20.0).abs() < 1e-9);
+        assert!((eps[0].duration_s - 10.0).abs() < 0.11);
     }
 
     #[test]

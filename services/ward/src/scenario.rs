@@ -9,6 +9,7 @@ use ward_proto::{ControllerKind, Id};
 use ward_robot_agent::{AgentConfig, RobotAgent};
 use ward_sensor_gateway::{GatewayConfig, SensorGateway};
 use ward_sim::{DelayProfile, OperatorParams};
+use ward_runtime::Task as _;
 use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
 use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
@@ -22,6 +23,8 @@ pub struct Scenario {
     pub downlink: DelayProfile,
     pub lockstep: bool,
     pub duration_s: Option<f64>,
+    /// Stop once this many goals are reached (training episodes).
+    pub stop_after_goals: Option<u32>,
     pub operator: OperatorParams,
     pub spid: ward_robot_agent::spid::SpidGains,
     /// The learner's checkpoint file (resumed from when present).
@@ -30,6 +33,10 @@ pub struct Scenario {
     pub policy: Option<ward_proto::PolicyUpdate>,
     /// `ddpg`: explore around the actor (σ₀, decay per step, σ_min), for training.
     pub explore: Option<(f64, f64, f64)>,
+    /// The learner's configuration (default: the paper's preset for the robot's observation).
+    pub learner_cfg: Option<ward_learner::LearnerConfig>,
+    /// Training: a line on stderr per policy the learner publishes.
+    pub progress: bool,
 }
 
 impl Scenario {
@@ -43,11 +50,14 @@ impl Scenario {
             uplink: delay,
             lockstep: true,
             duration_s: Some(1800.0),
+            stop_after_goals: None,
             operator: OperatorParams::default(),
             spid: ward_robot_agent::spid::SpidGains::default(),
             learner_checkpoint: None,
             policy: None,
             explore: None,
+            learner_cfg: None,
+            progress: false,
         }
     }
 
@@ -56,10 +66,12 @@ impl Scenario {
         ward_learner::LearnerTask::new(ward_learner::LearnerTaskConfig {
             site: self.site.clone(),
             instance: main_id(),
-            learner: ward_learner::LearnerConfig::paper(
-                ward_robot_agent::ddpg::STATE_DIM,
-                ward_robot_agent::ddpg::ACTION_DIM,
-            ),
+            learner: self.learner_cfg.clone().unwrap_or_else(|| {
+                ward_learner::LearnerConfig::paper(
+                    ward_robot_agent::ddpg::STATE_DIM,
+                    ward_robot_agent::ddpg::ACTION_DIM,
+                )
+            }),
             checkpoint: self.learner_checkpoint.clone(),
             checkpoint_every_updates: 1000,
             max_updates_per_batch: 100,
@@ -105,6 +117,7 @@ impl Scenario {
                 operator: self.operator.clone(),
                 lockstep: self.lockstep,
                 duration_s: self.duration_s,
+                stop_after_goals: self.stop_after_goals,
                 teleop_instance: main_id(),
             },
             mission.clone(),
@@ -174,6 +187,7 @@ struct PolicyTap {
     id: ward_runtime::TaskId,
     key: String,
     last: std::sync::Arc<std::sync::Mutex<Option<ward_proto::PolicyUpdate>>>,
+    progress: bool,
 }
 
 impl ward_runtime::Task for PolicyTap {
@@ -185,6 +199,13 @@ impl ward_runtime::Task for PolicyTap {
     }
     fn on_message(&mut self, key: &str, payload: &[u8], _out: &mut ward_runtime::Outbox) {
         if let Ok(env) = ward_proto::decode::<ward_proto::PolicyUpdate>(key, payload) {
+            if self.progress {
+                let st = &env.body.stats;
+                eprintln!(
+                    "  t={:>6.0}s policy v{:<3} episodes {:>3} transitions {:>6} updates {:>6} avg reward {:>7.3} avg Q {:>7.3}",
+                    env.stamp_s, env.body.version, st.episodes, st.transitions, st.updates, st.avg_reward, st.avg_q
+                );
+            }
             if let Ok(mut l) = self.last.lock() {
                 *l = Some(env.body);
             }
@@ -192,33 +213,88 @@ impl ward_runtime::Task for PolicyTap {
     }
 }
 
+/// Runs a task on the bus while the caller keeps a handle on it.
+struct Shared<T: ward_runtime::Task> {
+    id: ward_runtime::TaskId,
+    inner: std::sync::Arc<std::sync::Mutex<T>>,
+}
+
+impl<T: ward_runtime::Task> ward_runtime::Task for Shared<T> {
+    fn id(&self) -> &ward_runtime::TaskId {
+        &self.id
+    }
+    fn subscriptions(&self) -> Vec<String> {
+        self.inner.lock().map(|t| t.subscriptions()).unwrap_or_default()
+    }
+    fn on_message(&mut self, key: &str, payload: &[u8], out: &mut ward_runtime::Outbox) {
+        if let Ok(mut t) = self.inner.lock() {
+            t.on_message(key, payload, out);
+        }
+    }
+    fn on_start(&mut self, out: &mut ward_runtime::Outbox) {
+        if let Ok(mut t) = self.inner.lock() {
+            t.on_start(out);
+        }
+    }
+}
+
+/// What online training leaves behind.
+pub struct Trained {
+    /// The last policy the learner published (none: it never published).
+    pub policy: Option<ward_proto::PolicyUpdate>,
+    /// The learner after training (its per-episode statistics, counters).
+    pub learner: ward_learner::LearnerTask,
+    /// Ground truth of the training run.
+    pub trace: Vec<ward_sim_service::TickRecord>,
+}
+
 impl Scenario {
-    /// Trains `ddpg` online for `duration_s` simulated seconds (learner and
-    /// robot agent on the in-process bus, exactly as deployed), exploring;
-    /// returns the last policy the learner published.
-    pub fn train_inproc(
-        &self,
-        mission: Arc<Mission>,
-    ) -> anyhow::Result<Option<ward_proto::PolicyUpdate>> {
+    /// Trains `ddpg` online (learner and robot agent on the in-process bus,
+    /// exactly as deployed), exploring, until `duration_s` or
+    /// `stop_after_goals`; returns the last policy the learner published.
+    pub fn train_inproc(&self, mission: Arc<Mission>) -> anyhow::Result<Trained> {
         let mut s = self.clone();
         s.lockstep = true;
         s.controller = ControllerKind::Ddpg;
         let tasks = s.build(mission)?;
-        let learner = s.learner()?;
+        let trace = tasks.sim.trace();
+        let learner = std::sync::Arc::new(std::sync::Mutex::new(s.learner()?));
+        let learner_id = learner
+            .lock()
+            .map_err(|_| anyhow::anyhow!("learner lock poisoned"))?
+            .id()
+            .clone();
         let last = std::sync::Arc::new(std::sync::Mutex::new(None));
         let mut bus = tasks.into_bus();
-        bus.add(Box::new(learner));
+        bus.add(Box::new(Shared {
+            id: learner_id,
+            inner: learner.clone(),
+        }));
         bus.add(Box::new(PolicyTap {
             id: ward_runtime::TaskId::new("policy-tap", "eval")?,
             key: ward_proto::Keys::new(s.site.clone()).learner_policy(),
             last: last.clone(),
+            progress: s.progress,
         }));
         bus.start();
         bus.run();
-        let out = last
+        drop(bus);
+        let policy = last
             .lock()
             .map_err(|_| anyhow::anyhow!("policy lock poisoned"))?
             .clone();
-        Ok(out)
+        let learner = std::sync::Arc::try_unwrap(learner)
+            .map_err(|_| anyhow::anyhow!("learner still shared"))?
+            .into_inner()
+            .map_err(|_| anyhow::anyhow!("learner lock poisoned"))?;
+        let trace = trace
+            .lock()
+            .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
+            .clone();
+        Ok(Trained {
+            policy,
+            learner,
+            trace,
+        })
     }
 }

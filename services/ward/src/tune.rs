@@ -70,7 +70,11 @@ pub fn tune(
                     progress: false,
                     spid: gains,
                     trace_dir: None,
-                    train_s: None,
+                    train: None,
+                    replay_study: false,
+                    noise_study: Vec::new(),
+                    plots_dir: None,
+                    policy: None,
                 })?;
                 let c = r
                     .controllers
