@@ -193,6 +193,11 @@ impl PolicySlot {
         self.active.as_ref().map(|(v, _)| *v)
     }
 
+    /// Version validated and waiting for the next tick's swap, if any.
+    pub fn pending_version(&self) -> Option<u64> {
+        self.pending.as_ref().map(|p| p.0)
+    }
+
     pub fn actor(&self) -> Option<&Mlp> {
         self.active.as_ref().map(|(_, m)| m)
     }

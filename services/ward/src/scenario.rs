@@ -37,6 +37,8 @@ pub struct Scenario {
     pub learner_cfg: Option<ward_learner::LearnerConfig>,
     /// Training: a line on stderr per policy the learner publishes.
     pub progress: bool,
+    /// `ddpg`: where the robot keeps its last good policy.
+    pub policy_store: Option<std::path::PathBuf>,
 }
 
 impl Scenario {
@@ -58,6 +60,7 @@ impl Scenario {
             explore: None,
             learner_cfg: None,
             progress: false,
+            policy_store: None,
         }
     }
 
@@ -144,6 +147,7 @@ impl Scenario {
         let mut acfg = AgentConfig::new(self.site.clone(), self.robot.clone(), self.controller);
         acfg.spid = self.spid.clone();
         acfg.initial_policy = self.policy.clone();
+        acfg.policy_store = self.policy_store.clone();
         acfg.explore = self
             .explore
             .map(|(s0, d, m)| (s0, d, m, self.seed ^ 0x5eed));
