@@ -19,10 +19,10 @@ if ! "$venv/bin/python" -c "import stable_baselines3, torch" 2>/dev/null; then
 fi
 cargo build -q --release -p ward-rl --example bench_learner
 echo "== ward-rl (Rust, nalgebra, 1 thread)"
-ours=$(taskset -c 0 ./target/release/examples/bench_learner "$batch" 17)
+ours=$(taskset -c 0 ./target/release/examples/bench_learner "$batch" 13)
 echo "$ours"
 echo "== Stable-Baselines3 DDPG (PyTorch, 1 thread)"
-theirs=$(OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 taskset -c 0 "$venv/bin/python" bench/sb3_ddpg.py "$batch" 17)
+theirs=$(OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 taskset -c 0 "$venv/bin/python" bench/sb3_ddpg.py "$batch" 13)
 echo "$theirs"
 u_ours=$(echo "$ours" | awk '/^ddpg_updates_per_s/ {print $2}')
 u_sb3=$(echo "$theirs" | awk '/^sb3_updates_per_s/ {print $2}')

@@ -21,7 +21,7 @@ torch.set_num_threads(1)
 torch.set_num_interop_threads(1)
 
 batch = int(sys.argv[1]) if len(sys.argv) > 1 else 256
-obs_dim = int(sys.argv[2]) if len(sys.argv) > 2 else 17
+obs_dim = int(sys.argv[2]) if len(sys.argv) > 2 else 13
 
 
 class Robot(gym.Env):

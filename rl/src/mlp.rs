@@ -139,6 +139,53 @@ fn transposed(m: &DMatrix<f32>) -> DMatrixView<'_, f32, Dyn, Dyn> {
 /// `matrixmultiply` through nalgebra's `gemm`; when any dimension is ≤ 5 nalgebra falls back
 /// to a column-slice path that mishandles non-unit row strides (debug UB check fires), so
 /// those small products are done here with plain loops.
+/// `z ← f(z + b)` column by column. The activation is matched once, outside
+/// the loops, so each arm is a plain loop the compiler vectorises (a match per
+/// element kept the batched forward scalar: 17 % of an update's time).
+fn bias_act(z: &mut [f32], b: &[f32], act: Activation) {
+    let rows = b.len();
+    match act {
+        Activation::Relu => {
+            for col in z.chunks_exact_mut(rows) {
+                for (v, &bi) in col.iter_mut().zip(b) {
+                    *v = (*v + bi).max(0.0);
+                }
+            }
+        }
+        Activation::Tanh => {
+            for col in z.chunks_exact_mut(rows) {
+                for (v, &bi) in col.iter_mut().zip(b) {
+                    *v = (*v + bi).tanh();
+                }
+            }
+        }
+        Activation::Identity => {
+            for col in z.chunks_exact_mut(rows) {
+                for (v, &bi) in col.iter_mut().zip(b) {
+                    *v += bi;
+                }
+            }
+        }
+    }
+}
+
+/// `δ ← δ ⊙ f'(y)`, the activation matched once (see [`bias_act`]).
+fn act_grad(delta: &mut [f32], y: &[f32], act: Activation) {
+    match act {
+        Activation::Relu => {
+            for (d, &yv) in delta.iter_mut().zip(y) {
+                *d = if yv > 0.0 { *d } else { 0.0 };
+            }
+        }
+        Activation::Tanh => {
+            for (d, &yv) in delta.iter_mut().zip(y) {
+                *d *= 1.0 - yv * yv;
+            }
+        }
+        Activation::Identity => {}
+    }
+}
+
 fn mul_views(
     out: &mut DMatrix<f32>,
     a: &DMatrixView<'_, f32, Dyn, Dyn>,
@@ -289,13 +336,7 @@ impl Mlp {
             let out = &mut rest[0];
             ensure_shape(out, l.w.nrows(), bsz);
             out.gemm(1.0, &l.w, &prev[i], 0.0);
-            let rows = l.w.nrows();
-            let (b, act) = (l.b.as_slice(), l.act);
-            for col in out.as_mut_slice().chunks_exact_mut(rows) {
-                for (z, &bi) in col.iter_mut().zip(b) {
-                    *z = act.apply(*z + bi);
-                }
-            }
+            bias_act(out.as_mut_slice(), l.b.as_slice(), l.act);
         }
         Ok(())
     }
@@ -337,9 +378,7 @@ impl Mlp {
             } else {
                 mul_views(delta, &transposed(&self.layers[i + 1].w), &view(&hi[0]));
             }
-            for (d, &yv) in delta.as_mut_slice().iter_mut().zip(y.as_slice()) {
-                *d *= l.act.grad_from_output(yv);
-            }
+            act_grad(delta.as_mut_slice(), y.as_slice(), l.act);
             if param_grads {
                 // dW = δ Xᵀ through a strided transposed view (no copy); db = Σ_batch δ.
                 let x = &cache.acts[i];

@@ -229,6 +229,13 @@ impl PolicySlot {
         })();
         match res {
             Ok((v, m, w)) => {
+                // Kept on disk now, on receipt, not at the swap: the fsync takes
+                // milliseconds and the swap runs inside a control tick.
+                if let Some(path) = &self.store {
+                    if let Err(e) = store_atomically(path, &w) {
+                        tracing::warn!(path = %path.display(), "could not keep policy on disk: {e}");
+                    }
+                }
                 self.pending = Some((v, m, w));
                 Ok(v)
             }
@@ -239,14 +246,9 @@ impl PolicySlot {
         }
     }
 
-    /// Called between control ticks: puts a pending policy in use and keeps it on disk.
+    /// Called between control ticks: puts a pending policy in use (a move, no I/O).
     pub fn swap(&mut self) -> Option<u64> {
-        let (v, m, w) = self.pending.take()?;
-        if let Some(path) = &self.store {
-            if let Err(e) = store_atomically(path, &w) {
-                tracing::warn!(path = %path.display(), "could not keep policy on disk: {e}");
-            }
-        }
+        let (v, m, _) = self.pending.take()?;
         self.active = Some((v, m));
         self.swaps += 1;
         Some(v)

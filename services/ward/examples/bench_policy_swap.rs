@@ -7,7 +7,8 @@
 //! actor networks on `learner/policy` at `rate_hz` (default 5, 25× the
 //! learner's cadence in `ward up`). The real agent, wrapped so its handlers
 //! can be timed, validates each one (checksum, shape, version) and swaps it in
-//! between control ticks, writing it to disk (fsync) as the last good policy.
+//! between control ticks; it keeps each validated one on disk (fsync) when it
+//! arrives, outside the control step.
 //!
 //! Printed, each beside its reference:
 //! * publish → validated and waiting at the agent (p50/p99/max, ms): the
@@ -221,7 +222,7 @@ async fn main() -> anyhow::Result<()> {
         pct(&mut log.swap_step_us, 1.0),
     );
     println!("control step without swap: n {steps} p50 {sp50:.0} us p99 {sp99:.0} us max {smax:.0} us");
-    println!("control step with swap (+ validate-free swap, fsync of the kept policy): n {swaps} p50 {wp50:.0} us p99 {wp99:.0} us max {wmax:.0} us");
+    println!("control step with swap: n {swaps} p50 {wp50:.0} us p99 {wp99:.0} us max {wmax:.0} us");
     println!(
         "missed control deadlines ({:.0} ms): {missed} of {}; worst step with swap = {:.2}% of the deadline",
         deadline_us / 1e3,

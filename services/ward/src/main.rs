@@ -74,6 +74,9 @@ struct Common {
     /// Learner checkpoint file: saved every 1000 updates, resumed from at start.
     #[arg(long, env = "WARD_LEARNER_CHECKPOINT")]
     learner_checkpoint: Option<std::path::PathBuf>,
+    /// Learner: publish the actor every this many gradient updates.
+    #[arg(long, env = "WARD_PUBLISH_EVERY_UPDATES", default_value_t = 200)]
+    publish_every_updates: u64,
 }
 
 #[derive(Args)]
@@ -240,6 +243,13 @@ fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
     s.duration_s = c.duration_s;
     s.spid = spid_gains(&c.spid_gains)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
+    let mut lc = ward_learner::LearnerConfig::paper(
+        ward_robot_agent::ddpg::STATE_DIM,
+        ward_robot_agent::ddpg::ACTION_DIM,
+    );
+    lc.publish_every_updates = c.publish_every_updates;
+    lc.updates_per_transition = ward::train::UPDATES_PER_TRANSITION;
+    s.learner_cfg = Some(lc);
     Ok(s)
 }
 
