@@ -186,6 +186,24 @@ fn act_grad(delta: &mut [f32], y: &[f32], act: Activation) {
     }
 }
 
+/// Dot product with eight independent accumulators: a plain `.sum()` of f32
+/// must add in order, which keeps it scalar; lanes let it vectorise.
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0f32; 8];
+    let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let tail: f32 = ar.iter().zip(br).map(|(x, y)| x * y).sum();
+    acc.iter().sum::<f32>() + tail
+}
+
 fn mul_views(
     out: &mut DMatrix<f32>,
     a: &DMatrixView<'_, f32, Dyn, Dyn>,
@@ -209,7 +227,18 @@ fn mul_views(
             let bj = &bd[j * bcs..j * bcs + k];
             for i in 0..m {
                 let ai = &ad[i * ars..i * ars + k];
-                o[i + j * m] = ai.iter().zip(bj).map(|(x, y)| x * y).sum();
+                o[i + j * m] = dot(ai, bj);
+            }
+        }
+    } else if m == 1 && bcs == 1 {
+        // A row vector times a row-contiguous (transposed) matrix, e.g. dW of a
+        // width-1 output layer: accumulate whole rows of b, contiguous.
+        o.fill(0.0);
+        for p in 0..k {
+            let ap = ad[p * acs];
+            let brow = &bd[p * brs..p * brs + n];
+            for (oj, &bv) in o.iter_mut().zip(brow) {
+                *oj += ap * bv;
             }
         }
     } else {
@@ -218,8 +247,15 @@ fn mul_views(
             let oj = &mut o[j * m..(j + 1) * m];
             for p in 0..k {
                 let bpj = bd[p * brs + j * bcs];
-                for (i, oi) in oj.iter_mut().enumerate() {
-                    *oi += ad[i * ars + p * acs] * bpj;
+                if ars == 1 {
+                    let acol = &ad[p * acs..p * acs + m];
+                    for (oi, &ai) in oj.iter_mut().zip(acol) {
+                        *oi += ai * bpj;
+                    }
+                } else {
+                    for (i, oi) in oj.iter_mut().enumerate() {
+                        *oi += ad[i * ars + p * acs] * bpj;
+                    }
                 }
             }
         }
@@ -335,7 +371,9 @@ impl Mlp {
             let (prev, rest) = cache.acts.split_at_mut(i + 1);
             let out = &mut rest[0];
             ensure_shape(out, l.w.nrows(), bsz);
-            out.gemm(1.0, &l.w, &prev[i], 0.0);
+            // Through `mul_views`: nalgebra's own loop for an output layer of
+            // width 1 is scalar (20 % of an update's time before this).
+            mul_views(out, &view(&l.w), &view(&prev[i]));
             bias_act(out.as_mut_slice(), l.b.as_slice(), l.act);
         }
         Ok(())

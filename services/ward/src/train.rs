@@ -21,10 +21,12 @@ use ward_sim::DelayProfile;
 use crate::metrics::episode_metrics;
 use crate::scenario::Scenario;
 
-/// Gradient updates per received transition. The paper gives none; 4 learns
-/// about twice as fast per episode as 1 on our ward (`ward train`), at 4× the
-/// learner's compute, which is cheap.
-pub const UPDATES_PER_TRANSITION: f32 = 4.0;
+/// Gradient updates per received transition. The paper gives none. On our ward
+/// (`ward train --episodes 60` then `ward eval --trials 3 --policy`, training
+/// seeds 2001 and 2002) 8 gave n_error 70 / 99 where 4 gave 91 / 106 and 16
+/// gave 92 (seed 2001): the experience is slow to come (two steps a second)
+/// and updates are cheap, so the learner reuses each transition more.
+pub const UPDATES_PER_TRANSITION: f32 = 8.0;
 
 /// The world seed of training runs (evaluation seeds are 1–15, tuning 1001–1006).
 pub const TRAIN_SEED: u64 = 2001;
