@@ -199,6 +199,14 @@ async fn dashboard_in_a_real_browser() {
     })
     .await;
     eprintln!("robot moved on the map from ({x0:.2}, {y0:.2}) to ({x1:.2}, {y1:.2})");
+    // The live plots redraw at the telemetry rate (≥ 5 Hz asked for).
+    let r0 = js(&c, "return window.wardStats.renders").await.as_f64().expect("renders");
+    let t0 = Instant::now();
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let r1 = js(&c, "return window.wardStats.renders").await.as_f64().expect("renders");
+    let hz = (r1 - r0) / t0.elapsed().as_secs_f64();
+    eprintln!("plots redrawn at {hz:.1} Hz in the browser");
+    assert!(hz >= 5.0, "plots redrawn at {hz:.1} Hz");
     let banner = text(&c, "#banner").await;
     assert!(banner.contains("controller spid"), "banner names the controller: {banner}");
     shot(&c, "01-dashboard-robot-moving.png").await;

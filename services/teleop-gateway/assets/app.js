@@ -15,6 +15,8 @@ let policySeen; // undefined until the first slow frame, so the first one fetche
 let dirty = false;
 let auditTimer = null;
 const buf = { t: [], v: [], vt: [], vr: [], vc: [], vp: [], up: [], down: [] };
+// Counters the browser test reads (frames received, plot redraws).
+window.wardStats = { ticks: 0, renders: 0 };
 
 async function api(method, path, body) {
   const opt = { method, headers: {}, credentials: 'same-origin' };
@@ -174,6 +176,7 @@ function makePlots() {
 
 function onTick(f) {
   lastTick = f;
+  window.wardStats.ticks += 1;
   buf.t.push(f.t_s);
   buf.v.push(f.v_mps);
   buf.vt.push(f.v_target_mps);
@@ -193,6 +196,7 @@ function render() {
   drawMap();
   const f = lastTick;
   if (!f) return;
+  window.wardStats.renders += 1;
   speedPlot.setData([buf.t, buf.v, buf.vt, buf.vr, buf.vc, buf.vp]);
   delayPlot.setData([buf.t, buf.up, buf.down]);
   $('v').textContent = `${fmt(f.v_mps)} m/s`;

@@ -208,23 +208,24 @@ async fn phase(
     cookie: &str,
     bus: &Arc<Mutex<Bus>>,
 ) -> anyhow::Result<Phase> {
-    let (cpu0, cl0) = cpu_s(CLIENT_THREAD);
+    let (cpu0, _) = cpu_s(CLIENT_THREAD);
     let t0 = Instant::now();
     let until = t0 + Duration::from_secs_f64(secs);
-    let stats: Vec<ClientStats> = if n == 0 {
+    let (stats, client_cpu_s): (Vec<ClientStats>, f64) = if n == 0 {
         tokio::time::sleep_until(until.into()).await;
-        Vec::new()
+        (Vec::new(), 0.0)
     } else {
         let cookie = cookie.to_string();
         let bus = Arc::clone(bus);
         // The clients get their own runtime on named threads so their CPU can be told apart.
-        tokio::task::spawn_blocking(move || -> anyhow::Result<Vec<ClientStats>> {
+        tokio::task::spawn_blocking(move || -> anyhow::Result<(Vec<ClientStats>, f64)> {
             let rt = tokio::runtime::Builder::new_multi_thread()
                 .worker_threads(1)
                 .thread_name(CLIENT_THREAD)
                 .enable_all()
                 .build()?;
-            rt.block_on(async move {
+            let (_, c0) = cpu_s(CLIENT_THREAD);
+            let out = rt.block_on(async move {
                 let hs: Vec<_> = (0..n)
                     .map(|_| tokio::spawn(client(addr, cookie.clone(), Arc::clone(&bus), until)))
                     .collect();
@@ -232,13 +233,16 @@ async fn phase(
                 for h in hs {
                     out.push(h.await??);
                 }
-                Ok(out)
-            })
+                anyhow::Ok(out)
+            })?;
+            // Read the client threads' CPU while they still exist.
+            let (_, c1) = cpu_s(CLIENT_THREAD);
+            Ok((out, c1 - c0))
         })
         .await??
     };
     let t1 = Instant::now();
-    let (cpu1, cl1) = cpu_s(CLIENT_THREAD);
+    let (cpu1, _) = cpu_s(CLIENT_THREAD);
     let wall = t1.duration_since(t0).as_secs_f64();
     let (ticks, missed, mut steps) = {
         let b = bus.lock().map_err(|_| anyhow::anyhow!("bus lock"))?;
@@ -247,7 +251,7 @@ async fn phase(
     let mut lat: Vec<f64> = stats.iter().flat_map(|s| s.latencies_ms.iter().copied()).collect();
     let hz: Vec<f64> = stats.iter().map(|s| s.frames as f64 / wall).collect();
     let total = 100.0 * (cpu1 - cpu0) / wall;
-    let clients = 100.0 * (cl1 - cl0) / wall;
+    let clients = 100.0 * client_cpu_s / wall;
     Ok(Phase {
         name: name.into(),
         clients: n,
@@ -369,11 +373,12 @@ pub async fn run(a: BenchArgs) -> anyhow::Result<()> {
             "phase", "ticks", "missed", "step50", "step99", "cpu%", "server%", "client%", "Hz min", "Hz mean", "lat p50", "lat p99", "lat max"
         );
         for p in [&reference, &loaded] {
+            let f = |x: f64, unit: &str| if x.is_finite() { format!("{x:.2}{unit}") } else { "-".into() };
             println!(
-                "{:<22} {:>6} {:>7} {:>5.2}ms {:>5.2}ms {:>6.1} {:>7.1} {:>7.1} {:>7.2} {:>8.2} {:>6.2}ms {:>6.2}ms {:>6.2}ms",
-                p.name, p.ticks, p.missed_deadlines, p.step_p50_ms, p.step_p99_ms, p.cpu_total_pct,
-                p.cpu_server_pct, p.cpu_clients_pct, p.frames_hz_min, p.frames_hz_mean,
-                p.latency_p50_ms, p.latency_p99_ms, p.latency_max_ms
+                "{:<22} {:>6} {:>7} {:>7} {:>7} {:>6.1} {:>7.1} {:>7.1} {:>7} {:>8} {:>8} {:>8} {:>8}",
+                p.name, p.ticks, p.missed_deadlines, f(p.step_p50_ms, "ms"), f(p.step_p99_ms, "ms"), p.cpu_total_pct,
+                p.cpu_server_pct, p.cpu_clients_pct, f(p.frames_hz_min, ""), f(p.frames_hz_mean, ""),
+                f(p.latency_p50_ms, "ms"), f(p.latency_p99_ms, "ms"), f(p.latency_max_ms, "ms")
             );
         }
         println!(
