@@ -146,6 +146,7 @@ pub enum KeyKind {
     HwActuation { robot: Id },
     RobotExperience { robot: Id },
     LearnerPolicy,
+    LearnerAck { robot: Id },
     Iot { kind: SensorKind, sensor: Id },
     SimTruth,
     SimOperator { robot: Id },
@@ -166,6 +167,7 @@ impl KeyKind {
             | KeyKind::HwState { robot }
             | KeyKind::HwActuation { robot }
             | KeyKind::RobotExperience { robot }
+            | KeyKind::LearnerAck { robot }
             | KeyKind::SimOperator { robot } => Some(robot),
             _ => None,
         }
@@ -236,6 +238,11 @@ impl Keys {
     }
     pub fn learner_policy(&self) -> String {
         format!("{}/learner/policy", self.base())
+    }
+    /// `ward/<site>/learner/ack/<robot>`: how much of the robot's experience
+    /// stream the learner holds (received, and durably checkpointed).
+    pub fn learner_ack(&self, robot: &Id) -> String {
+        format!("{}/learner/ack/{robot}", self.base())
     }
     /// `ward/<site>/robot/*/telemetry`: every robot's telemetry.
     pub fn all_telemetry(&self) -> String {
@@ -329,6 +336,7 @@ impl Keys {
             ["robot", r, "hw", "actuation"] => KeyKind::HwActuation { robot: id(r)? },
             ["robot", r, "experience"] => KeyKind::RobotExperience { robot: id(r)? },
             ["learner", "policy"] => KeyKind::LearnerPolicy,
+            ["learner", "ack", r] => KeyKind::LearnerAck { robot: id(r)? },
             ["iot", k, s] => KeyKind::Iot {
                 kind: SensorKind::parse(k).ok_or_else(|| err("unknown sensor kind"))?,
                 sensor: id(s)?,
@@ -414,6 +422,7 @@ mod tests {
                 KeyKind::RobotExperience { robot: r.clone() },
             ),
             (k.learner_policy(), KeyKind::LearnerPolicy),
+            (k.learner_ack(&r), KeyKind::LearnerAck { robot: r.clone() }),
             (
                 k.sim_operator(&r),
                 KeyKind::SimOperator { robot: r.clone() },

@@ -651,6 +651,43 @@ impl Message for ExperienceBatch {
     }
 }
 
+/// Learner → robot agent, on `learner/ack/<robot>`: how far the learner holds
+/// one experience stream (`src`, numbered by the envelope `seq`). Sent after
+/// every batch and every 2 s, so a robot can tell what to send again after a
+/// partition or a restart of either side (SPEC §7: nothing lost silently).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExperienceAck {
+    pub robot: Id,
+    /// The envelope `src` of the acknowledged stream, e.g. `robot-agent/r1`.
+    pub src: String,
+    /// Every batch with `seq < durable_next_seq` is in the learner's last
+    /// checkpoint (received, if the learner keeps no checkpoint): the robot may forget it.
+    pub durable_next_seq: u64,
+    /// The learner accepts batches strictly in order; this is the next one it will accept.
+    pub received_next_seq: u64,
+}
+
+impl Message for ExperienceAck {
+    const KIND: &'static str = "experience_ack";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::len("src", self.src.len(), 64)?;
+        if self.durable_next_seq > self.received_next_seq {
+            return Err(Invalid::Bad {
+                field: "durable_next_seq",
+                why: "beyond received_next_seq".into(),
+            });
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        robot_key(
+            kind,
+            &self.robot,
+            &[|k| matches!(k, KeyKind::LearnerAck { .. })],
+        )
+    }
+}
+
 /// How the learner is doing, shipped with each policy.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrainingStats {

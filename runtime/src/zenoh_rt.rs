@@ -24,8 +24,14 @@ pub struct ZenohConfig {
     pub listen: Vec<String>,
     pub connect: Vec<String>,
     pub multicast_scouting: bool,
-    /// A full zenoh JSON5 config file; the fields above override it.
+    /// A full zenoh JSON5 config file (TLS, ACL, link tuning); the fields
+    /// above override it, `listen`/`connect` only when not empty.
     pub config_file: Option<std::path::PathBuf>,
+    /// User name for zenoh's user/password authentication (`transport/auth/usrpwd`).
+    pub user: Option<String>,
+    /// File holding that user's password (first line), so the secret stays
+    /// out of command lines and environments.
+    pub password_file: Option<std::path::PathBuf>,
 }
 
 impl Default for ZenohConfig {
@@ -36,6 +42,8 @@ impl Default for ZenohConfig {
             connect: Vec::new(),
             multicast_scouting: false,
             config_file: None,
+            user: None,
+            password_file: None,
         }
     }
 }
@@ -77,16 +85,41 @@ impl ZenohConfig {
                 .map_err(|e| anyhow!("zenoh config {k}={v}: {e}"))
         };
         set(&mut c, "mode", serde_json::to_string(&self.mode)?)?;
-        set(
-            &mut c,
-            "listen/endpoints",
-            serde_json::to_string(&self.listen)?,
-        )?;
-        set(
-            &mut c,
-            "connect/endpoints",
-            serde_json::to_string(&self.connect)?,
-        )?;
+        // Without a file the endpoints are exactly the fields (no zenoh default
+        // listener); with one, empty fields leave the file's endpoints alone.
+        let file = self.config_file.is_some();
+        if !file || !self.listen.is_empty() {
+            set(
+                &mut c,
+                "listen/endpoints",
+                serde_json::to_string(&self.listen)?,
+            )?;
+        }
+        if !file || !self.connect.is_empty() {
+            set(
+                &mut c,
+                "connect/endpoints",
+                serde_json::to_string(&self.connect)?,
+            )?;
+        }
+        if let Some(u) = &self.user {
+            set(
+                &mut c,
+                "transport/auth/usrpwd/user",
+                serde_json::to_string(u)?,
+            )?;
+        }
+        if let Some(p) = &self.password_file {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("zenoh password file {}", p.display()))?;
+            let pw = text.lines().next().unwrap_or("").trim();
+            anyhow::ensure!(!pw.is_empty(), "zenoh password file {} is empty", p.display());
+            set(
+                &mut c,
+                "transport/auth/usrpwd/password",
+                serde_json::to_string(pw)?,
+            )?;
+        }
         set(
             &mut c,
             "scouting/multicast/enabled",

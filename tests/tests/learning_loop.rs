@@ -50,6 +50,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
         learner: lc,
         checkpoint: None,
         checkpoint_every_updates: 1000,
+        checkpoint_every_batches: 6,
         max_updates_per_batch: 50,
     })
     .expect("learner");

@@ -2,7 +2,8 @@
 //!
 //! Contents: the [`LearnerConfig`], the whole [`ward_rl::Ddpg`] (actor, critic(s), their
 //! targets, Adam moments and step counts, exploration σ, env-step and update counters, RNG
-//! state — `ward-rl`'s serde form), the replay buffer with its sampling RNG (optional:
+//! state — `ward-rl`'s serde form), the experience stream positions (next `seq` per robot
+//! stream, so batches are neither lost nor trained on twice across a restart), the replay buffer with its sampling RNG (optional:
 //! [`SaveOptions::include_replay`]; without it the resumed learner starts from an empty
 //! buffer, so it is no longer an exact resume), the trainer's counters (update credit,
 //! publication version, ingest stats) and the per-episode statistics. The reward joiner's
@@ -85,6 +86,7 @@ struct StateRef<'a> {
     version: u64,
     episodes: Vec<(&'a str, u64, EpisodeAcc)>,
     episode_seq: u64,
+    streams: Vec<(&'a str, u64)>,
 }
 
 #[derive(Deserialize)]
@@ -99,6 +101,9 @@ struct StateOwned {
     version: u64,
     episodes: Vec<(String, u64, EpisodeAcc)>,
     episode_seq: u64,
+    /// Absent in checkpoints written before experience acks existed.
+    #[serde(default)]
+    streams: Vec<(String, u64)>,
 }
 
 fn digest(header: &[u8], payload: &[u8]) -> [u8; 32] {
@@ -125,6 +130,7 @@ pub fn to_bytes(t: &Trainer, opts: &SaveOptions) -> Result<Vec<u8>, CheckpointEr
             .map(|((r, e), a)| (r.as_str(), *e, *a))
             .collect(),
         episode_seq: t.episode_seq,
+        streams: t.streams.iter().map(|(s, n)| (s.as_str(), *n)).collect(),
     };
     let mut payload = Vec::new();
     ciborium::into_writer(&state, &mut payload)
@@ -208,6 +214,7 @@ pub fn from_bytes(b: &[u8]) -> Result<Trainer, CheckpointError> {
         .map(|(r, e, a)| ((r, e), a))
         .collect();
     t.episode_seq = st.episode_seq;
+    t.streams = st.streams.into_iter().collect();
     Ok(t)
 }
 

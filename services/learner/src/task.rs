@@ -2,11 +2,18 @@
 //! `experience` stream, joins steps with the late operator commands into
 //! rewarded transitions, trains, publishes versioned actor weights on
 //! `learner/policy`, and checkpoints atomically so a restart resumes.
+//!
+//! Experience is taken strictly in `seq` order per stream and acknowledged on
+//! `learner/ack/<robot>` (received, and durable = in the last checkpoint), so
+//! a robot keeps and resends what a partition or a restart lost: no batch is
+//! lost and none is trained on twice.
 
 use std::path::PathBuf;
 
-use ward_proto::{decode, ExperienceBatch, Id, Keys, TrainingStats};
-use ward_runtime::{Counter, Outbox, Rejections, SeqEvent, SeqTracker, Task, TaskId};
+use std::collections::BTreeMap;
+
+use ward_proto::{decode, ExperienceAck, ExperienceBatch, Id, Keys, TrainingStats};
+use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::checkpoint;
 use crate::reward::RewardJoiner;
@@ -26,7 +33,13 @@ pub struct LearnerTaskConfig {
     pub checkpoint_every_updates: u64,
     /// Most updates run per received batch (keeps a burst from stalling the task).
     pub max_updates_per_batch: u64,
+    /// Also checkpoint once this many accepted batches are not yet in a checkpoint,
+    /// so robots need not hold unacknowledged experience for long.
+    pub checkpoint_every_batches: u64,
 }
+
+/// How often acks are repeated without new experience, s (real-time runs).
+pub const ACK_PERIOD_S: f64 = 2.0;
 
 pub struct LearnerTask {
     id: TaskId,
@@ -35,13 +48,29 @@ pub struct LearnerTask {
     pub trainer: Trainer,
     joiner: RewardJoiner,
     ready: Vec<Ready>,
-    seq: SeqTracker,
+    /// Per stream: the next `seq` in the last checkpoint (what robots may forget).
+    durable: BTreeMap<String, u64>,
+    /// Per stream: the robot it belongs to (to address its ack).
+    stream_robot: BTreeMap<String, Id>,
+    batches_since_checkpoint: u64,
+    /// Per stream: the `expected` at which a gap was last reported (report each once).
+    gap_seen: BTreeMap<String, u64>,
+    timer_calls: u64,
     last_checkpoint_updates: u64,
     stats: TrainingStats,
     pub rejections: Rejections,
+    /// Batches accepted (in order) and trained on.
     pub batches: Counter,
+    /// Batch numbers found missing when a later batch arrived first (after a
+    /// partition or restart); the robot resends them, so each is later either
+    /// accepted or still pending at the robot: this counts detections, not final loss.
     pub lost_batches: Counter,
+    /// Batches arriving ahead of a gap, dropped until the gap is resent.
+    pub out_of_order: Counter,
+    /// Batches already held (resent after an ack was lost), ignored.
+    pub duplicates: Counter,
     pub published: Counter,
+    pub checkpoints: Counter,
     key_policy: String,
 }
 
@@ -63,16 +92,27 @@ impl LearnerTask {
             },
             key_policy: keys.learner_policy(),
             keys,
+            durable: if cfg.checkpoint.is_some() {
+                trainer.streams.clone()
+            } else {
+                BTreeMap::new()
+            },
+            stream_robot: BTreeMap::new(),
+            batches_since_checkpoint: 0,
+            gap_seen: BTreeMap::new(),
+            timer_calls: 0,
             last_checkpoint_updates: trainer.total_updates(),
             trainer,
             joiner: RewardJoiner::default_config(),
             ready: Vec::new(),
-            seq: SeqTracker::default(),
             stats: TrainingStats::default(),
             rejections: Rejections::default(),
             batches: Counter::default(),
             lost_batches: Counter::default(),
+            out_of_order: Counter::default(),
+            duplicates: Counter::default(),
             published: Counter::default(),
+            checkpoints: Counter::default(),
             cfg,
         })
     }
@@ -127,17 +167,58 @@ impl LearnerTask {
             out.publish(&self.key_policy, stamp_s, &w.to_update(self.stats));
             self.published.inc();
         }
+        self.batches_since_checkpoint += 1;
         if let Some(path) = &self.cfg.checkpoint {
-            if self.trainer.total_updates()
-                >= self.last_checkpoint_updates + self.cfg.checkpoint_every_updates
-            {
+            let by_updates = self.trainer.total_updates()
+                >= self.last_checkpoint_updates + self.cfg.checkpoint_every_updates;
+            let by_batches = self.batches_since_checkpoint >= self.cfg.checkpoint_every_batches;
+            if by_updates || by_batches {
                 match checkpoint::save(&self.trainer, path) {
-                    Ok(()) => self.last_checkpoint_updates = self.trainer.total_updates(),
+                    Ok(()) => {
+                        self.last_checkpoint_updates = self.trainer.total_updates();
+                        self.batches_since_checkpoint = 0;
+                        self.durable = self.trainer.streams.clone();
+                        self.checkpoints.inc();
+                    }
                     Err(e) => tracing::warn!(path = %path.display(), "checkpoint failed: {e}"),
                 }
             }
+        } else {
+            // Nothing is durable without a checkpoint: acknowledge what was received.
+            self.durable = self.trainer.streams.clone();
         }
         let _ = key;
+    }
+
+    /// Acknowledges every known stream (or only `only`).
+    fn ack(&self, only: Option<&str>, stamp_s: f64, out: &mut Outbox) {
+        for (src, robot) in &self.stream_robot {
+            if only.is_some_and(|o| o != src) {
+                continue;
+            }
+            let received = self.trainer.streams.get(src).copied().unwrap_or(0);
+            let durable = self.durable.get(src).copied().unwrap_or(0).min(received);
+            out.publish(
+                &self.keys.learner_ack(robot),
+                stamp_s,
+                &ExperienceAck {
+                    robot: robot.clone(),
+                    src: src.clone(),
+                    durable_next_seq: durable,
+                    received_next_seq: received,
+                },
+            );
+        }
+    }
+
+    /// The stream counters, for logs and tests: (accepted, missing at gaps, out of order, duplicates).
+    pub fn stream_counts(&self) -> (u64, u64, u64, u64) {
+        (
+            self.batches.get(),
+            self.lost_batches.get(),
+            self.out_of_order.get(),
+            self.duplicates.get(),
+        )
     }
 }
 
@@ -153,15 +234,57 @@ impl Task for LearnerTask {
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
         match decode::<ExperienceBatch>(key, payload) {
             Ok(env) => {
-                self.batches.inc();
-                if let SeqEvent::Gap { missing } = self.seq.observe(&env.src, key, env.seq) {
-                    // Nothing is lost silently: a missing batch is counted and logged.
-                    self.lost_batches.add(missing);
-                    tracing::warn!(src = %env.src, missing, "experience batches missing");
+                self.stream_robot
+                    .insert(env.src.clone(), env.body.robot.clone());
+                // A stream never seen (not even in the checkpoint) starts where it is.
+                let expected = *self
+                    .trainer
+                    .streams
+                    .entry(env.src.clone())
+                    .or_insert(env.seq);
+                if env.seq < expected {
+                    self.duplicates.inc();
+                } else if env.seq > expected {
+                    // Nothing is lost silently: the gap is counted, logged and acked,
+                    // and the robot resends from `expected`; later batches wait for it.
+                    if self.gap_seen.get(&env.src) != Some(&expected) {
+                        tracing::warn!(src = %env.src, expected, got = env.seq, "experience batches missing; asking for a resend");
+                        self.lost_batches.add(env.seq - expected);
+                        self.gap_seen.insert(env.src.clone(), expected);
+                    }
+                    self.out_of_order.inc();
+                } else {
+                    self.trainer.streams.insert(env.src.clone(), expected + 1);
+                    self.batches.inc();
+                    self.on_batch(key, env.body, env.stamp_s, out);
                 }
-                self.on_batch(key, env.body, env.stamp_s, out);
+                self.ack(Some(&env.src), env.stamp_s, out);
             }
             Err(e) => self.rejections.reject(SERVICE, key, &e),
         }
+    }
+
+    fn timer_period_s(&self) -> Option<f64> {
+        Some(ACK_PERIOD_S)
+    }
+
+    fn on_timer(&mut self, now_s: f64, out: &mut Outbox) {
+        self.ack(None, now_s, out);
+        self.timer_calls += 1;
+        if self.timer_calls % 10 != 1 {
+            return;
+        }
+        tracing::info!(
+            target: "ward::experience",
+            accepted = self.batches.get(),
+            gaps = self.lost_batches.get(),
+            out_of_order = self.out_of_order.get(),
+            duplicates = self.duplicates.get(),
+            checkpoints = self.checkpoints.get(),
+            updates = self.trainer.total_updates(),
+            streams = ?self.trainer.streams,
+            durable = ?self.durable,
+            "learner experience in"
+        );
     }
 }

@@ -119,6 +119,10 @@ pub struct Trainer {
     pub(crate) version: u64,
     pub(crate) episodes: BTreeMap<(String, u64), EpisodeAcc>,
     pub(crate) episode_seq: u64,
+    /// Experience streams taken in, by envelope `src`: the next `seq` to accept.
+    /// Saved with the checkpoint, so a resumed learner knows which batches it
+    /// already holds and robots resend only the rest.
+    pub streams: BTreeMap<String, u64>,
 }
 
 /// The replay buffer's seed, derived from the DDPG seed (same seed, same run).
@@ -151,6 +155,7 @@ impl Trainer {
             version: 0,
             episodes: BTreeMap::new(),
             episode_seq: 0,
+            streams: BTreeMap::new(),
         }
     }
 

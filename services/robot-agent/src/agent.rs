@@ -14,13 +14,14 @@ use std::sync::Arc;
 use ward_nav::Mission;
 use ward_proto::{
     decode, AckOutcome, Action, Actuation, CommandAck, CommandSample, ControllerKind, DecodeError,
-    EStop, Envelope, ExperienceBatch, ExperienceStep, Goal, HwState, Id, IotReading, IotValue,
+    EStop, Envelope, ExperienceAck, ExperienceBatch, ExperienceStep, Goal, HwState, Id, IotReading, IotValue,
     KeyKind, Keys, LastCommand, Mode, OperatorCommand, PolicyUpdate, Pose2, RejectReason,
     Telemetry, Watermark,
 };
 use ward_runtime::{Outbox, Rejections, SeqEvent, SeqTracker, Task, TaskId};
 
 use crate::ddpg::{self as rl, Exploration, Observation, PolicySlot};
+use crate::experience::ExperienceOutbox;
 use crate::drive_model::DriveModel;
 use crate::pursuit::{wrap_pi, PurePursuit};
 use crate::safety::{Proposal, SafetyConfig, SafetyInput, SafetyLayer};
@@ -63,6 +64,9 @@ pub struct AgentConfig {
     pub experience_every_steps: usize,
     /// `ddpg`: a policy to start with (checked like any received one).
     pub initial_policy: Option<PolicyUpdate>,
+    /// `ddpg`: folder where experience batches wait until the learner has
+    /// checkpointed them (survives a restart of the agent); none: in memory only.
+    pub experience_spool: Option<std::path::PathBuf>,
 }
 
 impl AgentConfig {
@@ -83,6 +87,7 @@ impl AgentConfig {
             explore: None,
             experience_every_steps: 10,
             initial_policy: None,
+            experience_spool: None,
         }
     }
 }
@@ -138,12 +143,15 @@ pub struct RobotAgent {
     step_index: u64,
     steps: Vec<ExperienceStep>,
     cmd_samples: Vec<CommandSample>,
+    /// Experience sent but not yet durable at the learner.
+    pub experience: ExperienceOutbox,
     arrived_at_s: Option<f64>,
     /// Arc length of each door / beacon along each leg, for "what is ahead".
     door_s: [Vec<(Id, f64)>; 2],
     beacon_s: [Vec<(Id, f64)>; 2],
     k_policy: String,
     k_experience: String,
+    k_learner_ack: String,
     k_hw: String,
     k_cmd: String,
     k_estop: String,
@@ -172,6 +180,15 @@ impl RobotAgent {
             k_ack: keys.robot_ack(r),
             k_policy: keys.learner_policy(),
             k_experience: keys.robot_experience(r),
+            k_learner_ack: keys.learner_ack(r),
+            experience: ExperienceOutbox::new(
+                TaskId {
+                    service: Id::new(SERVICE)?,
+                    instance: r.clone(),
+                }
+                .src(),
+                cfg.experience_spool.clone(),
+            ),
             policy: {
                 let mut slot = PolicySlot::new(cfg.policy_store.clone());
                 if let Some(u) = &cfg.initial_policy {
@@ -298,6 +315,11 @@ impl RobotAgent {
                 },
                 Err(e) => self.reject(key, &e),
             }
+        } else if key == self.k_learner_ack {
+            match decode::<ExperienceAck>(key, payload) {
+                Ok(env) => self.experience.on_ack(&env.body),
+                Err(e) => self.reject(key, &e),
+            }
         } else if key == self.k_intent {
             match decode::<OperatorCommand>(key, payload) {
                 Ok(env) => {
@@ -356,6 +378,40 @@ impl RobotAgent {
         }
         self.pending_acks
             .push((env.src, env.seq, cmd.issued_at_s, outcome));
+    }
+
+    /// Picks the leg and arc length the pose is on: the nearest point of either
+    /// leg, preferring the leg whose direction the robot faces.
+    fn relocalise(&mut self, pose: Pose2) {
+        let p = [pose.x_m, pose.y_m];
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return;
+        }
+        // At the start of the first leg (a fresh mission): nothing to find.
+        let start = self.mission.legs[0].path.point_at(0.0);
+        if ((p[0] - start[0]).powi(2) + (p[1] - start[1]).powi(2)).sqrt() < 1.0 {
+            return;
+        }
+        let mut best: Option<(f64, usize, f64)> = None;
+        for (l, leg) in self.mission.legs.iter().enumerate() {
+            let s = leg.path.project(p, None);
+            let q = leg.path.point_at(s);
+            let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+            let facing = wrap_pi(leg.path.heading_at(s) - pose.theta_rad).abs();
+            // A metre of distance weighs like ~60° of heading: both legs share
+            // the corridor, so the heading is what tells them apart.
+            let cost = d + facing;
+            if best.is_none_or(|b| cost < b.0) {
+                best = Some((cost, l, s));
+            }
+        }
+        if let Some((_, l, s)) = best {
+            if l != self.leg || s > 1.0 {
+                tracing::info!(leg = l, s_m = s, "relocalised on the route");
+            }
+            self.leg = l;
+            self.s_m = s;
+        }
     }
 
     fn set_goal(&mut self, goal: Goal) {
@@ -515,7 +571,8 @@ impl RobotAgent {
             steps: std::mem::take(&mut self.steps),
             commands: std::mem::take(&mut self.cmd_samples),
         };
-        out.publish(&self.k_experience, t, &batch);
+        // Numbered and kept by the outbox until the learner has it durably.
+        self.experience.push(&self.k_experience, t, &batch, out);
     }
 
     /// A leg ended: close the episode.
@@ -534,6 +591,14 @@ impl RobotAgent {
         // New weights go in between ticks, never in the middle of one.
         if let Some(v) = self.policy.swap() {
             tracing::info!(version = v, "policy in use");
+        }
+        if self.last_t_s.is_none() {
+            // First tick of this process: the body may be anywhere on the route
+            // (the agent restarted mid-mission), so find where before steering.
+            self.relocalise(hw.pose);
+        }
+        if self.cfg.controller == ControllerKind::Ddpg {
+            self.experience.resend_due(&self.k_experience, t, out);
         }
         let dt = self.last_t_s.map_or(0.1, |l| (t - l).clamp(1e-3, 1.0));
         let sensor_age = self.last_t_s.map_or(0.0, |l| (t - l).max(0.0));
@@ -747,6 +812,7 @@ impl Task for RobotAgent {
         }
         if self.cfg.controller == ControllerKind::Ddpg {
             s.push(self.k_policy.clone());
+            s.push(self.k_learner_ack.clone());
         }
         if let Some(ups) = &self.cfg.lockstep_upstreams {
             for (svc, inst) in ups {

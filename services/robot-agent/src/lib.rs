@@ -9,6 +9,7 @@
 pub mod agent;
 pub mod ddpg;
 pub mod drive_model;
+pub mod experience;
 pub mod pursuit;
 pub mod safety;
 pub mod spid;

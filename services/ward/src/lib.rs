@@ -4,10 +4,14 @@
 //! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
 //! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics;
 //! - [`metrics`]: the paper's metrics over a recorded trace (pure);
-//! - [`tune`]: the reproducible SPID gain search.
+//! - [`tune`]: the reproducible SPID gain search;
+//! - [`router`]: `ward router`, a hospital node's Zenoh router, counting ACL denials;
+//! - [`probe`]: `ward probe`, health checks, waits and the chaos test's monitor.
 
 pub mod embedded;
 pub mod eval;
 pub mod metrics;
+pub mod probe;
+pub mod router;
 pub mod scenario;
 pub mod tune;

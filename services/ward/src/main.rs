@@ -1,6 +1,8 @@
 //! `ward`: one binary for every Ward service. `ward up` runs them all in one
 //! process (the embedded default); `ward <service>` runs one of them, for a
-//! deployment across nodes; `ward eval` evaluates controllers in simulation.
+//! deployment across nodes; `ward eval` evaluates controllers in simulation;
+//! `ward router` is a node's Zenoh router and `ward probe` the deployment's
+//! health checks and test instrument.
 
 use std::sync::Arc;
 
@@ -8,6 +10,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use tokio::sync::watch;
 use ward::embedded;
+use ward::probe::{self, ProbeCmd};
 use ward::eval::{self, EvalConfig};
 use ward::scenario::Scenario;
 use ward_nav::Mission;
@@ -44,6 +47,10 @@ enum Cmd {
     RobotAgent(ServiceArgs),
     /// Run the learner alone (trains DDPG from the robots' experience, streams weights).
     Learner(ServiceArgs),
+    /// Run a Zenoh router (one per hospital node; TLS, ACL and links from its config file).
+    Router(RouterArgs),
+    /// Look at a running deployment over Zenoh: health checks, waits, the chaos test's monitor.
+    Probe(ProbeArgs),
 }
 
 #[derive(Args, Clone)]
@@ -72,6 +79,9 @@ struct Common {
     /// Learner checkpoint file: saved every 1000 updates, resumed from at start.
     #[arg(long, env = "WARD_LEARNER_CHECKPOINT")]
     learner_checkpoint: Option<std::path::PathBuf>,
+    /// Robot agent state folder (last good policy, unacknowledged experience), kept across restarts.
+    #[arg(long, env = "WARD_AGENT_STATE_DIR")]
+    agent_state_dir: Option<std::path::PathBuf>,
 }
 
 #[derive(Args)]
@@ -84,6 +94,32 @@ struct UpArgs {
 struct ServiceArgs {
     #[command(flatten)]
     common: Common,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+#[derive(Args)]
+struct RouterArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+}
+
+#[derive(Args)]
+struct ProbeArgs {
+    /// Site id.
+    #[arg(long, env = "WARD_SITE", default_value = "gh1")]
+    site: Id,
+    /// Robot id.
+    #[arg(long, env = "WARD_ROBOT", default_value = "r1")]
+    robot: Id,
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    #[command(subcommand)]
+    cmd: ProbeCmd,
+}
+
+#[derive(Args)]
+struct ZenohArgs {
     /// Zenoh mode: peer, client or router.
     #[arg(long, env = "WARD_ZENOH_MODE", default_value = "peer")]
     mode: String,
@@ -96,6 +132,26 @@ struct ServiceArgs {
     /// A zenoh JSON5 config file (TLS, ACL, ...); the flags above override it.
     #[arg(long, env = "WARD_ZENOH_CONFIG")]
     zenoh_config: Option<std::path::PathBuf>,
+    /// Zenoh user name (user/password authentication to the router).
+    #[arg(long, env = "WARD_ZENOH_USER")]
+    zenoh_user: Option<String>,
+    /// File holding the Zenoh password (first line).
+    #[arg(long, env = "WARD_ZENOH_PASSWORD_FILE")]
+    zenoh_password_file: Option<std::path::PathBuf>,
+}
+
+impl ZenohArgs {
+    fn config(self, mode: Option<&str>) -> ZenohConfig {
+        ZenohConfig {
+            mode: mode.map_or(self.mode, str::to_string),
+            listen: self.listen,
+            connect: self.connect,
+            multicast_scouting: false,
+            config_file: self.zenoh_config,
+            user: self.zenoh_user,
+            password_file: self.zenoh_password_file,
+        }
+    }
 }
 
 #[derive(Args)]
@@ -169,16 +225,32 @@ fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
     s.duration_s = c.duration_s;
     s.spid = spid_gains(&c.spid_gains)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
+    s.agent_state_dir = c.agent_state_dir.clone();
     Ok(s)
 }
 
+/// Turns true on Ctrl-C or SIGTERM (`docker stop`: a container's PID 1 gets
+/// no default signal handling, so without this it would be killed after 10 s).
 fn shutdown_on_ctrl_c() -> watch::Receiver<bool> {
     let (tx, rx) = watch::channel(false);
     tokio::spawn(async move {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            tracing::info!("Ctrl-C: shutting down");
-            let _ = tx.send(true);
+        #[cfg(unix)]
+        let term = async {
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(mut s) => {
+                    s.recv().await;
+                }
+                Err(_) => std::future::pending::<()>().await,
+            }
+        };
+        #[cfg(not(unix))]
+        let term = std::future::pending::<()>();
+        tokio::select! {
+            r = tokio::signal::ctrl_c() => if r.is_err() { return },
+            _ = term => {}
         }
+        tracing::info!("signal: shutting down");
+        let _ = tx.send(true);
     });
     rx
 }
@@ -187,13 +259,7 @@ async fn run_service(which: &str, a: ServiceArgs) -> anyhow::Result<()> {
     let sc = scenario(&a.common, false)?;
     let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
     let tasks = sc.build(Arc::clone(&mission))?;
-    let zc = ZenohConfig {
-        mode: a.mode,
-        listen: a.listen,
-        connect: a.connect,
-        multicast_scouting: false,
-        config_file: a.zenoh_config,
-    };
+    let zc = a.zenoh.config(None);
     let session = open_session(&zc).await?;
     let stop = shutdown_on_ctrl_c();
     let o = RunOptions::default();
@@ -218,15 +284,23 @@ async fn run_service(which: &str, a: ServiceArgs) -> anyhow::Result<()> {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn")),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
     let cli = Cli::parse();
+    let filter = || {
+        tracing_subscriber::EnvFilter::try_from_default_env()
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"))
+    };
+    let fmt = tracing_subscriber::fmt::layer()
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()));
+    {
+        use tracing_subscriber::prelude::*;
+        // A router also counts the access-control denials zenoh reports (at trace level).
+        let denials = matches!(cli.cmd, Cmd::Router(_)).then(ward::router::DenialCounter::layer);
+        tracing_subscriber::registry()
+            .with(fmt.with_filter(filter()))
+            .with(denials)
+            .init();
+    }
     match cli.cmd {
         Cmd::Eval(a) => {
             let report = eval::run(&EvalConfig {
@@ -288,6 +362,21 @@ fn main() -> anyhow::Result<()> {
                     Cmd::TeleopGateway(a) => run_service("teleop-gateway", a).await,
                     Cmd::RobotAgent(a) => run_service("robot-agent", a).await,
                     Cmd::Learner(a) => run_service("learner", a).await,
+                    Cmd::Router(a) => {
+                        let stop = shutdown_on_ctrl_c();
+                        ward::router::run(&a.zenoh.config(Some("router")), stop).await
+                    }
+                    Cmd::Probe(a) => {
+                        let code = probe::run(
+                            &a.zenoh.config(None),
+                            a.site,
+                            a.robot,
+                            a.cmd,
+                            shutdown_on_ctrl_c(),
+                        )
+                        .await?;
+                        std::process::exit(code)
+                    }
                     Cmd::Eval(_) | Cmd::TuneSpid(_) => unreachable!("handled above"),
                 }
             })

@@ -30,6 +30,9 @@ pub struct Scenario {
     pub policy: Option<ward_proto::PolicyUpdate>,
     /// `ddpg`: explore around the actor (σ₀, decay per step, σ_min), for training.
     pub explore: Option<(f64, f64, f64)>,
+    /// The robot agent's own state folder (last good policy, experience spool),
+    /// kept across restarts of the agent; none: nothing kept.
+    pub agent_state_dir: Option<std::path::PathBuf>,
 }
 
 impl Scenario {
@@ -48,6 +51,7 @@ impl Scenario {
             learner_checkpoint: None,
             policy: None,
             explore: None,
+            agent_state_dir: None,
         }
     }
 
@@ -62,6 +66,7 @@ impl Scenario {
             ),
             checkpoint: self.learner_checkpoint.clone(),
             checkpoint_every_updates: 1000,
+            checkpoint_every_batches: 6,
             max_updates_per_batch: 100,
         })
     }
@@ -131,6 +136,10 @@ impl Scenario {
         let mut acfg = AgentConfig::new(self.site.clone(), self.robot.clone(), self.controller);
         acfg.spid = self.spid.clone();
         acfg.initial_policy = self.policy.clone();
+        if let Some(d) = &self.agent_state_dir {
+            acfg.policy_store = Some(d.join("policy.json"));
+            acfg.experience_spool = Some(d.join("experience"));
+        }
         acfg.explore = self
             .explore
             .map(|(s0, d, m)| (s0, d, m, self.seed ^ 0x5eed));
