@@ -157,11 +157,14 @@ struct Seen {
 
 type Shared = Arc<Mutex<Seen>>;
 
+/// Subscribes to the views named in `only` (all when `None`). A probe must
+/// not declare what its credentials may not see: each denial is counted by the router.
 async fn subscribe_all(
     session: &Session,
     keys: &Keys,
     robot: &Id,
     seen: Shared,
+    only: Option<&[&str]>,
 ) -> anyhow::Result<Vec<zenoh::pubsub::Subscriber<()>>> {
     let mut subs = Vec::new();
     let tel_key = keys.robot_telemetry(robot);
@@ -177,6 +180,9 @@ async fn subscribe_all(
         (keys.learner_policy(), "policy"),
     ];
     for (ke, what) in keys_and_handlers {
+        if only.is_some_and(|o| !o.contains(&what)) {
+            continue;
+        }
         let seen = seen.clone();
         let dkey = tel_key.clone();
         let sub = session
@@ -253,7 +259,26 @@ pub async fn run(
 ) -> anyhow::Result<i32> {
     let started = Instant::now();
     let keys = Keys::new(site);
-    let session = open_session(cfg).await?;
+    // A client waits for its router forever (deploy/zenoh/client.json5); a probe must not.
+    let open_within = match &cmd {
+        ProbeCmd::Wait { timeout_s, .. } => timeout_s.max(1.0),
+        _ => 60.0,
+    };
+    let session = match tokio::time::timeout(
+        Duration::from_secs_f64(open_within),
+        open_session(cfg),
+    )
+    .await
+    {
+        Ok(s) => s?,
+        Err(_) => {
+            println!(
+                "{}",
+                serde_json::json!({"ok": false, "error": "no session with the router", "elapsed_s": started.elapsed().as_secs_f64()})
+            );
+            return Ok(1);
+        }
+    };
     let seen: Shared = Arc::new(Mutex::new(Seen::default()));
     let code = match cmd {
         ProbeCmd::Wait {
@@ -261,12 +286,21 @@ pub async fn run(
             telemetry,
             timeout_s,
         } => {
-            let _subs = subscribe_all(&session, &keys, &robot, seen.clone()).await?;
+            let views: &[&str] = match telemetry {
+                None => &[],
+                Some(TelemetryView::Direct) => &["tel"],
+                Some(TelemetryView::Down) => &["tel_down"],
+            };
+            let _subs = subscribe_all(&session, &keys, &robot, seen.clone(), Some(views)).await?;
             let deadline = started + Duration::from_secs_f64(timeout_s.max(0.0));
             let mut missing: Vec<String>;
             let mut have;
             loop {
-                have = alive(&session, &keys).await?;
+                have = if want.is_empty() {
+                    BTreeSet::new()
+                } else {
+                    alive(&session, &keys).await?
+                };
                 missing = want.iter().filter(|w| !have.contains(*w)).cloned().collect();
                 let tel_ok = {
                     let s = seen.lock().map_err(|_| anyhow!("probe state poisoned"))?;
@@ -302,7 +336,7 @@ pub async fn run(
             0
         }
         ProbeCmd::Watch { interval_s } => {
-            let _subs = subscribe_all(&session, &keys, &robot, seen.clone()).await?;
+            let _subs = subscribe_all(&session, &keys, &robot, seen.clone(), None).await?;
             let mut tick = tokio::time::interval(Duration::from_secs_f64(interval_s.max(0.1)));
             loop {
                 tokio::select! {

@@ -1,0 +1,253 @@
+# The hospital deployment: three nodes, each with its own Zenoh router.
+#
+#   ops      router-ops      + teleop-gateway (operator API + dashboard, the only port published)
+#   ward     router-ward     + sim + sensor-gateway + robot-agent
+#   compute  router-compute  + learner
+#
+# One container per service (restart, kill and health per service); the
+# containers of a node share that node's private network and reach the other
+# nodes only through their router, which alone sits on the `backbone`
+# network: `docker network disconnect <project>_backbone <project>_router-ward_1`
+# cuts the ward node off. Routers talk mutual TLS; services are clients of
+# their node's router with their own user/password, limited by the routers'
+# access control to their own key-spaces (deploy/zenoh/router.json5).
+# monitor-ops and monitor-ward are read-only probes (`ward probe watch`):
+# instruments for operators and the chaos test, not part of the product.
+#
+# Start everything with deploy/hospital.sh up (it builds the base image, the
+# secrets and the image first); see deploy/README.md.
+version: "2.4"
+
+x-ward: &ward
+  image: ${WARD_IMAGE:-ward:local}
+  restart: unless-stopped
+  init: false
+  stop_grace_period: 10s
+  logging:
+    driver: json-file
+    options: { max-size: "20m", max-file: "3" }
+
+x-env: &env
+  RUST_LOG: ${WARD_RUST_LOG:-info,zenoh=warn}
+  WARD_SITE: ${WARD_SITE:-gh1}
+  WARD_ROBOT: ${WARD_ROBOT:-r1}
+  WARD_SEED: ${WARD_SEED:-1}
+  WARD_CONTROLLER: ${WARD_CONTROLLER:-ddpg}
+  WARD_DELAY: ${WARD_DELAY:-30}
+  WARD_ZENOH_MODE: client
+  WARD_ZENOH_CONFIG: /etc/ward/zenoh/client.json5
+  WARD_ZENOH_PASSWORD_FILE: /run/secrets/zenoh-password
+
+# A service is healthy when its own liveliness token is visible at its router.
+x-health: &health
+  interval: 15s
+  timeout: 12s
+  retries: 3
+  start_period: 20s
+
+x-router-env: &router-env
+  RUST_LOG: ${WARD_ROUTER_RUST_LOG:-info,zenoh=warn}
+  WARD_ZENOH_CONFIG: /etc/ward/zenoh/router.json5
+  WARD_ZENOH_PASSWORD_FILE: /run/secrets/zenoh-password
+
+services:
+  # ---------------------------------------------------------------- ops node
+  router-ops:
+    <<: *ward
+    command: ["router"]
+    hostname: router-ops
+    environment:
+      <<: *router-env
+      WARD_ZENOH_USER: router-ops
+      WARD_ZENOH_CONNECT: tls/router-ward:7447,tls/router-compute:7447
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/router-ops.pem:/run/secrets/router.pem:ro
+      - ./secrets/router-ops.key:/run/secrets/router.key:ro
+      - ./secrets/users.txt:/run/secrets/users.txt:ro
+      - ./secrets/pw/router-ops:/run/secrets/zenoh-password:ro
+    networks:
+      ops: { aliases: [router-ops] }
+      backbone: { aliases: [router-ops] }
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "--zenoh-config", "/etc/ward/zenoh/client.json5", "--mode", "client",
+             "--connect", "tcp/127.0.0.1:7448", "wait", "--timeout-s", "8"]
+
+  teleop-gateway:
+    <<: *ward
+    command: ["teleop-gateway"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: teleop-gateway
+      WARD_ZENOH_CONNECT: tcp/router-ops:7448
+      # The dashboard (HTTP API + UI) of the teleop gateway.
+      WARD_HTTP_LISTEN: 0.0.0.0:8080
+      WARD_AUDIT_DB: /var/lib/ward/audit/audit.db
+      WARD_USERS_FILE: /var/lib/ward/audit/users.toml
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/teleop-gateway:/run/secrets/zenoh-password:ro
+      - audit:/var/lib/ward/audit
+    ports:
+      # The only port published to the host: the operator dashboard.
+      - "${WARD_DASHBOARD_BIND:-127.0.0.1}:${WARD_DASHBOARD_PORT:-8080}:8080"
+    networks: [ops]
+    depends_on: [router-ops]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "teleop-gateway/main", "--timeout-s", "8"]
+
+  monitor-ops:
+    <<: *ward
+    command: ["probe", "watch", "--interval-s", "1"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: monitor
+      WARD_ZENOH_CONNECT: tcp/router-ops:7448
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/monitor:/run/secrets/zenoh-password:ro
+    networks: [ops]
+    depends_on: [router-ops]
+
+  # --------------------------------------------------------------- ward node
+  router-ward:
+    <<: *ward
+    command: ["router"]
+    hostname: router-ward
+    environment:
+      <<: *router-env
+      WARD_ZENOH_USER: router-ward
+      WARD_ZENOH_CONNECT: tls/router-compute:7447
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/router-ward.pem:/run/secrets/router.pem:ro
+      - ./secrets/router-ward.key:/run/secrets/router.key:ro
+      - ./secrets/users.txt:/run/secrets/users.txt:ro
+      - ./secrets/pw/router-ward:/run/secrets/zenoh-password:ro
+    networks:
+      ward: { aliases: [router-ward] }
+      backbone: { aliases: [router-ward] }
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "--zenoh-config", "/etc/ward/zenoh/client.json5", "--mode", "client",
+             "--connect", "tcp/127.0.0.1:7448", "wait", "--timeout-s", "8"]
+
+  sim:
+    <<: *ward
+    command: ["sim"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: sim
+      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/sim:/run/secrets/zenoh-password:ro
+    networks: [ward]
+    depends_on: [router-ward]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "sim/main", "--timeout-s", "8"]
+
+  sensor-gateway:
+    <<: *ward
+    command: ["sensor-gateway"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: sensor-gateway
+      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/sensor-gateway:/run/secrets/zenoh-password:ro
+    networks: [ward]
+    depends_on: [router-ward]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "sensor-gateway/main", "--timeout-s", "8"]
+
+  robot-agent:
+    <<: *ward
+    command: ["robot-agent"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: robot-agent
+      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+      WARD_AGENT_STATE_DIR: /var/lib/ward/agent
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/robot-agent:/run/secrets/zenoh-password:ro
+      - agent-state:/var/lib/ward/agent
+    networks: [ward]
+    depends_on: [router-ward]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "robot-agent/r1", "--timeout-s", "8"]
+
+  monitor-ward:
+    <<: *ward
+    command: ["probe", "watch", "--interval-s", "1"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: monitor
+      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/monitor:/run/secrets/zenoh-password:ro
+    networks: [ward]
+    depends_on: [router-ward]
+
+  # ------------------------------------------------------------ compute node
+  router-compute:
+    <<: *ward
+    command: ["router"]
+    hostname: router-compute
+    environment:
+      <<: *router-env
+      WARD_ZENOH_USER: router-compute
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/router-compute.pem:/run/secrets/router.pem:ro
+      - ./secrets/router-compute.key:/run/secrets/router.key:ro
+      - ./secrets/users.txt:/run/secrets/users.txt:ro
+      - ./secrets/pw/router-compute:/run/secrets/zenoh-password:ro
+    networks:
+      compute: { aliases: [router-compute] }
+      backbone: { aliases: [router-compute] }
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "--zenoh-config", "/etc/ward/zenoh/client.json5", "--mode", "client",
+             "--connect", "tcp/127.0.0.1:7448", "wait", "--timeout-s", "8"]
+
+  learner:
+    <<: *ward
+    command: ["learner"]
+    environment:
+      <<: *env
+      WARD_ZENOH_USER: learner
+      WARD_ZENOH_CONNECT: tcp/router-compute:7448
+      WARD_LEARNER_CHECKPOINT: /var/lib/ward/learner/learner.ckpt
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./secrets/pw/learner:/run/secrets/zenoh-password:ro
+      - checkpoints:/var/lib/ward/learner
+    networks: [compute]
+    depends_on: [router-compute]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "learner/main", "--timeout-s", "8"]
+
+networks:
+  # ops is not internal: it carries the dashboard's published port.
+  ops: {}
+  ward: { internal: true }
+  compute: { internal: true }
+  backbone: { internal: true }
+
+volumes:
+  audit: {}
+  checkpoints: {}
+  agent-state: {}
