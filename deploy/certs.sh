@@ -7,14 +7,13 @@
 #                                  the same pair serves both ends of mutual TLS)
 #   users.txt                      zenoh user/password dictionary (routers read it)
 #   pw/<user>                      one password file per zenoh user
-# Users: one per router, one per service, `monitor` (read-only probes) and
-# `intruder` (a valid login that matches no ACL subject, for the tests).
+# Users: one per router, one per service and `monitor` (read-only probes).
 # Idempotent: keeps what exists; FORCE=1 regenerates everything.
 set -euo pipefail
 cd "$(dirname "$0")"
 OUT=secrets
 NODES=(ops ward compute)
-USERS=(router-ops router-ward router-compute sim sensor-gateway teleop-gateway robot-agent learner monitor intruder)
+USERS=(router-ops router-ward router-compute sim sensor-gateway teleop-gateway robot-agent learner monitor)
 DAYS="${CERT_DAYS:-825}"
 if [[ "${FORCE:-0}" == 1 ]]; then rm -rf "$OUT"; fi
 mkdir -p "$OUT/pw"

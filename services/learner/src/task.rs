@@ -269,6 +269,21 @@ impl Task for LearnerTask {
     }
 
     fn on_timer(&mut self, now_s: f64, out: &mut Outbox) {
+        // Experience that came in since the last checkpoint becomes durable
+        // within ~10 s even when robots stop sending (so they can forget it).
+        if self.batches_since_checkpoint > 0 && self.timer_calls % 5 == 4 {
+            if let Some(path) = &self.cfg.checkpoint {
+                match checkpoint::save(&self.trainer, path) {
+                    Ok(()) => {
+                        self.last_checkpoint_updates = self.trainer.total_updates();
+                        self.batches_since_checkpoint = 0;
+                        self.durable = self.trainer.streams.clone();
+                        self.checkpoints.inc();
+                    }
+                    Err(e) => tracing::warn!(path = %path.display(), "checkpoint failed: {e}"),
+                }
+            }
+        }
         self.ack(None, now_s, out);
         self.timer_calls += 1;
         if self.timer_calls % 10 != 1 {

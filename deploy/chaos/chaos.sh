@@ -1,0 +1,269 @@
+#!/usr/bin/env bash
+# The hospital chaos test: brings up the compose deployment (deploy/), checks
+# its security, then breaks the network and the services on purpose and checks
+# that nothing unsafe happens and nothing is lost. Run by
+# `cargo test -p ward --test chaos` (so by `cargo test --workspace`), which
+# passes the binary cargo built; alone: WARD_BIN=target/release/ward deploy/chaos/chaos.sh
+#
+# The operator link (emulated by the simulator) carries the delay profile
+# $CHAOS_DELAY: 0 → 30 s ramp with jitter and spikes, 20 % loss. On top, in
+# order, each followed by a measured recovery:
+#   kill -9 learner (docker restarts it), 60 s partition of the ward node
+#   (docker network disconnect), kill -9 robot-agent, kill -9 router-ward,
+#   docker pause of the ops node (router-ops + teleop-gateway) for 30 s.
+# Asserts (exit 1 with the reason): 0 collisions; the robot reaches B and
+# keeps driving (ddpg, or the spid fallback before a policy arrives); every
+# service reconnects within RECOVERY_BOUND_S after each fault heals; the
+# learner resumes from its checkpoint; no experience batch is lost (the
+# learner has accepted, in order, every batch the robot numbered); the
+# operator side (the dashboard's data) shows the robot again; a sensor
+# gateway's robot command is dropped and counted, a client without
+# credentials cannot connect, and only the dashboard port is published.
+# Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log}.
+set -euo pipefail
+HERE="$(cd "$(dirname "$0")" && pwd)"
+DEPLOY="$(dirname "$HERE")"
+ROOT="$(dirname "$DEPLOY")"
+ARTIFACTS="${ARTIFACTS:-$ROOT/target/artifacts/chaos}"
+export WARD_PROJECT="${WARD_PROJECT:-wardchaos}"
+export WARD_IMAGE="${WARD_IMAGE:-ward:chaos}"
+export WARD_CONTROLLER="${WARD_CONTROLLER:-ddpg}"
+export WARD_DELAY="${CHAOS_DELAY:-ramp:0:30:240,jitter:0.5,spikes:0.01:10:5,loss:0.2}"
+export WARD_DASHBOARD_PORT="${WARD_DASHBOARD_PORT:-18080}"
+RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-30}"
+PARTITION_S="${PARTITION_S:-60}"
+PAUSE_S="${PAUSE_S:-30}"
+SITE=gh1 ROBOT=r1
+ALL="sim/main,sensor-gateway/main,teleop-gateway/main,robot-agent/$ROBOT,learner/main"
+
+mkdir -p "$ARTIFACTS/logs"
+: >"$ARTIFACTS/timeline.txt"
+T0=$SECONDS
+FAILS=()
+SUMMARY=()
+
+say() { printf 'T+%4ds  %s\n' $((SECONDS - T0)) "$*" | tee -a "$ARTIFACTS/timeline.txt"; }
+fail() { say "FAIL: $*"; FAILS+=("$*"); }
+kv() { SUMMARY+=("\"$1\": $2"); }
+
+command -v docker >/dev/null || { echo "chaos: docker is not installed: the chaos test needs a Docker engine" >&2; exit 2; }
+docker info >/dev/null 2>&1 || { echo "chaos: the Docker engine is not reachable (is dockerd running?)" >&2; exit 2; }
+[[ -n "${WARD_BIN:-}" && -x "$WARD_BIN" ]] || { echo "chaos: WARD_BIN must name the ward binary to ship" >&2; exit 2; }
+hs() { "$DEPLOY/hospital.sh" "$@"; }
+cname() { echo "${WARD_PROJECT}_$1_1"; }
+# Containers are named <project>_<service>_1 by docker-compose v1 and <project>-<service>-1 by v2.
+resolve_names() {
+    if ! docker inspect "$(cname router-ward)" >/dev/null 2>&1; then
+        cname() { echo "${WARD_PROJECT}-$1-1"; }
+    fi
+}
+net() { docker network ls --format '{{.Name}}' | grep -E "^${WARD_PROJECT}_$1\$" | head -1; }
+probe() { # probe <monitor-service> args...
+    docker exec "$(cname "$1")" ward probe "${@:2}"
+}
+last_watch() { docker logs --tail 3 "$(cname "$1")" 2>/dev/null | grep '^{' | tail -1; }
+json_num() { grep -o "\"$2\":[-0-9.eE+]*" <<<"$1" | head -1 | cut -d: -f2; }
+collect_logs() {
+    for s in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner; do
+        docker logs "$(cname "$s")" >"$ARTIFACTS/logs/$s.log" 2>&1 || true
+    done
+}
+cleanup() {
+    collect_logs
+    if [[ "${KEEP:-0}" != 1 ]]; then hs compose down -v >/dev/null 2>&1 || true; fi
+}
+
+# Measures how long until every service is alive (and fresh telemetry is seen)
+# from a monitor's vantage point; asserts the bound.
+recover() { # recover <what> <monitor> <telemetry view> [alive list]
+    local what="$1" mon="$2" view="$3" alive="${4:-$ALL}" out el
+    if out="$(probe "$mon" wait --alive "$alive" --telemetry "$view" --timeout-s 120)"; then
+        el="$(json_num "$out" elapsed_s)"
+        say "recovered after $what: all services alive and $view telemetry flowing at $mon in ${el} s"
+        kv "recovery_${what// /_}_s" "$el"
+        if awk "BEGIN{exit !($el > $RECOVERY_BOUND_S)}"; then
+            fail "recovery after $what took ${el} s > bound ${RECOVERY_BOUND_S} s"
+        fi
+    else
+        fail "no recovery after $what within 120 s: $out"
+        kv "recovery_${what// /_}_s" null
+    fi
+}
+
+kill9() { # kill -9 the service's process from the host: docker's restart policy must bring it back
+    local c pid
+    c="$(cname "$1")"
+    pid="$(docker inspect -f '{{.State.Pid}}' "$c")"
+    if [[ "$pid" -gt 0 ]] && kill -9 "$pid" 2>/dev/null; then
+        say "fault: kill -9 $1 (pid $pid); restart policy unless-stopped"
+    else
+        docker kill -s KILL "$c" >/dev/null
+        say "fault: docker kill $1"
+    fi
+    # Wait for docker to have restarted it.
+    local deadline=$((SECONDS + 60))
+    until [[ "$(docker inspect -f '{{.RestartCount}} {{.State.Running}}' "$c")" =~ ^[1-9][0-9]*\ true$ ]]; do
+        (( SECONDS < deadline )) || { fail "$1 not restarted by docker"; docker start "$c" >/dev/null; break; }
+        sleep 0.5
+    done
+    say "heal: $1 running again (restart count $(docker inspect -f '{{.RestartCount}}' "$c"))"
+}
+
+trap cleanup EXIT
+say "chaos: project $WARD_PROJECT, image $WARD_IMAGE from $WARD_BIN, controller $WARD_CONTROLLER, delay $WARD_DELAY"
+hs compose down -v >/dev/null 2>&1 || true
+"$DEPLOY/base-image.sh"
+"$DEPLOY/certs.sh"
+hs image "$WARD_BIN"
+hs compose up -d 2>&1 | tail -3
+resolve_names
+hs wait 180 || { fail "deployment not healthy"; exit 1; }
+T0=$SECONDS
+: >"$ARTIFACTS/timeline.txt"
+say "up: all containers healthy"
+recover "start" monitor-ops down
+
+# ---------------------------------------------------------------- security
+ports="$(for c in $(hs compose ps -q); do docker inspect -f '{{.Name}}{{range $p, $b := .NetworkSettings.Ports}}{{if $b}} {{$p}}->{{(index $b 0).HostPort}}{{end}}{{end}}' "$c"; done)"
+published="$(grep -- '->' <<<"$ports" | sed 's#^/##' || true)"
+say "published ports: ${published:-none}"
+if [[ "$(grep -c -- '->' <<<"$ports")" != 1 ]] || ! grep -q "teleop-gateway.* 8080/tcp->$WARD_DASHBOARD_PORT" <<<"$published"; then
+    fail "expected exactly the dashboard port (teleop-gateway 8080) published, got: $published"
+fi
+kv published_ports "\"$(tr '\n' ';' <<<"$published")\""
+
+deny_before="$(docker logs "$(cname router-ward)" 2>&1 | grep -c 'unauthorized to.*robot/r1/cmd' || true)"
+probe sensor-gateway put-cmd --src acl-test/sensor --count 3 >/dev/null
+probe teleop-gateway put-cmd --src acl-test/teleop --count 3 >/dev/null
+sleep 4
+w="$(last_watch monitor-ward)"
+deny_after="$(docker logs "$(cname router-ward)" 2>&1 | grep -c 'unauthorized to.*robot/r1/cmd' || true)"
+deny_total="$(docker logs "$(cname router-ward)" 2>&1 | grep -o 'acl denials total=[0-9]*' | tail -1 | cut -d= -f2)"
+sensor_acks="$(grep -o '"acl-test/sensor":[0-9]*' <<<"$w" | cut -d: -f2)"
+teleop_acks="$(grep -o '"acl-test/teleop":[0-9]*' <<<"$w" | cut -d: -f2)"
+say "acl: sensor-gateway's robot commands acknowledged by the robot: ${sensor_acks:-0} (must be 0); teleop-gateway's (control): ${teleop_acks:-0}; router-ward denials of puts on robot/r1/cmd logged: $((deny_after - deny_before)), router denial counter: ${deny_total:-0}"
+[[ -z "$sensor_acks" ]] || fail "a sensor gateway's command reached the robot"
+[[ -n "$teleop_acks" ]] || fail "control failed: the teleop gateway's command did not reach the robot (test cannot tell ACL from breakage)"
+(( deny_after > deny_before )) || fail "router-ward did not count the denied command"
+kv acl_sensor_cmd_acked "${sensor_acks:-0}"
+kv acl_teleop_cmd_acked "${teleop_acks:-0}"
+kv acl_router_denials_logged "$((deny_after - deny_before))"
+
+wardnet="$(net ward)"
+if out="$(docker run --rm --network "$wardnet" "$WARD_IMAGE" probe --mode client --connect tcp/router-ward:7448 wait --timeout-s 8 2>&1)"; then
+    fail "a client without credentials connected: $out"; nocred=connected
+else nocred=refused; fi
+pwfile="$(mktemp)"; echo wrong-password >"$pwfile"; chmod 644 "$pwfile"
+if out="$(docker run --rm --network "$wardnet" -v "$pwfile:/tmp/pw:ro" -e WARD_ZENOH_USER=sensor-gateway -e WARD_ZENOH_PASSWORD_FILE=/tmp/pw "$WARD_IMAGE" probe --mode client --connect tcp/router-ward:7448 wait --timeout-s 8 2>&1)"; then
+    fail "a client with a wrong password connected: $out"; badpw=connected
+else badpw=refused; fi
+rm -f "$pwfile"
+say "auth: client without credentials: $nocred; with a wrong password: $badpw"
+kv client_without_credentials "\"$nocred\""
+kv client_with_wrong_password "\"$badpw\""
+
+# ---------------------------------------------------------------- faults
+# The learner must have a checkpoint to resume from: it saves every 6 batches (30 s of driving).
+until docker logs "$(cname learner)" 2>&1 | grep -q 'learner checkpoint saved'; do
+    (( SECONDS - T0 < 150 )) || { fail "learner never checkpointed"; break; }
+    sleep 2
+done
+ack_before="$(grep -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | grep -o '[0-9]*\]' | tr -d ']')"
+kill9 learner
+recover "learner kill" monitor-ward direct "learner/main"
+resume="$(docker logs "$(cname learner)" 2>&1 | grep 'resumed from checkpoint' | tail -1 || true)"
+if [[ -n "$resume" ]]; then say "learner: ${resume##*INFO }"; else fail "learner did not resume from its checkpoint"; fi
+kv learner_resumed "$([[ -n "$resume" ]] && echo true || echo false)"
+kv learner_received_before_kill "${ack_before:-0}"
+
+say "fault: partition of the ward node for ${PARTITION_S} s (router-ward off the backbone)"
+backbone="$(net backbone)"
+docker network disconnect "$backbone" "$(cname router-ward)"
+sleep 5
+w="$(last_watch monitor-ops)"
+say "during partition: operator side sees telemetry $(json_num "$(grep -o '"tel_down":{[^}]*}' <<<"$w")" age_s) s old; robot side v=$(json_num "$(grep -o '"tel":{[^}]*}' <<<"$(last_watch monitor-ward)")" v_mps) m/s"
+sleep $((PARTITION_S - 5))
+docker network connect --alias router-ward "$backbone" "$(cname router-ward)"
+say "heal: ward node reconnected to the backbone"
+recover "ward partition" monitor-ops down
+
+kill9 robot-agent
+recover "robot agent kill" monitor-ward direct
+
+kill9 router-ward
+recover "router kill" monitor-ward direct
+recover "router kill (ops view)" monitor-ops down
+
+say "fault: docker pause of the ops node (router-ops, teleop-gateway) for ${PAUSE_S} s"
+docker pause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
+sleep "$PAUSE_S"
+docker unpause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
+say "heal: ops node unpaused"
+recover "ops pause" monitor-ops down
+# The dashboard: its HTTP health when this build has one, else the data it shows
+# (the operator-side telemetry the teleop gateway receives, checked just above).
+if curl -fsS -m 3 "http://127.0.0.1:$WARD_DASHBOARD_PORT/healthz" >/dev/null 2>&1; then
+    say "dashboard: /healthz answers on the published port"; kv dashboard_http true
+else
+    say "dashboard: no HTTP endpoint in this build; the operator-side telemetry it would show flows again (above)"; kv dashboard_http false
+fi
+
+# ---------------------------------------------------------------- outcome
+say "waiting for the robot to reach B and for the learner to hold all experience"
+deadline=$((SECONDS + ${FINAL_WAIT_S:-240}))
+while true; do
+    w="$(last_watch monitor-ward)"
+    b="$(json_num "$w" b_arrivals)"
+    [[ "${b:-0}" -ge 1 ]] && break
+    (( SECONDS < deadline )) || break
+    sleep 3
+done
+w1="$(last_watch monitor-ward)"; sleep 20; w2="$(last_watch monitor-ward)"
+tel1="$(grep -o '"tel":{[^}]*}' <<<"$w1")"; tel2="$(grep -o '"tel":{[^}]*}' <<<"$w2")"
+moved="$(awk -v x1="$(json_num "$tel1" x_m)" -v y1="$(json_num "$tel1" y_m)" -v x2="$(json_num "$tel2" x_m)" -v y2="$(json_num "$tel2" y_m)" 'BEGIN{printf "%.2f", sqrt((x2-x1)^2+(y2-y1)^2)}')"
+ctrl="$(grep -o '"controller":"[a-z]*"' <<<"$tel2" | cut -d'"' -f4)"
+pol="$(grep -o '"policy_version":[0-9a-z]*' <<<"$tel2" | cut -d: -f2)"
+coll="$(json_num "$(grep -o '"truth":{[^}]*}' <<<"$w2")" collisions)"
+clear="$(json_num "$(grep -o '"truth":{[^}]*}' <<<"$w2")" min_clearance_m)"
+b="$(json_num "$w2" b_arrivals)"
+say "robot: arrivals at B ${b:-0}; moved ${moved} m in the last 20 s; controller ${ctrl} (policy ${pol:-none}: $([[ "$pol" == null || -z "$pol" ]] && echo 'spid fallback' || echo 'ddpg')); collisions ${coll}; min clearance ${clear} m"
+[[ "${coll:-x}" == 0 ]] || fail "collisions: ${coll:-unknown}"
+[[ "${b:-0}" -ge 1 ]] || fail "the robot never reached B"
+awk "BEGIN{exit !($moved >= 1.0)}" || fail "the robot is not driving (moved $moved m in 20 s)"
+kv collisions "${coll:-null}"; kv b_arrivals "${b:-0}"; kv moved_last_20s_m "$moved"
+kv controller "\"$ctrl\""; kv policy_version "${pol:-null}"
+
+# No experience batch lost: the learner takes the stream strictly in order, so
+# once it has accepted up to the robot's numbering, every batch got there once.
+agent_line="$(docker logs "$(cname robot-agent)" 2>&1 | grep 'robot experience out' | tail -1)"
+agent_next="$(grep -o 'next_seq=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
+agent_dropped="$(grep -o 'dropped=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
+agent_resent="$(docker logs "$(cname robot-agent)" 2>&1 | grep -o 'resent=[0-9]*' | tail -1 | cut -d= -f2)"
+deadline=$((SECONDS + 90))
+while true; do
+    ack="$(grep -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | grep -o '\[.*\]' | tr -d '[]')"
+    durable="${ack%,*}"; received="${ack#*,}"
+    [[ -n "$ack" && "$received" -ge "${agent_next:-0}" && "$durable" -ge "${agent_next:-0}" ]] && break
+    (( SECONDS < deadline )) || break
+    sleep 2
+done
+learner_line="$(docker logs "$(cname learner)" 2>&1 | grep 'learner experience in' | tail -1)"
+gaps="$(grep -o 'gaps=[0-9]*' <<<"$learner_line" | cut -d= -f2)"
+say "experience: robot numbered ${agent_next:-?} batches (dropped ${agent_dropped:-?}, resent ${agent_resent:-0}); learner accepted in order up to ${received:-?}, durable up to ${durable:-?}; gaps detected and refilled since the learner's restart: ${gaps:-?}"
+[[ -n "$agent_next" && "$agent_next" -gt 0 ]] || fail "the robot streamed no experience"
+[[ "${agent_dropped:-1}" == 0 ]] || fail "the robot dropped ${agent_dropped} experience batches"
+[[ -n "$received" && "$received" -ge "${agent_next:-0}" && "$durable" -ge "${agent_next:-0}" ]] || fail "experience lost: robot numbered ${agent_next}, learner holds ${received:-none} (durable ${durable:-none})"
+kv experience_numbered "${agent_next:-null}"; kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
+kv experience_dropped "${agent_dropped:-null}"; kv experience_resent "${agent_resent:-0}"
+say "audit: the teleop gateway keeps no audit trail in this build (dashboard issue); not checked"
+kv audit_checked false
+
+kv duration_s $((SECONDS - T0))
+kv recovery_bound_s "$RECOVERY_BOUND_S"
+kv failures "${#FAILS[@]}"
+{ echo "{"; (IFS=$'\n'; echo "${SUMMARY[*]}" | sed '$!s/$/,/'); echo "}"; } >"$ARTIFACTS/summary.json"
+say "chaos: done in $((SECONDS - T0)) s; ${#FAILS[@]} failure(s); artifacts in $ARTIFACTS"
+if (( ${#FAILS[@]} )); then
+    printf 'FAILED: %s\n' "${FAILS[@]}" | tee -a "$ARTIFACTS/timeline.txt"
+    exit 1
+fi

@@ -1,0 +1,67 @@
+//! The hospital chaos test (deploy/chaos/chaos.sh) against the docker-compose
+//! deployment, with the `ward` binary cargo built for this test run. It needs a
+//! Docker engine with compose and fails, loudly, without one: it is the
+//! deployment's proof, not an optional extra. About 10 minutes; the timeline
+//! and the containers' logs are kept in `<target>/artifacts/chaos/`.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn target_dir(bin: &Path) -> PathBuf {
+    // <target>/<profile>/ward
+    bin.parent()
+        .and_then(Path::parent)
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| PathBuf::from("target"))
+}
+
+#[test]
+fn hospital_deployment_survives_chaos() {
+    let bin = PathBuf::from(env!("CARGO_BIN_EXE_ward"));
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let artifacts = target_dir(&bin).join("artifacts/chaos");
+    let _ = std::fs::remove_file(artifacts.join("summary.json"));
+    let status = Command::new("bash")
+        .arg(root.join("deploy/chaos/chaos.sh"))
+        .env("WARD_BIN", &bin)
+        .env("ARTIFACTS", &artifacts)
+        .status()
+        .expect("run deploy/chaos/chaos.sh with bash");
+    assert!(
+        status.success(),
+        "chaos test failed ({status}); timeline and logs in {}",
+        artifacts.display()
+    );
+    // The script asserts as it goes; the summary is checked again here so the
+    // test states its claims in one place.
+    let text = std::fs::read_to_string(artifacts.join("summary.json")).expect("summary.json");
+    let s: serde_json::Value = serde_json::from_str(&text).expect("summary.json is JSON");
+    let num = |k: &str| {
+        s[k].as_f64()
+            .unwrap_or_else(|| panic!("summary has no number `{k}`: {text}"))
+    };
+    assert_eq!(num("failures"), 0.0);
+    assert_eq!(num("collisions"), 0.0, "collisions");
+    assert!(num("b_arrivals") >= 1.0, "the robot never reached B");
+    assert!(num("moved_last_20s_m") >= 1.0, "the robot stopped driving");
+    assert_eq!(num("acl_sensor_cmd_acked"), 0.0, "sensor gateway commanded the robot");
+    assert!(num("acl_teleop_cmd_acked") >= 1.0, "ACL control case failed");
+    assert!(num("acl_router_denials_logged") >= 1.0, "denial not counted");
+    assert_eq!(s["client_without_credentials"], "refused");
+    assert_eq!(s["client_with_wrong_password"], "refused");
+    assert_eq!(s["learner_resumed"], true, "learner did not resume");
+    assert!(num("experience_numbered") > 0.0);
+    assert!(
+        num("experience_received") >= num("experience_numbered")
+            && num("experience_durable") >= num("experience_numbered"),
+        "experience lost: {text}"
+    );
+    assert_eq!(num("experience_dropped"), 0.0);
+    let bound = num("recovery_bound_s");
+    for (k, v) in s.as_object().expect("object") {
+        if k.starts_with("recovery_") && k.ends_with("_s") && k != "recovery_bound_s" {
+            let v = v.as_f64().unwrap_or_else(|| panic!("{k} not measured"));
+            assert!(v <= bound, "{k} = {v} s > {bound} s");
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! The deployment's Zenoh security, without Docker: a real router built from
+//! `deploy/zenoh/router.json5` (its user/password auth and access control; on
+//! loopback TCP, so without the TLS backbone) and real client sessions with
+//! `ward`'s own ZenohConfig. Checks that the files parse, that a client
+//! without credentials or with a wrong password cannot connect, and that a
+//! robot command is delivered from the teleop gateway but dropped from a
+//! sensor gateway. The chaos test checks the same against the compose
+//! deployment, with mutual TLS between nodes.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use ward_runtime::{open_session, ZenohConfig};
+
+fn deploy(p: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy").join(p)
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("free port")
+}
+
+struct Fixture {
+    dir: PathBuf,
+    endpoint: String,
+}
+
+impl Fixture {
+    fn new(tag: &str) -> Fixture {
+        let dir = std::env::temp_dir().join(format!("ward-acl-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("tmp dir");
+        let users = [
+            ("router-ward", "pw-router"),
+            ("sensor-gateway", "pw-sensor"),
+            ("teleop-gateway", "pw-teleop"),
+            ("robot-agent", "pw-agent"),
+        ];
+        let dict: String = users.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
+        std::fs::write(dir.join("users.txt"), dict).expect("users");
+        for (u, p) in users {
+            std::fs::write(dir.join(u), p).expect("pw");
+        }
+        std::fs::write(dir.join("wrong"), "not-the-password").expect("pw");
+        Fixture {
+            endpoint: format!("tcp/127.0.0.1:{}", free_port()),
+            dir,
+        }
+    }
+
+    fn router_config(&self) -> zenoh::Config {
+        let mut c = zenoh::Config::from_file(deploy("zenoh/router.json5")).expect("router.json5 parses");
+        let set = |c: &mut zenoh::Config, k: &str, v: String| {
+            c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"))
+        };
+        set(&mut c, "listen/endpoints", format!("[\"{}\"]", self.endpoint));
+        set(&mut c, "connect/endpoints", "[]".into());
+        set(
+            &mut c,
+            "transport/auth/usrpwd/dictionary_file",
+            format!("\"{}\"", self.dir.join("users.txt").display()),
+        );
+        c
+    }
+
+    fn client(&self, user: Option<&str>, pw: Option<&str>) -> ZenohConfig {
+        ZenohConfig {
+            mode: "client".into(),
+            connect: vec![self.endpoint.clone()],
+            user: user.map(str::to_string),
+            password_file: pw.map(|p| self.dir.join(p)),
+            ..ZenohConfig::default()
+        }
+    }
+}
+
+#[test]
+fn client_config_parses() {
+    zenoh::Config::from_file(deploy("zenoh/client.json5")).expect("client.json5 parses");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn router_refuses_clients_without_valid_credentials() {
+    let f = Fixture::new("auth");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    assert!(
+        open_session(&f.client(None, None)).await.is_err(),
+        "a client without credentials connected"
+    );
+    assert!(
+        open_session(&f.client(Some("sensor-gateway"), Some("wrong")))
+            .await
+            .is_err(),
+        "a client with a wrong password connected"
+    );
+    let ok = open_session(&f.client(Some("sensor-gateway"), Some("sensor-gateway")))
+        .await
+        .expect("a client with its credentials connects");
+    ok.close().await.expect("close");
+    router.close().await.expect("close");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn acl_drops_a_sensor_gateways_robot_command() {
+    let f = Fixture::new("acl");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    let agent = open_session(&f.client(Some("robot-agent"), Some("robot-agent")))
+        .await
+        .expect("agent");
+    let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();
+    let _sub = agent
+        .declare_subscriber("ward/gh1/robot/r1/cmd")
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().into_owned());
+        })
+        .await
+        .expect("subscribe");
+    let sensor = open_session(&f.client(Some("sensor-gateway"), Some("sensor-gateway")))
+        .await
+        .expect("sensor");
+    let teleop = open_session(&f.client(Some("teleop-gateway"), Some("teleop-gateway")))
+        .await
+        .expect("teleop");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for _ in 0..3 {
+        sensor
+            .put("ward/gh1/robot/r1/cmd", b"from-sensor".to_vec())
+            .await
+            .expect("put");
+        teleop
+            .put("ward/gh1/robot/r1/cmd", b"from-teleop".to_vec())
+            .await
+            .expect("put");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let got: Vec<Vec<u8>> = rx.try_iter().collect();
+    let from = |w: &[u8]| got.iter().filter(|g| g.as_slice() == w).count();
+    assert_eq!(from(b"from-sensor"), 0, "the sensor gateway's command arrived");
+    assert_eq!(from(b"from-teleop"), 3, "the teleop gateway's commands (the control) did not all arrive");
+    for s in [sensor, teleop, agent, router] {
+        s.close().await.expect("close");
+    }
+}
