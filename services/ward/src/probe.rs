@@ -345,13 +345,14 @@ pub async fn run(
                 }
                 let a = alive(&session, &keys).await.unwrap_or_default();
                 let line = {
-                    let mut s = seen.lock().map_err(|_| anyhow!("probe state poisoned"))?;
+                    let mut guard = seen.lock().map_err(|_| anyhow!("probe state poisoned"))?;
+                    let s = &mut *guard;
                     s.wall_s = unix_s();
                     s.alive = a;
                     for t in [&mut s.tel, &mut s.tel_down].into_iter().flatten() {
                         t.age_s = t.at.map_or(f64::INFINITY, |a| a.elapsed().as_secs_f64());
                     }
-                    serde_json::to_string(&*s)?
+                    serde_json::to_string(s)?
                 };
                 println!("{line}");
             }

@@ -17,7 +17,6 @@ use anyhow::anyhow;
 use tokio::sync::watch;
 use tracing::field::{Field, Visit};
 use tracing_subscriber::layer::{Context, Filter, Layer};
-use tracing_subscriber::Layer as _;
 use ward_runtime::{open_session, ZenohConfig};
 
 /// Where zenoh's ACL enforcer logs its decisions.
