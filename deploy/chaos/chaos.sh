@@ -21,6 +21,7 @@
 # credentials cannot connect, and only the dashboard port is published.
 # Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log}.
 set -euo pipefail
+[[ "${CHAOS_TRACE:-0}" == 1 ]] && set -x
 HERE="$(cd "$(dirname "$0")" && pwd)"
 DEPLOY="$(dirname "$HERE")"
 ROOT="$(dirname "$DEPLOY")"
@@ -61,8 +62,10 @@ net() { docker network ls --format '{{.Name}}' | grep -E "^${WARD_PROJECT}_$1\$"
 probe() { # probe <monitor-service> args...
     docker exec "$(cname "$1")" ward probe "${@:2}"
 }
-last_watch() { docker logs --tail 3 "$(cname "$1")" 2>/dev/null | grep '^{' | tail -1; }
-json_num() { grep -o "\"$2\":[-0-9.eE+]*" <<<"$1" | head -1 | cut -d: -f2; }
+last_watch() { docker logs --tail 3 "$(cname "$1")" 2>/dev/null | g '^{' | tail -1; }
+json_num() { { grep -o "\"$2\":[-0-9.eE+]*" <<<"$1" || true; } | head -1 | cut -d: -f2; }
+# grep that never fails the script (set -e, pipefail) when nothing matches.
+g() { grep "$@" || true; }
 collect_logs() {
     for s in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner; do
         docker logs "$(cname "$s")" >"$ARTIFACTS/logs/$s.log" 2>&1 || true
@@ -127,20 +130,29 @@ recover "start" monitor-ops down
 ports="$(for c in $(hs compose ps -q); do docker inspect -f '{{.Name}}{{range $p, $b := .NetworkSettings.Ports}}{{if $b}} {{$p}}->{{(index $b 0).HostPort}}{{end}}{{end}}' "$c"; done)"
 published="$(grep -- '->' <<<"$ports" | sed 's#^/##' || true)"
 say "published ports: ${published:-none}"
-if [[ "$(grep -c -- '->' <<<"$ports")" != 1 ]] || ! grep -q "teleop-gateway.* 8080/tcp->$WARD_DASHBOARD_PORT" <<<"$published"; then
+if [[ "$(g -c -- '->' <<<"$ports")" != 1 ]] || ! grep -q "teleop-gateway.* 8080/tcp->$WARD_DASHBOARD_PORT" <<<"$published"; then
     fail "expected exactly the dashboard port (teleop-gateway 8080) published, got: $published"
 fi
 kv published_ports "\"$(tr '\n' ';' <<<"$published")\""
 
-deny_before="$(docker logs "$(cname router-ward)" 2>&1 | grep -c 'unauthorized to.*robot/r1/cmd' || true)"
+deny_before="$(docker logs "$(cname router-ward)" 2>&1 | g -c 'unauthorized to.*robot/r1/cmd')"
+# Legitimate traffic is never denied: every router's denial count before the test.
+legit_denials=0
+for r in router-ops router-ward router-compute; do
+    n="$(docker logs "$(cname $r)" 2>&1 | g -o 'acl denials total=[0-9]*' | tail -1 | cut -d= -f2)"
+    legit_denials=$((legit_denials + ${n:-0}))
+done
+say "acl: denials of legitimate traffic so far (all routers): $legit_denials"
+(( legit_denials == 0 )) || fail "the ACL denied legitimate traffic ($legit_denials messages; see the routers' 'acl denial:' lines)"
+kv acl_legit_denials "$legit_denials"
 probe sensor-gateway put-cmd --src acl-test/sensor --count 3 >/dev/null
 probe teleop-gateway put-cmd --src acl-test/teleop --count 3 >/dev/null
 sleep 4
 w="$(last_watch monitor-ward)"
-deny_after="$(docker logs "$(cname router-ward)" 2>&1 | grep -c 'unauthorized to.*robot/r1/cmd' || true)"
-deny_total="$(docker logs "$(cname router-ward)" 2>&1 | grep -o 'acl denials total=[0-9]*' | tail -1 | cut -d= -f2)"
-sensor_acks="$(grep -o '"acl-test/sensor":[0-9]*' <<<"$w" | cut -d: -f2)"
-teleop_acks="$(grep -o '"acl-test/teleop":[0-9]*' <<<"$w" | cut -d: -f2)"
+deny_after="$(docker logs "$(cname router-ward)" 2>&1 | g -c 'unauthorized to.*robot/r1/cmd' || true)"
+deny_total="$(docker logs "$(cname router-ward)" 2>&1 | g -o 'acl denials total=[0-9]*' | tail -1 | cut -d= -f2)"
+sensor_acks="$(g -o '"acl-test/sensor":[0-9]*' <<<"$w" | cut -d: -f2)"
+teleop_acks="$(g -o '"acl-test/teleop":[0-9]*' <<<"$w" | cut -d: -f2)"
 say "acl: sensor-gateway's robot commands acknowledged by the robot: ${sensor_acks:-0} (must be 0); teleop-gateway's (control): ${teleop_acks:-0}; router-ward denials of puts on robot/r1/cmd logged: $((deny_after - deny_before)), router denial counter: ${deny_total:-0}"
 [[ -z "$sensor_acks" ]] || fail "a sensor gateway's command reached the robot"
 [[ -n "$teleop_acks" ]] || fail "control failed: the teleop gateway's command did not reach the robot (test cannot tell ACL from breakage)"
@@ -164,14 +176,14 @@ kv client_with_wrong_password "\"$badpw\""
 
 # ---------------------------------------------------------------- faults
 # The learner must have a checkpoint to resume from: it saves every 6 batches (30 s of driving).
-until docker logs "$(cname learner)" 2>&1 | grep -q 'learner checkpoint saved'; do
+until [[ "$(docker logs "$(cname learner)" 2>&1 | g -c 'learner checkpoint saved')" -gt 0 ]]; do
     (( SECONDS - T0 < 150 )) || { fail "learner never checkpointed"; break; }
     sleep 2
 done
-ack_before="$(grep -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | grep -o '[0-9]*\]' | tr -d ']')"
+ack_before="$(g -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | g -o '[0-9]*\]' | tr -d ']')"
 kill9 learner
 recover "learner kill" monitor-ward direct "learner/main"
-resume="$(docker logs "$(cname learner)" 2>&1 | grep 'resumed from checkpoint' | tail -1 || true)"
+resume="$(docker logs "$(cname learner)" 2>&1 | g 'resumed from checkpoint' | tail -1 || true)"
 if [[ -n "$resume" ]]; then say "learner: ${resume##*INFO }"; else fail "learner did not resume from its checkpoint"; fi
 kv learner_resumed "$([[ -n "$resume" ]] && echo true || echo false)"
 kv learner_received_before_kill "${ack_before:-0}"
@@ -181,7 +193,7 @@ backbone="$(net backbone)"
 docker network disconnect "$backbone" "$(cname router-ward)"
 sleep 5
 w="$(last_watch monitor-ops)"
-say "during partition: operator side sees telemetry $(json_num "$(grep -o '"tel_down":{[^}]*}' <<<"$w")" age_s) s old; robot side v=$(json_num "$(grep -o '"tel":{[^}]*}' <<<"$(last_watch monitor-ward)")" v_mps) m/s"
+say "during partition: operator side sees telemetry $(json_num "$(g -o '"tel_down":{[^}]*}' <<<"$w")" age_s) s old; robot side v=$(json_num "$(g -o '"tel":{[^}]*}' <<<"$(last_watch monitor-ward)")" v_mps) m/s"
 sleep $((PARTITION_S - 5))
 docker network connect --alias router-ward "$backbone" "$(cname router-ward)"
 say "heal: ward node reconnected to the backbone"
@@ -219,12 +231,12 @@ while true; do
     sleep 3
 done
 w1="$(last_watch monitor-ward)"; sleep 20; w2="$(last_watch monitor-ward)"
-tel1="$(grep -o '"tel":{[^}]*}' <<<"$w1")"; tel2="$(grep -o '"tel":{[^}]*}' <<<"$w2")"
+tel1="$(g -o '"tel":{[^}]*}' <<<"$w1")"; tel2="$(g -o '"tel":{[^}]*}' <<<"$w2")"
 moved="$(awk -v x1="$(json_num "$tel1" x_m)" -v y1="$(json_num "$tel1" y_m)" -v x2="$(json_num "$tel2" x_m)" -v y2="$(json_num "$tel2" y_m)" 'BEGIN{printf "%.2f", sqrt((x2-x1)^2+(y2-y1)^2)}')"
-ctrl="$(grep -o '"controller":"[a-z]*"' <<<"$tel2" | cut -d'"' -f4)"
-pol="$(grep -o '"policy_version":[0-9a-z]*' <<<"$tel2" | cut -d: -f2)"
-coll="$(json_num "$(grep -o '"truth":{[^}]*}' <<<"$w2")" collisions)"
-clear="$(json_num "$(grep -o '"truth":{[^}]*}' <<<"$w2")" min_clearance_m)"
+ctrl="$(g -o '"controller":"[a-z]*"' <<<"$tel2" | cut -d'"' -f4)"
+pol="$(g -o '"policy_version":[0-9a-z]*' <<<"$tel2" | cut -d: -f2)"
+coll="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w2")" collisions)"
+clear="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w2")" min_clearance_m)"
 b="$(json_num "$w2" b_arrivals)"
 say "robot: arrivals at B ${b:-0}; moved ${moved} m in the last 20 s; controller ${ctrl} (policy ${pol:-none}: $([[ "$pol" == null || -z "$pol" ]] && echo 'spid fallback' || echo 'ddpg')); collisions ${coll}; min clearance ${clear} m"
 [[ "${coll:-x}" == 0 ]] || fail "collisions: ${coll:-unknown}"
@@ -235,20 +247,20 @@ kv controller "\"$ctrl\""; kv policy_version "${pol:-null}"
 
 # No experience batch lost: the learner takes the stream strictly in order, so
 # once it has accepted up to the robot's numbering, every batch got there once.
-agent_line="$(docker logs "$(cname robot-agent)" 2>&1 | grep 'robot experience out' | tail -1)"
-agent_next="$(grep -o 'next_seq=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
-agent_dropped="$(grep -o 'dropped=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
-agent_resent="$(docker logs "$(cname robot-agent)" 2>&1 | grep -o 'resent=[0-9]*' | tail -1 | cut -d= -f2)"
+agent_line="$(docker logs "$(cname robot-agent)" 2>&1 | g 'robot experience out' | tail -1)"
+agent_next="$(g -o 'next_seq=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
+agent_dropped="$(g -o 'dropped=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
+agent_resent="$(docker logs "$(cname robot-agent)" 2>&1 | g -o 'resent=[0-9]*' | tail -1 | cut -d= -f2)"
 deadline=$((SECONDS + 90))
 while true; do
-    ack="$(grep -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | grep -o '\[.*\]' | tr -d '[]')"
+    ack="$(g -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | g -o '\[.*\]' | tr -d '[]')"
     durable="${ack%,*}"; received="${ack#*,}"
     [[ -n "$ack" && "$received" -ge "${agent_next:-0}" && "$durable" -ge "${agent_next:-0}" ]] && break
     (( SECONDS < deadline )) || break
     sleep 2
 done
-learner_line="$(docker logs "$(cname learner)" 2>&1 | grep 'learner experience in' | tail -1)"
-gaps="$(grep -o 'gaps=[0-9]*' <<<"$learner_line" | cut -d= -f2)"
+learner_line="$(docker logs "$(cname learner)" 2>&1 | g 'learner experience in' | tail -1)"
+gaps="$(g -o 'gaps=[0-9]*' <<<"$learner_line" | cut -d= -f2)"
 say "experience: robot numbered ${agent_next:-?} batches (dropped ${agent_dropped:-?}, resent ${agent_resent:-0}); learner accepted in order up to ${received:-?}, durable up to ${durable:-?}; gaps detected and refilled since the learner's restart: ${gaps:-?}"
 [[ -n "$agent_next" && "$agent_next" -gt 0 ]] || fail "the robot streamed no experience"
 [[ "${agent_dropped:-1}" == 0 ]] || fail "the robot dropped ${agent_dropped} experience batches"

@@ -360,6 +360,12 @@ pub async fn run(
         }
         ProbeCmd::PutCmd { src, count } => {
             let key = keys.robot_cmd(&robot);
+            // Declared, like every Ward publisher (so the router's ACL decides from its key cache).
+            let publisher = session
+                .declare_publisher(key.clone())
+                .await
+                .map_err(|e| anyhow!("publisher {key}: {e}"))?;
+            tokio::time::sleep(Duration::from_millis(300)).await;
             for i in 0..count {
                 let cmd = OperatorCommand {
                     robot: robot.clone(),
@@ -370,8 +376,8 @@ pub async fn run(
                     },
                 };
                 let bytes = encode(&src, u64::from(i), unix_s(), &cmd);
-                session
-                    .put(key.clone(), bytes)
+                publisher
+                    .put(bytes)
                     .await
                     .map_err(|e| anyhow!("put {key}: {e}"))?;
                 tokio::time::sleep(Duration::from_secs(1)).await;

@@ -3,11 +3,18 @@
 //! carries the TLS, user/password authentication, access control and link
 //! tuning (`deploy/zenoh/router.json5`).
 //!
-//! Zenoh reports each access-control denial only as a trace-level event. The
-//! router installs [`DenialCounter`], which counts those events (and keeps the
+//! Zenoh reports each access-control decision only as a trace-level event. The
+//! router installs [`DenialCounter`], which counts the denials (and keeps the
 //! first few) without turning on trace logging for everything, and logs the
 //! count whenever it moves: a hospital's IT team and the deployment tests
 //! read denials from the router's log as `acl denials total=N`.
+//!
+//! What is counted: messages dropped on a key expression the client declared
+//! (zenoh then decides from its per-key cache and says "Using cached result:
+//! … is unauthorized to …"). Every Ward publisher and subscriber declares its
+//! keys. Not counted: the decisions zenoh computes while filling that cache
+//! (they are logged with the same words when a key is declared, whether or
+//! not a message is ever sent on it), hence also drops on undeclared keys.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -59,9 +66,8 @@ impl<S: tracing::Subscriber> Layer<S> for DenialCounter {
     fn on_event(&self, event: &tracing::Event<'_>, _cx: Context<'_, S>) {
         let mut m = Msg(String::new());
         event.record(&mut m);
-        // Cached decisions are reported too ("Using cached result: … is unauthorized …"):
-        // each is one message dropped.
-        if m.0.contains("is unauthorized to") {
+        // One message dropped (see the module doc for what is not counted).
+        if m.0.starts_with("Using cached result:") && m.0.contains("is unauthorized to") {
             let n = DENIALS.fetch_add(1, Ordering::Relaxed) + 1;
             if n as usize <= KEEP {
                 if let Ok(mut f) = FIRST.lock() {
