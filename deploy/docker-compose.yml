@@ -59,7 +59,7 @@ services:
     environment:
       <<: *router-env
       WARD_ZENOH_USER: router-ops
-      WARD_ZENOH_CONNECT: tls/router-ward:7447,tls/router-compute:7447
+      WARD_ZENOH_CONNECT: tls/router-ward:7447
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./secrets/ca.pem:/run/secrets/ca.pem:ro
@@ -120,7 +120,6 @@ services:
     environment:
       <<: *router-env
       WARD_ZENOH_USER: router-ward
-      WARD_ZENOH_CONNECT: tls/router-compute:7447
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./secrets/ca.pem:/run/secrets/ca.pem:ro
@@ -207,6 +206,7 @@ services:
     environment:
       <<: *router-env
       WARD_ZENOH_USER: router-compute
+      WARD_ZENOH_CONNECT: tls/router-ward:7447
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./secrets/ca.pem:/run/secrets/ca.pem:ro

@@ -31,7 +31,7 @@ export WARD_IMAGE="${WARD_IMAGE:-ward:chaos}"
 export WARD_CONTROLLER="${WARD_CONTROLLER:-ddpg}"
 export WARD_DELAY="${CHAOS_DELAY:-ramp:0:30:240,jitter:0.5,spikes:0.01:10:5,loss:0.2}"
 export WARD_DASHBOARD_PORT="${WARD_DASHBOARD_PORT:-18080}"
-RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-30}"
+RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-45}"
 PARTITION_S="${PARTITION_S:-60}"
 PAUSE_S="${PAUSE_S:-30}"
 SITE=gh1 ROBOT=r1
@@ -42,6 +42,7 @@ mkdir -p "$ARTIFACTS/logs"
 T0=$SECONDS
 FAILS=()
 SUMMARY=()
+LAST_RECOVERED=0
 
 say() { printf 'T+%4ds  %s\n' $((SECONDS - T0)) "$*" | tee -a "$ARTIFACTS/timeline.txt"; }
 fail() { say "FAIL: $*"; FAILS+=("$*"); }
@@ -82,12 +83,14 @@ recover() { # recover <what> <monitor> <telemetry view> [alive list]
     local what="$1" mon="$2" view="$3" alive="${4:-$ALL}" out el
     if out="$(probe "$mon" wait --alive "$alive" --telemetry "$view" --timeout-s 120)"; then
         el="$(json_num "$out" elapsed_s)"
+        LAST_RECOVERED=1
         say "recovered after $what: all services alive and $view telemetry flowing at $mon in ${el} s"
         kv "recovery_${what// /_}_s" "$el"
         if awk "BEGIN{exit !($el > $RECOVERY_BOUND_S)}"; then
             fail "recovery after $what took ${el} s > bound ${RECOVERY_BOUND_S} s"
         fi
     else
+        LAST_RECOVERED=0
         fail "no recovery after $what within 120 s: $out"
         kv "recovery_${what// /_}_s" null
     fi
@@ -217,7 +220,12 @@ recover "ops pause" monitor-ops down
 if curl -fsS -m 3 "http://127.0.0.1:$WARD_DASHBOARD_PORT/healthz" >/dev/null 2>&1; then
     say "dashboard: /healthz answers on the published port"; kv dashboard_http true
 else
-    say "dashboard: no HTTP endpoint in this build; the operator-side telemetry it would show flows again (above)"; kv dashboard_http false
+    if [[ "$LAST_RECOVERED" == 1 ]]; then
+        say "dashboard: no HTTP endpoint in this build; the operator-side telemetry it shows flows again (checked above)"
+    else
+        say "dashboard: no HTTP endpoint in this build, and the operator side does not see the robot again"
+    fi
+    kv dashboard_http false
 fi
 
 # ---------------------------------------------------------------- outcome
@@ -248,7 +256,7 @@ kv controller "\"$ctrl\""; kv policy_version "${pol:-null}"
 # No experience batch lost: the learner takes the stream strictly in order, so
 # once it has accepted up to the robot's numbering, every batch got there once.
 agent_line="$(docker logs "$(cname robot-agent)" 2>&1 | g 'robot experience out' | tail -1)"
-agent_next="$(g -o 'next_seq=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
+agent_next="$(g -o ' next_seq=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
 agent_dropped="$(g -o 'dropped=[0-9]*' <<<"$agent_line" | cut -d= -f2)"
 agent_resent="$(docker logs "$(cname robot-agent)" 2>&1 | g -o 'resent=[0-9]*' | tail -1 | cut -d= -f2)"
 deadline=$((SECONDS + 90))

@@ -79,7 +79,13 @@ impl LearnerTask {
         let trainer = match &cfg.checkpoint {
             Some(p) if p.exists() => {
                 let t = checkpoint::load(p)?;
-                tracing::info!(path = %p.display(), updates = t.total_updates(), "resumed from checkpoint");
+                tracing::info!(
+                    path = %p.display(),
+                    updates = t.total_updates(),
+                    transitions = t.ingest_stats().transitions,
+                    streams = ?t.streams,
+                    "resumed from checkpoint"
+                );
                 t
             }
             _ => Trainer::new(cfg.learner.clone())?,

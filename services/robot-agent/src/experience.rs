@@ -250,3 +250,102 @@ fn reencode(src: &str, seq: u64, bytes: &[u8]) -> Option<Vec<u8>> {
     let e: Env = ciborium::from_reader(bytes).ok()?;
     Some(encode(src, seq, e.stamp_s, &e.body))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ward_proto::{decode, Id};
+    use ward_runtime::TaskId;
+
+    const KEY: &str = "ward/gh1/robot/r1/experience";
+
+    fn batch(episode: u64) -> ExperienceBatch {
+        ExperienceBatch {
+            robot: Id::new("r1").expect("id"),
+            episode,
+            steps: Vec::new(),
+            commands: Vec::new(),
+        }
+    }
+
+    fn ack(durable: u64, received: u64) -> ExperienceAck {
+        ExperienceAck {
+            robot: Id::new("r1").expect("id"),
+            src: "robot-agent/r1".into(),
+            durable_next_seq: durable,
+            received_next_seq: received,
+        }
+    }
+
+    fn sent(out: &mut Outbox) -> Vec<(u64, u64)> {
+        out.drain()
+            .map(|o| {
+                let e = decode::<ExperienceBatch>(KEY, &o.payload).expect("decodes");
+                (e.seq, e.body.episode)
+            })
+            .collect()
+    }
+
+    fn outbox() -> Outbox {
+        Outbox::new(&TaskId::new("robot-agent", "r1").expect("id"))
+    }
+
+    #[test]
+    fn keeps_until_durable_and_resends_what_the_learner_lacks() {
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None);
+        let mut out = outbox();
+        for e in 0..4 {
+            o.push(KEY, e as f64, &batch(e), &mut out);
+        }
+        assert_eq!(sent(&mut out), vec![(0, 0), (1, 1), (2, 2), (3, 3)]);
+        // The learner got 0 and 1 (1 not yet durable), then a partition ate 2 and 3.
+        o.on_ack(&ack(1, 2));
+        assert_eq!(o.pending(), 3);
+        o.resend_due(KEY, 4.0, &mut out);
+        assert!(sent(&mut out).is_empty(), "no resend before RESEND_AFTER_S");
+        o.resend_due(KEY, 4.0 + RESEND_AFTER_S + 0.1, &mut out);
+        assert_eq!(sent(&mut out), vec![(2, 2), (3, 3)], "resends from received_next_seq, same seq");
+        o.on_ack(&ack(4, 4));
+        assert_eq!(o.pending(), 0);
+        o.resend_due(KEY, 100.0, &mut out);
+        assert!(sent(&mut out).is_empty(), "nothing left to resend");
+        assert_eq!(o.dropped.get(), 0);
+    }
+
+    #[test]
+    fn continues_after_the_learners_numbering() {
+        // A restarted agent without a spool starts at 0; the learner already holds 0..7.
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None);
+        let mut out = outbox();
+        o.push(KEY, 0.0, &batch(5), &mut out);
+        let _ = sent(&mut out);
+        o.on_ack(&ack(7, 7));
+        assert_eq!(o.next_seq(), 8);
+        o.resend_due(KEY, 1.0, &mut out);
+        o.resend_due(KEY, 2.0 + RESEND_AFTER_S, &mut out);
+        assert_eq!(sent(&mut out), vec![(7, 5)], "the waiting batch renumbered after the learner's");
+    }
+
+    #[test]
+    fn spool_survives_a_restart() {
+        let dir = std::env::temp_dir().join(format!("ward-spool-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut out = outbox();
+        {
+            let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+            for e in 0..3 {
+                o.push(KEY, e as f64, &batch(e), &mut out);
+            }
+            o.on_ack(&ack(1, 1));
+        }
+        let _ = sent(&mut out);
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+        assert_eq!(o.pending(), 2, "batches 1 and 2 were not durable");
+        assert_eq!(o.next_seq(), 3, "numbering goes on");
+        o.on_ack(&ack(1, 1));
+        o.resend_due(KEY, 0.0, &mut out);
+        o.resend_due(KEY, RESEND_AFTER_S + 1.0, &mut out);
+        assert_eq!(sent(&mut out), vec![(1, 1), (2, 2)]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
