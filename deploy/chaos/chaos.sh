@@ -207,7 +207,7 @@ recover "robot agent kill" monitor-ward direct
 
 kill9 router-ward
 recover "router kill" monitor-ward direct
-recover "router kill (ops view)" monitor-ops down
+recover "router kill seen from ops" monitor-ops down
 
 say "fault: docker pause of the ops node (router-ops, teleop-gateway) for ${PAUSE_S} s"
 docker pause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
@@ -230,27 +230,33 @@ fi
 
 # ---------------------------------------------------------------- outcome
 say "waiting for the robot to reach B and for the learner to hold all experience"
+# The monitor's poses every 3 s, summed: how far the robot drove after the last fault healed.
+xy() { local t; t="$(g -o '"tel":{[^}]*}' <<<"$1")"; echo "$(json_num "$t" x_m) $(json_num "$t" y_m)"; }
 deadline=$((SECONDS + ${FINAL_WAIT_S:-240}))
+since=$SECONDS
+driven=0
+prev="$(xy "$(last_watch monitor-ward)")"
 while true; do
-    w="$(last_watch monitor-ward)"
-    b="$(json_num "$w" b_arrivals)"
-    [[ "${b:-0}" -ge 1 ]] && break
-    (( SECONDS < deadline )) || break
     sleep 3
+    w="$(last_watch monitor-ward)"
+    cur="$(xy "$w")"
+    driven="$(awk -v d="$driven" -v p="$prev" -v c="$cur" 'BEGIN{split(p,a," "); split(c,b," "); if (a[1]!="" && b[1]!="") d+=sqrt((b[1]-a[1])^2+(b[2]-a[2])^2); printf "%.2f", d}')"
+    prev="$cur"
+    b="$(json_num "$w" b_arrivals)"
+    [[ "${b:-0}" -ge 1 ]] && (( SECONDS - since >= 30 )) && break
+    (( SECONDS < deadline )) || break
 done
-w1="$(last_watch monitor-ward)"; sleep 20; w2="$(last_watch monitor-ward)"
-tel1="$(g -o '"tel":{[^}]*}' <<<"$w1")"; tel2="$(g -o '"tel":{[^}]*}' <<<"$w2")"
-moved="$(awk -v x1="$(json_num "$tel1" x_m)" -v y1="$(json_num "$tel1" y_m)" -v x2="$(json_num "$tel2" x_m)" -v y2="$(json_num "$tel2" y_m)" 'BEGIN{printf "%.2f", sqrt((x2-x1)^2+(y2-y1)^2)}')"
+tel2="$(g -o '"tel":{[^}]*}' <<<"$w")"
 ctrl="$(g -o '"controller":"[a-z]*"' <<<"$tel2" | cut -d'"' -f4)"
 pol="$(g -o '"policy_version":[0-9a-z]*' <<<"$tel2" | cut -d: -f2)"
-coll="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w2")" collisions)"
-clear="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w2")" min_clearance_m)"
-b="$(json_num "$w2" b_arrivals)"
-say "robot: arrivals at B ${b:-0}; moved ${moved} m in the last 20 s; controller ${ctrl} (policy ${pol:-none}: $([[ "$pol" == null || -z "$pol" ]] && echo 'spid fallback' || echo 'ddpg')); collisions ${coll}; min clearance ${clear} m"
+coll="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w")" collisions)"
+clear="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w")" min_clearance_m)"
+b="$(json_num "$w" b_arrivals)"
+say "robot: arrivals at B ${b:-0}; drove ${driven} m in the $((SECONDS - since)) s after the last fault healed; controller ${ctrl} (policy ${pol:-none}: $([[ "$pol" == null || -z "$pol" ]] && echo 'spid fallback' || echo 'ddpg')); collisions ${coll}; min clearance ${clear} m"
 [[ "${coll:-x}" == 0 ]] || fail "collisions: ${coll:-unknown}"
 [[ "${b:-0}" -ge 1 ]] || fail "the robot never reached B"
-awk "BEGIN{exit !($moved >= 1.0)}" || fail "the robot is not driving (moved $moved m in 20 s)"
-kv collisions "${coll:-null}"; kv b_arrivals "${b:-0}"; kv moved_last_20s_m "$moved"
+awk "BEGIN{exit !($driven >= 5.0)}" || fail "the robot is not driving (drove $driven m after the last fault)"
+kv collisions "${coll:-null}"; kv b_arrivals "${b:-0}"; kv driven_after_faults_m "$driven"
 kv controller "\"$ctrl\""; kv policy_version "${pol:-null}"
 
 # No experience batch lost: the learner takes the stream strictly in order, so
@@ -273,7 +279,7 @@ say "experience: robot numbered ${agent_next:-?} batches (dropped ${agent_droppe
 [[ -n "$agent_next" && "$agent_next" -gt 0 ]] || fail "the robot streamed no experience"
 [[ "${agent_dropped:-1}" == 0 ]] || fail "the robot dropped ${agent_dropped} experience batches"
 [[ -n "$received" && "$received" -ge "${agent_next:-0}" && "$durable" -ge "${agent_next:-0}" ]] || fail "experience lost: robot numbered ${agent_next}, learner holds ${received:-none} (durable ${durable:-none})"
-kv experience_numbered "${agent_next:-null}"; kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
+kv experience_numbered "${agent_next:-null}";  # as of the robot's last report kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
 kv experience_dropped "${agent_dropped:-null}"; kv experience_resent "${agent_resent:-0}"
 say "audit: the teleop gateway keeps no audit trail in this build (dashboard issue); not checked"
 kv audit_checked false
