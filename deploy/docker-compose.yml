@@ -45,6 +45,15 @@ x-health: &health
   retries: 3
   start_period: 20s
 
+# Linux retransmits an unacknowledged TCP segment for ~15 min before it gives
+# up (tcp_retries2=15), and a router transport stuck writing to a vanished peer
+# is only torn down then, or at the first retransmission after the link comes
+# back (seen: up to 50 s after a 60 s partition healed). With 5 retries the
+# kernel gives up after ~6 s of silence, the stale transport closes during the
+# outage, and a healed link starts clean. Per container (network namespace).
+x-router-sysctls: &router-sysctls
+  net.ipv4.tcp_retries2: 5
+
 x-router-env: &router-env
   RUST_LOG: ${WARD_ROUTER_RUST_LOG:-info,zenoh=warn}
   WARD_ZENOH_CONFIG: /etc/ward/zenoh/router.json5
@@ -56,6 +65,7 @@ services:
     <<: *ward
     command: ["router"]
     hostname: router-ops
+    sysctls: *router-sysctls
     environment:
       <<: *router-env
       WARD_ZENOH_USER: router-ops
@@ -117,6 +127,7 @@ services:
     <<: *ward
     command: ["router"]
     hostname: router-ward
+    sysctls: *router-sysctls
     environment:
       <<: *router-env
       WARD_ZENOH_USER: router-ward
@@ -203,6 +214,7 @@ services:
     <<: *ward
     command: ["router"]
     hostname: router-compute
+    sysctls: *router-sysctls
     environment:
       <<: *router-env
       WARD_ZENOH_USER: router-compute
