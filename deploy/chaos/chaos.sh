@@ -107,12 +107,16 @@ kill9() { # kill -9 the service's process from the host: docker's restart policy
         say "fault: docker kill $1"
     fi
     # Wait for docker to have restarted it.
-    local deadline=$((SECONDS + 60))
+    local t_kill deadline=$((SECONDS + 60))
+    t_kill="$(date +%s.%N)"
     until [[ "$(docker inspect -f '{{.RestartCount}} {{.State.Running}}' "$c")" =~ ^[1-9][0-9]*\ true$ ]]; do
         (( SECONDS < deadline )) || { fail "$1 not restarted by docker"; docker start "$c" >/dev/null; break; }
         sleep 0.5
     done
-    say "heal: $1 running again (restart count $(docker inspect -f '{{.RestartCount}}' "$c"))"
+    local took
+    took="$(awk -v a="$t_kill" -v b="$(date +%s.%N)" 'BEGIN{printf "%.2f", b-a}')"
+    say "heal: $1 running again after ${took} s (restart count $(docker inspect -f '{{.RestartCount}}' "$c"))"
+    kv "restart_${1//-/_}_s" "$took"
 }
 
 trap cleanup EXIT
