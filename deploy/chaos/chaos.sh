@@ -283,7 +283,8 @@ say "experience: robot numbered ${agent_next:-?} batches (dropped ${agent_droppe
 [[ -n "$agent_next" && "$agent_next" -gt 0 ]] || fail "the robot streamed no experience"
 [[ "${agent_dropped:-1}" == 0 ]] || fail "the robot dropped ${agent_dropped} experience batches"
 [[ -n "$received" && "$received" -ge "${agent_next:-0}" && "$durable" -ge "${agent_next:-0}" ]] || fail "experience lost: robot numbered ${agent_next}, learner holds ${received:-none} (durable ${durable:-none})"
-kv experience_numbered "${agent_next:-null}";  # as of the robot's last report kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
+# experience_numbered: as of the robot's last report (every 30 s).
+kv experience_numbered "${agent_next:-null}"; kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
 kv experience_dropped "${agent_dropped:-null}"; kv experience_resent "${agent_resent:-0}"
 say "audit: the teleop gateway keeps no audit trail in this build (dashboard issue); not checked"
 kv audit_checked false
