@@ -84,6 +84,9 @@ struct Common {
     /// Robot agent state folder (last good policy, unacknowledged experience), kept across restarts.
     #[arg(long, env = "WARD_AGENT_STATE_DIR")]
     agent_state_dir: Option<std::path::PathBuf>,
+    /// Learner: publish the actor every this many gradient updates.
+    #[arg(long, env = "WARD_PUBLISH_EVERY_UPDATES", default_value_t = 200)]
+    publish_every_updates: u64,
 }
 
 #[derive(Args)]
@@ -297,6 +300,13 @@ fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
     s.spid = spid_gains(&c.spid_gains)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
     s.agent_state_dir = c.agent_state_dir.clone();
+    let mut lc = ward_learner::LearnerConfig::paper(
+        ward_robot_agent::ddpg::STATE_DIM,
+        ward_robot_agent::ddpg::ACTION_DIM,
+    );
+    lc.publish_every_updates = c.publish_every_updates;
+    lc.updates_per_transition = ward::train::UPDATES_PER_TRANSITION;
+    s.learner_cfg = Some(lc);
     Ok(s)
 }
 
