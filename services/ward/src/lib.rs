@@ -8,6 +8,8 @@
 //! - [`plots`]: the paper's figures as SVG + PNG;
 //! - [`train`]: online DDPG training in the loop, per-episode curves;
 //! - [`tune`]: the reproducible SPID gain search;
+//! - [`router`]: `ward router`, a hospital node's Zenoh router, counting ACL denials;
+//! - [`probe`]: `ward probe`, health checks, waits and the chaos test's monitor;
 //! - [`bench_dash`]: `ward bench-dashboard`, dashboard clients against the live control loop.
 
 pub mod bench_dash;
@@ -16,6 +18,8 @@ pub mod eval;
 pub mod figures;
 pub mod metrics;
 pub mod plots;
+pub mod probe;
+pub mod router;
 pub mod scenario;
 pub mod train;
 pub mod tune;

@@ -41,6 +41,9 @@ pub struct Scenario {
     pub progress: bool,
     /// `ddpg`: where the robot keeps its last good policy.
     pub policy_store: Option<std::path::PathBuf>,
+    /// The robot agent's own state folder (last good policy, experience spool),
+    /// kept across restarts of the agent; none: nothing kept.
+    pub agent_state_dir: Option<std::path::PathBuf>,
 }
 
 impl Scenario {
@@ -64,6 +67,7 @@ impl Scenario {
             learner_cfg: None,
             progress: false,
             policy_store: None,
+            agent_state_dir: None,
         }
     }
 
@@ -80,6 +84,7 @@ impl Scenario {
             }),
             checkpoint: self.learner_checkpoint.clone(),
             checkpoint_every_updates: 1000,
+            checkpoint_every_batches: 6,
             max_updates_per_batch: 100,
         })
     }
@@ -151,6 +156,10 @@ impl Scenario {
         acfg.spid = self.spid.clone();
         acfg.initial_policy = self.policy.clone();
         acfg.policy_store = self.policy_store.clone();
+        if let Some(d) = &self.agent_state_dir {
+            acfg.policy_store = Some(d.join("policy.json"));
+            acfg.experience_spool = Some(d.join("experience"));
+        }
         acfg.explore = self
             .explore
             .map(|(s0, d, m)| (s0, d, m, self.seed ^ 0x5eed));
