@@ -113,7 +113,11 @@ impl ZenohConfig {
             let text = std::fs::read_to_string(p)
                 .with_context(|| format!("zenoh password file {}", p.display()))?;
             let pw = text.lines().next().unwrap_or("").trim();
-            anyhow::ensure!(!pw.is_empty(), "zenoh password file {} is empty", p.display());
+            anyhow::ensure!(
+                !pw.is_empty(),
+                "zenoh password file {} is empty",
+                p.display()
+            );
             set(
                 &mut c,
                 "transport/auth/usrpwd/password",

@@ -39,7 +39,10 @@ impl Drop for Driver {
 
 fn artifacts() -> PathBuf {
     // tests/ is one level below the workspace root.
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf();
     let dir = std::env::var_os("CARGO_TARGET_DIR")
         .map(PathBuf::from)
         .unwrap_or_else(|| root.join("target"))
@@ -57,11 +60,18 @@ async fn shot(c: &Client, name: &str) {
 }
 
 async fn text(c: &Client, css: &str) -> String {
-    c.find(Locator::Css(css)).await.unwrap_or_else(|e| panic!("{css}: {e}")).text().await.expect("text")
+    c.find(Locator::Css(css))
+        .await
+        .unwrap_or_else(|e| panic!("{css}: {e}"))
+        .text()
+        .await
+        .expect("text")
 }
 
 async fn js(c: &Client, script: &str) -> serde_json::Value {
-    c.execute(script, vec![]).await.unwrap_or_else(|e| panic!("script {script}: {e}"))
+    c.execute(script, vec![])
+        .await
+        .unwrap_or_else(|e| panic!("script {script}: {e}"))
 }
 
 /// Polls `f` until it gives `Some` or `timeout` passes.
@@ -75,7 +85,10 @@ where
         if let Some(v) = f().await {
             return v;
         }
-        assert!(t0.elapsed() < timeout, "timed out after {timeout:?} waiting for {what}");
+        assert!(
+            t0.elapsed() < timeout,
+            "timed out after {timeout:?} waiting for {what}"
+        );
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
 }
@@ -93,33 +106,69 @@ async fn number(c: &Client, css: &str) -> Option<f64> {
 
 async fn login(c: &Client, base: &str, user: &str, pw: &str) {
     c.goto(base).await.expect("open the page");
-    let u = c.wait().at_most(Duration::from_secs(20)).for_element(Locator::Css("#username")).await.expect("login form");
+    let u = c
+        .wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(Locator::Css("#username"))
+        .await
+        .expect("login form");
     until("the login form", Duration::from_secs(10), || async {
-        js(c, "return !document.getElementById('login-view').classList.contains('hidden')").await.as_bool().filter(|b| *b)
+        js(
+            c,
+            "return !document.getElementById('login-view').classList.contains('hidden')",
+        )
+        .await
+        .as_bool()
+        .filter(|b| *b)
     })
     .await;
     u.clear().await.expect("clear");
     u.send_keys(user).await.expect("type user");
     let p = c.find(Locator::Css("#password")).await.expect("password");
     p.send_keys(pw).await.expect("type password");
-    c.find(Locator::Css("#login-btn")).await.expect("button").click().await.expect("click");
-    until("the dashboard after login", Duration::from_secs(20), || async {
-        js(c, "return !document.getElementById('dash-view').classList.contains('hidden')").await.as_bool().filter(|b| *b)
-    })
+    c.find(Locator::Css("#login-btn"))
+        .await
+        .expect("button")
+        .click()
+        .await
+        .expect("click");
+    until(
+        "the dashboard after login",
+        Duration::from_secs(20),
+        || async {
+            js(
+                c,
+                "return !document.getElementById('dash-view').classList.contains('hidden')",
+            )
+            .await
+            .as_bool()
+            .filter(|b| *b)
+        },
+    )
     .await;
 }
 
 /// A fetch from the page, as the browser sends it: returns (status, JSON body).
-async fn page_fetch(c: &Client, method: &str, path: &str, body: Option<&str>, credentials: &str) -> (u64, serde_json::Value) {
+async fn page_fetch(
+    c: &Client,
+    method: &str,
+    path: &str,
+    body: Option<&str>,
+    credentials: &str,
+) -> (u64, serde_json::Value) {
     let script = format!(
         "const done = arguments[arguments.length - 1];
          fetch({path:?}, {{method: {method:?}, credentials: {credentials:?}, headers: {{'Content-Type': 'application/json'}}, body: {body}}})
            .then(async r => done([r.status, await r.text()])).catch(e => done([0, String(e)]));",
         body = body.map_or("undefined".to_string(), |b| format!("{b:?}"))
     );
-    let v = c.execute_async(&script, vec![]).await.expect("fetch script");
+    let v = c
+        .execute_async(&script, vec![])
+        .await
+        .expect("fetch script");
     let status = v[0].as_u64().expect("status");
-    let body = serde_json::from_str(v[1].as_str().unwrap_or("null")).unwrap_or(serde_json::Value::Null);
+    let body =
+        serde_json::from_str(v[1].as_str().unwrap_or("null")).unwrap_or(serde_json::Value::Null);
     (status, body)
 }
 
@@ -135,11 +184,19 @@ async fn dashboard_in_a_real_browser() {
     std::fs::create_dir_all(&dir).expect("dir");
     let users_file = dir.join("users.toml");
     let mut users = Users::default();
-    users.upsert("doc", Role::Operator, "doctor-password").expect("user");
-    users.upsert("nurse", Role::Viewer, "nurse-password").expect("user");
+    users
+        .upsert("doc", Role::Operator, "doctor-password")
+        .expect("user");
+    users
+        .upsert("nurse", Role::Viewer, "nurse-password")
+        .expect("user");
     users.save(&users_file).expect("save");
     let audit_db = dir.join("audit.db");
-    let dash = ward_teleop_gateway::DashboardConfig::new("127.0.0.1:0".parse().expect("addr"), users_file, audit_db.clone());
+    let dash = ward_teleop_gateway::DashboardConfig::new(
+        "127.0.0.1:0".parse().expect("addr"),
+        users_file,
+        audit_db.clone(),
+    );
     let bound = dash.bound.clone();
     let mut sc = scenario(3, ControllerKind::Spid, DELAY_S, 1.0e6);
     sc.lockstep = false;
@@ -149,22 +206,42 @@ async fn dashboard_in_a_real_browser() {
     let mesh = ZenohConfig::loopback_mesh(embedded::PEERS).expect("ports");
     let sc2 = sc.clone();
     let platform = tokio::spawn(async move { embedded::run_on(&sc2, &mesh, rx, false).await });
-    let addr = until("the dashboard to listen", Duration::from_secs(60), || async {
-        assert!(!platform.is_finished(), "the platform stopped during start-up");
-        bound.get().copied()
-    })
+    let addr = until(
+        "the dashboard to listen",
+        Duration::from_secs(60),
+        || async {
+            assert!(
+                !platform.is_finished(),
+                "the platform stopped during start-up"
+            );
+            bound.get().copied()
+        },
+    )
     .await;
     let base = format!("http://{addr}/");
 
     // Unauthenticated API → 401, over plain HTTP.
     let http = reqwest::Client::new();
-    let r = http.get(format!("http://{addr}/api/v1/state")).send().await.expect("state");
+    let r = http
+        .get(format!("http://{addr}/api/v1/state"))
+        .send()
+        .await
+        .expect("state");
     assert_eq!(r.status(), 401, "unauthenticated state");
-    let r = http.post(format!("http://{addr}/api/v1/estop")).json(&serde_json::json!({"engaged": true})).send().await.expect("estop");
+    let r = http
+        .post(format!("http://{addr}/api/v1/estop"))
+        .json(&serde_json::json!({"engaged": true}))
+        .send()
+        .await
+        .expect("estop");
     assert_eq!(r.status(), 401, "unauthenticated E-stop");
 
     // The browser.
-    let port = std::net::TcpListener::bind("127.0.0.1:0").expect("port").local_addr().expect("addr").port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .expect("port")
+        .local_addr()
+        .expect("addr")
+        .port();
     let _driver = Driver(
         Command::new(CHROMEDRIVER)
             .arg(format!("--port={port}"))
@@ -181,66 +258,139 @@ async fn dashboard_in_a_real_browser() {
             "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1440,2000", "--hide-scrollbars"],
         }),
     );
-    let c = until("chromedriver to accept a session", Duration::from_secs(30), || {
-        let caps = caps.clone();
-        async move {
-            let mut b = ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new());
-            b.capabilities(caps);
-            b.connect(&format!("http://127.0.0.1:{port}")).await.ok()
-        }
-    })
+    let c = until(
+        "chromedriver to accept a session",
+        Duration::from_secs(30),
+        || {
+            let caps = caps.clone();
+            async move {
+                let mut b =
+                    ClientBuilder::new(hyper_util::client::legacy::connect::HttpConnector::new());
+                b.capabilities(caps);
+                b.connect(&format!("http://127.0.0.1:{port}")).await.ok()
+            }
+        },
+    )
     .await;
 
     // Log in and see the robot move on the map.
     login(&c, &base, "doc", "doctor-password").await;
-    let (x0, y0) = until("the robot on the map", Duration::from_secs(60), || robot_xy(&c)).await;
-    let (x1, y1) = until("the robot to move 1 m on the map", Duration::from_secs(60), || async {
-        robot_xy(&c).await.filter(|(x, y)| (x - x0).hypot(y - y0) > 1.0)
+    let (x0, y0) = until("the robot on the map", Duration::from_secs(60), || {
+        robot_xy(&c)
     })
+    .await;
+    let (x1, y1) = until(
+        "the robot to move 1 m on the map",
+        Duration::from_secs(60),
+        || async {
+            robot_xy(&c)
+                .await
+                .filter(|(x, y)| (x - x0).hypot(y - y0) > 1.0)
+        },
+    )
     .await;
     eprintln!("robot moved on the map from ({x0:.2}, {y0:.2}) to ({x1:.2}, {y1:.2})");
     // The live plots redraw at the telemetry rate (≥ 5 Hz asked for).
-    let r0 = js(&c, "return window.wardStats.renders").await.as_f64().expect("renders");
+    let r0 = js(&c, "return window.wardStats.renders")
+        .await
+        .as_f64()
+        .expect("renders");
     let t0 = Instant::now();
     tokio::time::sleep(Duration::from_secs(3)).await;
-    let r1 = js(&c, "return window.wardStats.renders").await.as_f64().expect("renders");
+    let r1 = js(&c, "return window.wardStats.renders")
+        .await
+        .as_f64()
+        .expect("renders");
     let hz = (r1 - r0) / t0.elapsed().as_secs_f64();
     eprintln!("plots redrawn at {hz:.1} Hz in the browser");
     assert!(hz >= 5.0, "plots redrawn at {hz:.1} Hz");
     let banner = text(&c, "#banner").await;
-    assert!(banner.contains("controller spid"), "banner names the controller: {banner}");
+    assert!(
+        banner.contains("controller spid"),
+        "banner names the controller: {banner}"
+    );
     shot(&c, "01-dashboard-robot-moving.png").await;
 
     // Take control, drive manually, send a speed: v_ref changes at once, the robot gets it one uplink delay later.
-    c.find(Locator::Css("#take")).await.expect("take").click().await.expect("click");
-    until("doc to drive", Duration::from_secs(10), || async { (text(&c, "#driver").await == "doc").then_some(()) }).await;
-    c.find(Locator::Css("[data-mode=manual]")).await.expect("manual").click().await.expect("click");
+    c.find(Locator::Css("#take"))
+        .await
+        .expect("take")
+        .click()
+        .await
+        .expect("click");
+    until("doc to drive", Duration::from_secs(10), || async {
+        (text(&c, "#driver").await == "doc").then_some(())
+    })
+    .await;
+    c.find(Locator::Css("[data-mode=manual]"))
+        .await
+        .expect("manual")
+        .click()
+        .await
+        .expect("click");
     js(&c, "const s = document.getElementById('speed'); s.value = '0.30'; s.dispatchEvent(new Event('input')); return true;").await;
-    c.find(Locator::Css("#send-speed")).await.expect("send").click().await.expect("click");
-    until("v_ref 0.30 by doc on the page", Duration::from_secs(10), || async {
-        let t = text(&c, "#vref").await;
-        (t.starts_with("0.30 m/s by doc")).then_some(())
-    })
+    c.find(Locator::Css("#send-speed"))
+        .await
+        .expect("send")
+        .click()
+        .await
+        .expect("click");
+    until(
+        "v_ref 0.30 by doc on the page",
+        Duration::from_secs(10),
+        || async {
+            let t = text(&c, "#vref").await;
+            (t.starts_with("0.30 m/s by doc")).then_some(())
+        },
+    )
     .await;
-    until("the robot to have the 0.30 m/s command", Duration::from_secs(20), || async {
-        (text(&c, "#robot-cmd").await.starts_with("0.30 m/s")).then_some(())
-    })
+    until(
+        "the robot to have the 0.30 m/s command",
+        Duration::from_secs(20),
+        || async { (text(&c, "#robot-cmd").await.starts_with("0.30 m/s")).then_some(()) },
+    )
     .await;
-    until("the robot in manual mode", Duration::from_secs(20), || async {
-        text(&c, "#controller").await.ends_with("manual").then_some(())
-    })
+    until(
+        "the robot in manual mode",
+        Duration::from_secs(20),
+        || async {
+            text(&c, "#controller")
+                .await
+                .ends_with("manual")
+                .then_some(())
+        },
+    )
     .await;
-    let v = until("the robot to settle near 0.30 m/s", Duration::from_secs(30), || async {
-        number(&c, "#vtarget").await.filter(|v| *v <= 0.301).and(number(&c, "#v").await).filter(|v| (v - 0.30).abs() < 0.1)
-    })
+    let v = until(
+        "the robot to settle near 0.30 m/s",
+        Duration::from_secs(30),
+        || async {
+            number(&c, "#vtarget")
+                .await
+                .filter(|v| *v <= 0.301)
+                .and(number(&c, "#v").await)
+                .filter(|v| (v - 0.30).abs() < 0.1)
+        },
+    )
     .await;
     eprintln!("robot at {v:.2} m/s after the 0.30 m/s command");
     shot(&c, "02-speed-command.png").await;
 
     // E-stop: the banner shows it and the robot stops.
-    c.find(Locator::Css("#estop")).await.expect("estop").click().await.expect("click");
+    c.find(Locator::Css("#estop"))
+        .await
+        .expect("estop")
+        .click()
+        .await
+        .expect("click");
     until("the E-stop banner", Duration::from_secs(20), || async {
-        js(&c, "return !document.getElementById('estop-banner').classList.contains('hidden')").await.as_bool().filter(|b| *b)
+        js(
+            &c,
+            "return !document.getElementById('estop-banner').classList.contains('hidden')",
+        )
+        .await
+        .as_bool()
+        .filter(|b| *b)
     })
     .await;
     until("the robot to stop", Duration::from_secs(20), || async {
@@ -255,47 +405,104 @@ async fn dashboard_in_a_real_browser() {
     assert_eq!(body["code"], "unauthenticated");
     let (st, body) = page_fetch(&c, "GET", "/api/v1/state", None, "same-origin").await;
     assert_eq!(st, 200, "{body}");
-    assert_eq!(body["telemetry"]["estop"], true, "state shows the E-stop: {body}");
+    assert_eq!(
+        body["telemetry"]["estop"], true,
+        "state shows the E-stop: {body}"
+    );
 
     // A viewer: the controls are disabled, and driving anyway gets 403.
-    c.find(Locator::Css("#logout")).await.expect("logout").click().await.expect("click");
+    c.find(Locator::Css("#logout"))
+        .await
+        .expect("logout")
+        .click()
+        .await
+        .expect("click");
     login(&c, &base, "nurse", "nurse-password").await;
-    assert_eq!(js(&c, "return document.getElementById('estop').disabled").await, true, "a viewer's E-stop is disabled");
-    assert_eq!(js(&c, "return document.getElementById('take').disabled").await, true);
-    let (st, body) = page_fetch(&c, "POST", "/api/v1/cmd/speed", Some(r#"{"v_mps": 0.5}"#), "same-origin").await;
+    assert_eq!(
+        js(&c, "return document.getElementById('estop').disabled").await,
+        true,
+        "a viewer's E-stop is disabled"
+    );
+    assert_eq!(
+        js(&c, "return document.getElementById('take').disabled").await,
+        true
+    );
+    let (st, body) = page_fetch(
+        &c,
+        "POST",
+        "/api/v1/cmd/speed",
+        Some(r#"{"v_mps": 0.5}"#),
+        "same-origin",
+    )
+    .await;
     assert_eq!(st, 403, "viewer driving: {body}");
     assert_eq!(body["code"], "forbidden");
-    let (st, _) = page_fetch(&c, "POST", "/api/v1/estop", Some(r#"{"engaged": false}"#), "same-origin").await;
+    let (st, _) = page_fetch(
+        &c,
+        "POST",
+        "/api/v1/estop",
+        Some(r#"{"engaged": false}"#),
+        "same-origin",
+    )
+    .await;
     assert_eq!(st, 403, "viewer releasing the E-stop");
-    until("the robot on the viewer's map", Duration::from_secs(20), || robot_xy(&c)).await;
+    until(
+        "the robot on the viewer's map",
+        Duration::from_secs(20),
+        || robot_xy(&c),
+    )
+    .await;
     shot(&c, "04-viewer.png").await;
 
     // Tablet-sized window.
     c.set_window_size(820, 1180).await.expect("resize");
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    let overflow = js(&c, "return document.documentElement.scrollWidth > window.innerWidth + 1").await;
+    let overflow = js(
+        &c,
+        "return document.documentElement.scrollWidth > window.innerWidth + 1",
+    )
+    .await;
     assert_eq!(overflow, false, "no horizontal scrolling at tablet width");
     shot(&c, "05-tablet.png").await;
     c.close().await.expect("close browser");
 
     // The ground truth: the simulated robot stood still after the E-stop.
     let _ = stop.send(true);
-    let out = tokio::time::timeout(Duration::from_secs(60), platform).await.expect("stops").expect("join").expect("platform ran");
+    let out = tokio::time::timeout(Duration::from_secs(60), platform)
+        .await
+        .expect("stops")
+        .expect("join")
+        .expect("platform ran");
     let tail: Vec<f64> = out.trace.iter().rev().take(20).map(|r| r.v_mps).collect();
-    assert!(tail.iter().all(|v| v.abs() < 0.01), "simulated robot stopped: last speeds {tail:?}");
+    assert!(
+        tail.iter().all(|v| v.abs() < 0.01),
+        "simulated robot stopped: last speeds {tail:?}"
+    );
 
     // The audit trail: doc's speed command, applied at the robot one uplink delay after it was sent.
     let a = ward_teleop_gateway::audit::AuditReader::open(&audit_db, "any").expect("audit db");
     let rows = a.recent(10_000, Some("doc"), false).expect("rows");
-    let speed = rows.iter().find(|r| r.action == "speed 0.30 m/s").expect("speed command audited");
+    let speed = rows
+        .iter()
+        .find(|r| r.action == "speed 0.30 m/s")
+        .expect("speed command audited");
     assert_eq!(speed.outcome, "applied", "{speed:?}");
     let d = speed.delay_s.expect("delay known from the ack");
     // The emulated link and the robot both work on the simulator's 0.1 s
     // ticks, and the command's stamp falls anywhere inside a tick.
-    assert!((DELAY_S - 0.15..DELAY_S + 0.35).contains(&d), "applied {d:.3} s after sending (link delay {DELAY_S} s)");
-    let estop = rows.iter().find(|r| r.kind == "estop").expect("E-stop audited");
+    assert!(
+        (DELAY_S - 0.15..DELAY_S + 0.35).contains(&d),
+        "applied {d:.3} s after sending (link delay {DELAY_S} s)"
+    );
+    let estop = rows
+        .iter()
+        .find(|r| r.kind == "estop")
+        .expect("E-stop audited");
     assert_eq!(estop.outcome, "applied", "{estop:?}");
     let refused = a.recent(10_000, Some("nurse"), false).expect("rows");
-    assert!(refused.iter().any(|r| r.outcome.starts_with("refused")), "viewer's attempt audited");
+    assert!(
+        refused.iter().any(|r| r.outcome.starts_with("refused")),
+        "viewer's attempt audited"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -16,12 +16,17 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
     let delay = DelayProfile::constant(30.0);
     let cfg = TrainConfig::paper(30, delay.clone());
     let (rep, policy) = train::train(&cfg, Arc::clone(&mission)).expect("training runs");
-    assert_eq!(rep.training_episodes, 30, "stopped after the asked episodes");
+    assert_eq!(
+        rep.training_episodes, 30,
+        "stopped after the asked episodes"
+    );
     assert_eq!(rep.lost_batches, 0, "no experience batch lost on the bus");
     assert_eq!(rep.collisions, 0, "no collision while exploring");
     assert!(rep.policies_published > 10, "the learner streamed policies");
     assert!(
-        rep.episodes.iter().all(|e| e.avg_reward.is_finite() && e.transitions > 0),
+        rep.episodes
+            .iter()
+            .all(|e| e.avg_reward.is_finite() && e.transitions > 0),
         "every episode has reward statistics"
     );
     let policy = policy.expect("a policy was published");
@@ -51,12 +56,18 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
         ddpg.n_error, ddpg.mean_abs_diff, ddpg.std_diff, ddpg.goals_reached
     );
     assert_eq!(ddpg.collisions, 0);
-    assert!(ddpg.goals_reached >= 2, "the learned policy drives the mission");
+    assert!(
+        ddpg.goals_reached >= 2,
+        "the learned policy drives the mission"
+    );
     assert!(
         ddpg.mean_abs_diff < spid.mean_abs_diff,
         "ddpg mean |diff| {:.3} not below spid's {:.3}",
         ddpg.mean_abs_diff,
         spid.mean_abs_diff
     );
-    assert!(ddpg.n_error < spid.n_error, "ddpg makes fewer control errors");
+    assert!(
+        ddpg.n_error < spid.n_error,
+        "ddpg makes fewer control errors"
+    );
 }

@@ -14,15 +14,15 @@ use std::sync::Arc;
 use ward_nav::Mission;
 use ward_proto::{
     decode, AckOutcome, Action, Actuation, CommandAck, CommandSample, ControllerKind, DecodeError,
-    EStop, Envelope, ExperienceAck, ExperienceBatch, ExperienceStep, Goal, HwState, Id, IotReading, IotValue,
-    KeyKind, Keys, LastCommand, Mode, OperatorCommand, PolicyUpdate, Pose2, RejectReason,
+    EStop, Envelope, ExperienceAck, ExperienceBatch, ExperienceStep, Goal, HwState, Id, IotReading,
+    IotValue, KeyKind, Keys, LastCommand, Mode, OperatorCommand, PolicyUpdate, Pose2, RejectReason,
     Telemetry, Watermark,
 };
 use ward_runtime::{Outbox, Rejections, SeqEvent, SeqTracker, Task, TaskId};
 
 use crate::ddpg::{self as rl, Exploration, Observation, PolicySlot};
-use crate::experience::ExperienceOutbox;
 use crate::drive_model::DriveModel;
+use crate::experience::ExperienceOutbox;
 use crate::pursuit::{wrap_pi, PurePursuit};
 use crate::safety::{Proposal, SafetyConfig, SafetyInput, SafetyLayer};
 use crate::spid::{Spid, SpidGains};
@@ -525,14 +525,7 @@ impl RobotAgent {
     }
 
     /// One RL step of the learned controller: act, record, stream.
-    fn rl_step(
-        &mut self,
-        hw: &HwState,
-        v: f64,
-        t: f64,
-        dwelling: bool,
-        out: &mut Outbox,
-    ) {
+    fn rl_step(&mut self, hw: &HwState, v: f64, t: f64, dwelling: bool, out: &mut Outbox) {
         let obs = self.observe(hw, v, dwelling).to_vec();
         self.person_range_prev_m = hw.person_range_m;
         let mut a = [0f32; rl::ACTION_DIM];

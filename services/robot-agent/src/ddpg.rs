@@ -103,7 +103,11 @@ pub fn action_to_gain(a: f32) -> f64 {
 /// Gain → action (inverse of [`action_to_gain`] on [0, GAIN_MAX]).
 pub fn gain_to_action(g: f64) -> f32 {
     let g = g.clamp(0.0, GAIN_MAX);
-    (if g <= 1.0 { g - 1.0 } else { (g - 1.0) / (GAIN_MAX - 1.0) }) as f32
+    (if g <= 1.0 {
+        g - 1.0
+    } else {
+        (g - 1.0) / (GAIN_MAX - 1.0)
+    }) as f32
 }
 
 /// Gaussian exploration around the actor's output, σ decaying each RL step (paper eq. 8–9).

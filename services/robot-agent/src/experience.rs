@@ -304,7 +304,11 @@ mod tests {
         o.resend_due(KEY, 4.0, &mut out);
         assert!(sent(&mut out).is_empty(), "no resend before RESEND_AFTER_S");
         o.resend_due(KEY, 4.0 + RESEND_AFTER_S + 0.1, &mut out);
-        assert_eq!(sent(&mut out), vec![(2, 2), (3, 3)], "resends from received_next_seq, same seq");
+        assert_eq!(
+            sent(&mut out),
+            vec![(2, 2), (3, 3)],
+            "resends from received_next_seq, same seq"
+        );
         o.on_ack(&ack(4, 4));
         assert_eq!(o.pending(), 0);
         o.resend_due(KEY, 100.0, &mut out);
@@ -323,7 +327,11 @@ mod tests {
         assert_eq!(o.next_seq(), 8);
         o.resend_due(KEY, 1.0, &mut out);
         o.resend_due(KEY, 2.0 + RESEND_AFTER_S, &mut out);
-        assert_eq!(sent(&mut out), vec![(7, 5)], "the waiting batch renumbered after the learner's");
+        assert_eq!(
+            sent(&mut out),
+            vec![(7, 5)],
+            "the waiting batch renumbered after the learner's"
+        );
     }
 
     #[test]

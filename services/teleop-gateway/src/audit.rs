@@ -210,7 +210,6 @@ impl Audit {
             tracing::error!("audit writer is gone; event not recorded");
         }
     }
-
 }
 
 /// Reads the audit trail (its own connection per call).
@@ -233,7 +232,12 @@ impl AuditReader {
     /// The newest `limit` rows (newest first), optionally of one user, or of
     /// people only (`humans`: not the scripted operator's 10 Hz stream).
     /// Blocking: call off the async threads.
-    pub fn recent(&self, limit: usize, user: Option<&str>, humans: bool) -> Result<Vec<AuditRow>, AuditError> {
+    pub fn recent(
+        &self,
+        limit: usize,
+        user: Option<&str>,
+        humans: bool,
+    ) -> Result<Vec<AuditRow>, AuditError> {
         self.select(
             "WHERE (?1 IS NULL OR user = ?1) AND (?3 = 0 OR user != ?4) ORDER BY id DESC LIMIT ?2",
             params![user, limit as i64, humans as i64, crate::task::SCRIPT_USER],
@@ -435,11 +439,19 @@ mod tests {
             outcome: "applied".into(),
         });
         let reader = a.reader();
-        let (matched, unmatched, written) = (a.acks_matched.clone(), a.acks_unmatched.clone(), a.written.clone());
+        let (matched, unmatched, written) = (
+            a.acks_matched.clone(),
+            a.acks_unmatched.clone(),
+            a.written.clone(),
+        );
         drop(a);
         w.join();
         let rows = reader.recent(10, None, false).expect("rows");
-        assert_eq!(reader.recent(10, None, true).expect("rows").len(), 2, "no script rows here");
+        assert_eq!(
+            reader.recent(10, None, true).expect("rows").len(),
+            2,
+            "no script rows here"
+        );
         assert_eq!(rows.len(), 2);
         let cmd = &rows[0];
         assert_eq!(cmd.kind, "command");
@@ -449,7 +461,13 @@ mod tests {
         assert_eq!(matched.get(), 1);
         assert_eq!(unmatched.get(), 1);
         assert_eq!(written.get(), 2);
-        assert_eq!(reader.recent(10, Some("nobody"), false).expect("rows").len(), 0);
+        assert_eq!(
+            reader
+                .recent(10, Some("nobody"), false)
+                .expect("rows")
+                .len(),
+            0
+        );
         let found = reader.find_sent(3, 100.25).expect("q").expect("row");
         assert_eq!(found.id, cmd.id);
         let _ = std::fs::remove_dir_all(&dir);

@@ -63,7 +63,8 @@ impl Sessions {
     /// (an expired one is removed).
     pub fn touch(&mut self, token: &str, now: Instant) -> Option<Session> {
         let s = self.by_token.get_mut(token)?;
-        let alive = now.duration_since(s.last_seen) < IDLE && now.duration_since(s.created) < LIFETIME;
+        let alive =
+            now.duration_since(s.last_seen) < IDLE && now.duration_since(s.created) < LIFETIME;
         if !alive {
             self.by_token.remove(token);
             return None;
@@ -94,7 +95,8 @@ impl Sessions {
     pub fn sweep(&mut self, now: Instant) -> Vec<String> {
         let mut gone = Vec::new();
         self.by_token.retain(|_, s| {
-            let keep = now.duration_since(s.last_seen) < IDLE && now.duration_since(s.created) < LIFETIME;
+            let keep =
+                now.duration_since(s.last_seen) < IDLE && now.duration_since(s.created) < LIFETIME;
             if !keep {
                 gone.push(s.user.clone());
             }
@@ -163,7 +165,10 @@ impl LoginLimiter {
                 !q.is_empty()
             });
         }
-        self.failures.entry(user.to_string()).or_default().push_back(now);
+        self.failures
+            .entry(user.to_string())
+            .or_default()
+            .push_back(now);
     }
 
     pub fn succeeded(&mut self, user: &str) {
@@ -181,12 +186,19 @@ mod tests {
         let mut s = Sessions::default();
         let tok = s.create("ann", Role::Operator, t0);
         assert_eq!(tok.len(), 64);
-        assert_ne!(tok, s.create("ann", Role::Operator, t0), "tokens are random");
+        assert_ne!(
+            tok,
+            s.create("ann", Role::Operator, t0),
+            "tokens are random"
+        );
         assert!(s.touch(&tok, t0 + Duration::from_secs(60)).is_some());
         assert!(s.touch("nope", t0).is_none());
         // Idle too long.
         assert!(s.touch(&tok, t0 + Duration::from_secs(60) + IDLE).is_none());
-        assert!(s.touch(&tok, t0 + Duration::from_secs(61)).is_none(), "removed");
+        assert!(
+            s.touch(&tok, t0 + Duration::from_secs(61)).is_none(),
+            "removed"
+        );
         // Lifetime, however busy.
         let tok = s.create("bob", Role::Viewer, t0);
         let mut t = t0;
@@ -197,7 +209,13 @@ mod tests {
         assert!(s.touch(&tok, t0 + LIFETIME).is_none());
         // Role change ends the session.
         let tok = s.create("cat", Role::Admin, t0);
-        let gone = s.revoke_changed(|u| if u == "cat" { Some(Role::Viewer) } else { Some(Role::Operator) });
+        let gone = s.revoke_changed(|u| {
+            if u == "cat" {
+                Some(Role::Viewer)
+            } else {
+                Some(Role::Operator)
+            }
+        });
         assert!(gone.contains(&"cat".to_string()));
         assert!(s.touch(&tok, t0).is_none());
     }
@@ -212,7 +230,9 @@ mod tests {
             assert!(l.attempt(ip, "ann", t0).is_ok());
             l.failed("ann", t0);
         }
-        let wait = l.attempt(ip2, "ann", t0).expect_err("user locked from any address");
+        let wait = l
+            .attempt(ip2, "ann", t0)
+            .expect_err("user locked from any address");
         assert!(wait <= WINDOW && wait >= Duration::from_secs(1));
         assert!(l.attempt(ip2, "bob", t0).is_ok(), "other users unaffected");
         assert!(l.attempt(ip2, "ann", t0 + WINDOW).is_ok(), "window slides");

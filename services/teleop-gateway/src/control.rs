@@ -40,9 +40,7 @@ impl std::str::FromStr for Role {
             "viewer" => Ok(Role::Viewer),
             "operator" => Ok(Role::Operator),
             "admin" => Ok(Role::Admin),
-            _ => Err(format!(
-                "unknown role `{s}` (viewer, operator or admin)"
-            )),
+            _ => Err(format!("unknown role `{s}` (viewer, operator or admin)")),
         }
     }
 }
@@ -172,7 +170,10 @@ impl Control {
     /// May `user` send a driving command now?
     pub fn check_drive(&self, user: &str, role: Role) -> Result<(), Refusal> {
         if role < Role::Operator {
-            return Err(Refusal::Forbidden { role, what: "drive" });
+            return Err(Refusal::Forbidden {
+                role,
+                what: "drive",
+            });
         }
         match &self.holder {
             Some(h) if h.user == user => Ok(()),
@@ -258,7 +259,9 @@ pub fn estop_reason(reason: Option<&str>) -> Result<String, Refusal> {
         )));
     }
     if r.chars().any(|c| c.is_control()) {
-        return Err(Refusal::Invalid("reason contains control characters".into()));
+        return Err(Refusal::Invalid(
+            "reason contains control characters".into(),
+        ));
     }
     Ok(r.to_string())
 }
@@ -305,18 +308,27 @@ mod tests {
         assert_eq!(c.check_drive("o1", Role::Operator), Ok(()));
         assert_eq!(
             c.take("o2", Role::Operator, true, 2.0),
-            Err(Refusal::HeldBy { holder: "o1".into() }),
+            Err(Refusal::HeldBy {
+                holder: "o1".into()
+            }),
             "only an admin may force"
         );
         assert_eq!(
             c.check_drive("o2", Role::Operator),
-            Err(Refusal::HeldBy { holder: "o1".into() })
+            Err(Refusal::HeldBy {
+                holder: "o1".into()
+            })
         );
         assert!(matches!(
             c.check_drive("o1", Role::Viewer),
             Err(Refusal::Forbidden { .. })
         ));
-        assert_eq!(c.release("o2", Role::Operator), Err(Refusal::HeldBy { holder: "o1".into() }));
+        assert_eq!(
+            c.release("o2", Role::Operator),
+            Err(Refusal::HeldBy {
+                holder: "o1".into()
+            })
+        );
         c.take("adm", Role::Admin, true, 3.0).expect("admin forces");
         assert!(c.is_driver("adm"));
         assert!(!c.drop_user("o1"));
@@ -328,8 +340,15 @@ mod tests {
     fn estop_rules() {
         let mut c = Control::default();
         assert!(c.check_estop("v", Role::Viewer, true).is_err());
-        assert_eq!(c.check_estop("o1", Role::Operator, true), Ok(()), "anyone operating may stop");
-        assert_eq!(c.check_estop("o1", Role::Operator, false), Err(Refusal::NotDriver));
+        assert_eq!(
+            c.check_estop("o1", Role::Operator, true),
+            Ok(()),
+            "anyone operating may stop"
+        );
+        assert_eq!(
+            c.check_estop("o1", Role::Operator, false),
+            Err(Refusal::NotDriver)
+        );
         c.take("o1", Role::Operator, false, 0.0).expect("free");
         assert_eq!(c.check_estop("o1", Role::Operator, false), Ok(()));
         assert!(c.check_estop("o2", Role::Operator, false).is_err());
@@ -343,7 +362,10 @@ mod tests {
         assert!(speed_action(MAX_CMD_SPEED_MPS + 0.01).is_err());
         assert!(speed_action(f64::NAN).is_err());
         assert!(speed_action(f64::INFINITY).is_err());
-        assert_eq!(mode_action("manual"), Ok(Action::SetMode { mode: Mode::Manual }));
+        assert_eq!(
+            mode_action("manual"),
+            Ok(Action::SetMode { mode: Mode::Manual })
+        );
         assert!(mode_action("turbo").is_err());
         assert_eq!(goal_action("a"), Ok(Action::SetGoal { goal: Goal::A }));
         assert!(goal_action("c").is_err());

@@ -73,8 +73,12 @@ pub async fn run(
         .declare_subscriber(keys.all_alive())
         .history(true)
         .callback(move |sample| {
-            let Ok(p) = Keys::parse(sample.key_expr().as_str()) else { return };
-            let KeyKind::Alive { service, instance } = p.kind else { return };
+            let Ok(p) = Keys::parse(sample.key_expr().as_str()) else {
+                return;
+            };
+            let KeyKind::Alive { service, instance } = p.kind else {
+                return;
+            };
             let alive = sample.kind() == zenoh::sample::SampleKind::Put;
             let mut v = sh.view();
             v.presence.insert(

@@ -12,7 +12,9 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use axum::extract::ws::Utf8Bytes;
 use serde::Serialize;
 use tokio::sync::{broadcast, oneshot, Notify};
-use ward_proto::{Action, Id, IotReading, IotValue, PersonTruth, RobotTruth, Telemetry, TrainingStats};
+use ward_proto::{
+    Action, Id, IotReading, IotValue, PersonTruth, RobotTruth, Telemetry, TrainingStats,
+};
 
 use crate::audit::Audit;
 use crate::control::{Control, Refusal, Role};
@@ -179,7 +181,11 @@ pub const V_REF_HISTORY: usize = 3000;
 impl View {
     /// Records a speed the operator side sent.
     pub fn push_v_ref(&mut self, v: VRef) {
-        if self.v_ref_hist.back().is_none_or(|(t, _)| v.issued_at_s >= *t) {
+        if self
+            .v_ref_hist
+            .back()
+            .is_none_or(|(t, _)| v.issued_at_s >= *t)
+        {
             self.v_ref_hist.push_back((v.issued_at_s, v.v_mps));
             while self.v_ref_hist.len() > V_REF_HISTORY {
                 self.v_ref_hist.pop_front();
@@ -370,7 +376,9 @@ pub fn lateness(
         why.push("no telemetry from the robot yet".to_string());
     }
     if let Some(d) = uplink_delay_s.filter(|d| *d > LATE_S) {
-        why.push(format!("commands reach the robot {d:.1} s after they are sent"));
+        why.push(format!(
+            "commands reach the robot {d:.1} s after they are sent"
+        ));
     }
     if let Some(u) = unacked_s.filter(|u| *u > LATE_S) {
         why.push(format!("the last command is unacknowledged after {u:.1} s"));
@@ -451,7 +459,8 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
         clock: if v.clock.is_sim() { "sim" } else { "unix" },
         telemetry: tel.map(|t| t.tel.clone()),
         telemetry_age_s,
-        telemetry_received_ago_s: tel.map(|t| now.saturating_duration_since(t.received).as_secs_f64()),
+        telemetry_received_ago_s: tel
+            .map(|t| now.saturating_duration_since(t.received).as_secs_f64()),
         downlink_delay_s: tel.and_then(|t| t.downlink_delay_s),
         uplink_delay_s: v.uplink_delay_s,
         driver: drv,
@@ -559,7 +568,10 @@ pub fn tick_frame(v: &View, now: Instant) -> Option<String> {
             .as_ref()
             .map(|tr| tr.people.iter().map(|p| [p.x_m, p.y_m]).collect())
             .unwrap_or_default(),
-        truth_pose: v.truth.as_ref().and_then(|tr| tr.robot.as_ref().map(|r| r.pose)),
+        truth_pose: v
+            .truth
+            .as_ref()
+            .and_then(|tr| tr.robot.as_ref().map(|r| r.pose)),
     };
     serde_json::to_string(&f).ok()
 }
@@ -600,18 +612,51 @@ mod tests {
     fn banner_says_why_and_who() {
         // 30 s uplink: late, with the command's age, the controller and the driver.
         let t = tel(Some(30.0));
-        let l = lateness(Some(&t), Some(30.0), Some(30.0), None, Some(40.0), &Driver::Script);
+        let l = lateness(
+            Some(&t),
+            Some(30.0),
+            Some(30.0),
+            None,
+            Some(40.0),
+            &Driver::Script,
+        );
         assert!(l.late);
-        assert!(l.message.contains("reach the robot 30.0 s after"), "{}", l.message);
-        assert!(l.message.contains("newest command is 30.0 s old"), "{}", l.message);
-        assert!(l.message.contains("controller spid (assisted)"), "{}", l.message);
+        assert!(
+            l.message.contains("reach the robot 30.0 s after"),
+            "{}",
+            l.message
+        );
+        assert!(
+            l.message.contains("newest command is 30.0 s old"),
+            "{}",
+            l.message
+        );
+        assert!(
+            l.message.contains("controller spid (assisted)"),
+            "{}",
+            l.message
+        );
         assert!(l.message.contains("scripted operator"), "{}", l.message);
         // Fast link: on time.
         let t = tel(Some(0.1));
-        let l = lateness(Some(&t), Some(0.1), Some(0.1), None, Some(10.1), &Driver::Script);
+        let l = lateness(
+            Some(&t),
+            Some(0.1),
+            Some(0.1),
+            None,
+            Some(10.1),
+            &Driver::Script,
+        );
         assert!(!l.late, "{}", l.message);
         // A human who sent one command a while ago on a fast link: not late, but its age is shown.
-        let l = lateness(Some(&tel(Some(12.0))), Some(0.1), Some(0.1), None, Some(10.1), &Driver::Script);
+        let l = lateness(
+            Some(&tel(Some(12.0))),
+            Some(0.1),
+            Some(0.1),
+            None,
+            Some(10.1),
+            &Driver::Script,
+        );
         assert!(!l.late && l.message.contains("12.0 s old"), "{}", l.message);
         let h = HumanCmd {
             user: "ann".into(),
@@ -633,7 +678,11 @@ mod tests {
         let l = lateness(Some(&t), Some(4.0), None, None, Some(14.0), &d);
         assert!(l.late && l.message.contains("4.0 s old"), "{}", l.message);
         let l = lateness(None, None, None, None, None, &Driver::Nobody);
-        assert!(l.late && l.message.contains("no telemetry"), "{}", l.message);
+        assert!(
+            l.late && l.message.contains("no telemetry"),
+            "{}",
+            l.message
+        );
     }
 
     #[test]
@@ -644,7 +693,9 @@ mod tests {
         assert_eq!(c.issue(t0), None);
         c.observe(100.0, t0);
         c.observe(99.0, t0 + std::time::Duration::from_millis(50)); // older stamp: ignored
-        let n = c.now_s(t0 + std::time::Duration::from_millis(500)).expect("known");
+        let n = c
+            .now_s(t0 + std::time::Duration::from_millis(500))
+            .expect("known");
         assert!((n - 100.5).abs() < 1e-9);
         let a = c.issue(t0).expect("stamp");
         let b = c.issue(t0).expect("stamp");
@@ -657,7 +708,11 @@ mod tests {
         let mut v = View::new(WardClock::simulated(), true);
         assert_eq!(v.v_ref_at(5.0), None);
         for (t, x) in [(1.0, 0.1), (2.0, 0.2), (3.0, 0.3)] {
-            v.push_v_ref(VRef { v_mps: x, by: "s".into(), issued_at_s: t });
+            v.push_v_ref(VRef {
+                v_mps: x,
+                by: "s".into(),
+                issued_at_s: t,
+            });
         }
         assert_eq!(v.v_ref_at(0.5), None);
         assert_eq!(v.v_ref_at(2.0), Some(0.2));
@@ -677,7 +732,15 @@ mod tests {
         });
         let f: serde_json::Value =
             serde_json::from_str(&tick_frame(&v, Instant::now()).expect("frame")).expect("json");
-        for k in ["v_mps", "v_target_mps", "v_plan_mps", "v_ref_mps", "downlink_delay_s", "uplink_delay_s", "pose"] {
+        for k in [
+            "v_mps",
+            "v_target_mps",
+            "v_plan_mps",
+            "v_ref_mps",
+            "downlink_delay_s",
+            "uplink_delay_s",
+            "pose",
+        ] {
             assert!(f.get(k).is_some(), "{k} missing in {f}");
         }
         assert_eq!(f["type"], "tick");

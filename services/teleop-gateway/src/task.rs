@@ -257,17 +257,23 @@ impl TeleopGateway {
                 user.clone(),
                 *role,
                 "estop",
-                if *engaged { "e-stop engage" } else { "e-stop release" }.to_string(),
+                if *engaged {
+                    "e-stop engage"
+                } else {
+                    "e-stop release"
+                }
+                .to_string(),
                 serde_json::json!({"engaged": engaged, "reason": reason}).to_string(),
                 shared.control().check_estop(user, *role, *engaged),
             ),
         };
         let stamp = check.and_then(|()| {
-            shared
-                .view()
-                .clock
-                .issue(now)
-                .ok_or_else(|| Refusal::NotReady("the gateway has not learnt the Ward clock yet (no simulator stamp seen)".into()))
+            shared.view().clock.issue(now).ok_or_else(|| {
+                Refusal::NotReady(
+                    "the gateway has not learnt the Ward clock yet (no simulator stamp seen)"
+                        .into(),
+                )
+            })
         });
         let result = stamp.map(|issued_at_s| {
             let (key, seq) = match &input {

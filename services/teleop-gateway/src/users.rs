@@ -233,7 +233,10 @@ mod tests {
         let _ = std::fs::remove_file(&path);
         let pw = bootstrap_admin(&path).expect("bootstrap").expect("created");
         assert_eq!(pw.len(), 20);
-        assert!(bootstrap_admin(&path).expect("again").is_none(), "only once");
+        assert!(
+            bootstrap_admin(&path).expect("again").is_none(),
+            "only once"
+        );
         let mut u = Users::load(&path).expect("load");
         assert_eq!(u.authenticate("admin", &pw), Some(Role::Admin));
         assert_eq!(u.authenticate("admin", "wrong-password"), None);
@@ -241,13 +244,18 @@ mod tests {
         assert!(u.upsert("nurse", Role::Viewer, "short").is_err());
         assert!(u.upsert("bad name", Role::Viewer, "long enough").is_err());
         assert!(u.upsert("nurse", Role::Viewer, "long enough").expect("add"));
-        assert!(!u.upsert("nurse", Role::Operator, "longer enough").expect("update"));
+        assert!(!u
+            .upsert("nurse", Role::Operator, "longer enough")
+            .expect("update"));
         u.save(&path).expect("save");
         let text = std::fs::read_to_string(&path).expect("read");
         assert!(text.contains("$argon2id$"), "hashes, not passwords: {text}");
         assert!(!text.contains("longer enough"));
         let mut u = Users::load(&path).expect("reload");
-        assert_eq!(u.authenticate("nurse", "longer enough"), Some(Role::Operator));
+        assert_eq!(
+            u.authenticate("nurse", "longer enough"),
+            Some(Role::Operator)
+        );
         assert!(u.remove("nurse"));
         assert!(!u.remove("nurse"));
         #[cfg(unix)]
@@ -264,7 +272,11 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ward-users-bad-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let p = dir.join("u.toml");
-        std::fs::write(&p, "[[user]]\nname = \"a\"\nrole = \"admin\"\nhash = \"plain\"\n").expect("w");
+        std::fs::write(
+            &p,
+            "[[user]]\nname = \"a\"\nrole = \"admin\"\nhash = \"plain\"\n",
+        )
+        .expect("w");
         assert!(matches!(Users::load(&p), Err(UsersError::Invalid(_))));
         std::fs::write(&p, "not toml [[[").expect("w");
         assert!(matches!(Users::load(&p), Err(UsersError::Parse { .. })));

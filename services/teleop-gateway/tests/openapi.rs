@@ -35,7 +35,12 @@ fn check_required(spec: &Y, schema: &Y, body: &serde_json::Value, what: &str) {
     let schema = resolve(spec, schema);
     if schema.get("type").and_then(|t| t.as_str()) == Some("array") {
         let items = &schema["items"];
-        for (i, b) in body.as_array().unwrap_or_else(|| panic!("{what}: not an array: {body}")).iter().enumerate() {
+        for (i, b) in body
+            .as_array()
+            .unwrap_or_else(|| panic!("{what}: not an array: {body}"))
+            .iter()
+            .enumerate()
+        {
             check_required(spec, items, b, &format!("{what}[{i}]"));
         }
         return;
@@ -43,7 +48,10 @@ fn check_required(spec: &Y, schema: &Y, body: &serde_json::Value, what: &str) {
     if let Some(req) = schema.get("required").and_then(|r| r.as_sequence()) {
         for f in req {
             let f = f.as_str().expect("field name");
-            assert!(body.get(f).is_some(), "{what}: required field `{f}` missing in {body}");
+            assert!(
+                body.get(f).is_some(),
+                "{what}: required field `{f}` missing in {body}"
+            );
         }
     }
 }
@@ -92,7 +100,11 @@ fn concrete(o: &Op) -> String {
 }
 
 fn example_body(o: &Op) -> Option<serde_json::Value> {
-    let ex = o.op.get("requestBody")?.get("content")?.get("application/json")?.get("example")?;
+    let ex =
+        o.op.get("requestBody")?
+            .get("content")?
+            .get("application/json")?
+            .get("example")?;
     Some(serde_json::to_value(ex).expect("example as JSON"))
 }
 
@@ -104,7 +116,13 @@ fn documents(o: &Op, status: u16) -> bool {
     o.op["responses"].get(status.to_string()).is_some()
 }
 
-async fn call(http: &reqwest::Client, s: &Server, o: &Op, cookie: Option<&str>, body: Option<serde_json::Value>) -> reqwest::Response {
+async fn call(
+    http: &reqwest::Client,
+    s: &Server,
+    o: &Op,
+    cookie: Option<&str>,
+    body: Option<serde_json::Value>,
+) -> reqwest::Response {
     let url = s.url(&concrete(o));
     let mut rb = match o.method.as_str() {
         "GET" => http.get(url),
@@ -122,11 +140,25 @@ async fn call(http: &reqwest::Client, s: &Server, o: &Op, cookie: Option<&str>, 
 
 async fn error_json(r: reqwest::Response, want: u16, what: &str) -> serde_json::Value {
     assert_eq!(r.status().as_u16(), want, "{what}");
-    let ct = r.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
-    assert!(ct.starts_with("application/json"), "{what}: error content-type {ct}");
+    let ct = r
+        .headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    assert!(
+        ct.starts_with("application/json"),
+        "{what}: error content-type {ct}"
+    );
     let v: serde_json::Value = r.json().await.expect("error body is JSON");
-    assert!(v["error"].as_str().is_some_and(|e| !e.is_empty()), "{what}: {v}");
-    assert!(v["code"].as_str().is_some_and(|e| !e.is_empty()), "{what}: {v}");
+    assert!(
+        v["error"].as_str().is_some_and(|e| !e.is_empty()),
+        "{what}: {v}"
+    );
+    assert!(
+        v["code"].as_str().is_some_and(|e| !e.is_empty()),
+        "{what}: {v}"
+    );
     v
 }
 
@@ -135,7 +167,10 @@ async fn openapi_matches_the_running_server() {
     let spec = spec();
     let all = ops(&spec);
     // Both ways: documented ⇔ routed.
-    let documented: BTreeSet<(String, String)> = all.iter().map(|o| (o.method.clone(), o.path.clone())).collect();
+    let documented: BTreeSet<(String, String)> = all
+        .iter()
+        .map(|o| (o.method.clone(), o.path.clone()))
+        .collect();
     let routed: BTreeSet<(String, String)> = ward_teleop_gateway::http::routes()
         .into_iter()
         .map(|(m, p)| (m.to_string(), p.to_string()))
@@ -161,8 +196,18 @@ async fn openapi_matches_the_running_server() {
         if o.path == "/api/v1/logout" || o.path == "/api/v1/login" || o.path == "/api/v1/ws" {
             continue; // exercised below
         }
-        let min = o.op.get("x-min-role").and_then(|r| r.as_str()).unwrap_or("viewer");
-        let r = call(&http, &s, o, secured(o).then_some(viewer.as_str()), body.clone()).await;
+        let min =
+            o.op.get("x-min-role")
+                .and_then(|r| r.as_str())
+                .unwrap_or("viewer");
+        let r = call(
+            &http,
+            &s,
+            o,
+            secured(o).then_some(viewer.as_str()),
+            body.clone(),
+        )
+        .await;
         if role_rank(min) > 0 {
             assert!(documents(o, 403), "{what}: 403 not documented");
             let v = error_json(r, 403, &format!("{what} as a viewer")).await;
@@ -184,27 +229,53 @@ async fn openapi_matches_the_running_server() {
         } else {
             assert_eq!(status, ok, "{what} as a viewer");
         }
-        let ct = r.headers().get("content-type").and_then(|v| v.to_str().ok()).unwrap_or("").to_string();
+        let ct = r
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("")
+            .to_string();
         let content = resolve(&spec, &o.op["responses"][ok.to_string()])["content"].clone();
-        let types: Vec<String> = content.as_mapping().map(|m| m.keys().filter_map(|k| k.as_str().map(String::from)).collect()).unwrap_or_default();
-        assert!(types.iter().any(|t| ct.starts_with(t.as_str())), "{what}: content-type {ct} not in {types:?}");
+        let types: Vec<String> = content
+            .as_mapping()
+            .map(|m| {
+                m.keys()
+                    .filter_map(|k| k.as_str().map(String::from))
+                    .collect()
+            })
+            .unwrap_or_default();
+        assert!(
+            types.iter().any(|t| ct.starts_with(t.as_str())),
+            "{what}: content-type {ct} not in {types:?}"
+        );
         if ct.starts_with("application/json") {
             let v: serde_json::Value = r.json().await.expect("json");
-            if let Some(schema) = content.get("application/json").and_then(|c| c.get("schema")) {
+            if let Some(schema) = content
+                .get("application/json")
+                .and_then(|c| c.get("schema"))
+            {
                 check_required(&spec, schema, &v, &what);
             }
         }
     }
 
     // Driving needs control: 409 first, 202 once taken.
-    let cmds: Vec<&Op> = all.iter().filter(|o| o.op.get("x-needs-control").is_some()).collect();
+    let cmds: Vec<&Op> = all
+        .iter()
+        .filter(|o| o.op.get("x-needs-control").is_some())
+        .collect();
     assert_eq!(cmds.len(), 4, "speed, stop, mode, goal");
     for o in &cmds {
         let r = call(&http, &s, o, Some(&op_cookie), example_body(o)).await;
         let v = error_json(r, 409, &format!("{} without control", o.path)).await;
         assert_eq!(v["code"], "not_driver");
     }
-    let take = http.post(s.url("/api/v1/control/take")).header("Cookie", &op_cookie).send().await.expect("take");
+    let take = http
+        .post(s.url("/api/v1/control/take"))
+        .header("Cookie", &op_cookie)
+        .send()
+        .await
+        .expect("take");
     assert_eq!(take.status(), 200);
     let t: serde_json::Value = take.json().await.expect("json");
     assert_eq!(t["driver"]["user"], "op");
@@ -213,16 +284,35 @@ async fn openapi_matches_the_running_server() {
         let r = call(&http, &s, o, Some(&op_cookie), example_body(o)).await;
         assert_eq!(r.status(), 202, "{} as the driver", o.path);
         let v: serde_json::Value = r.json().await.expect("json");
-        check_required(&spec, &spec["components"]["schemas"]["Accepted"], &v, &o.path);
+        check_required(
+            &spec,
+            &spec["components"]["schemas"]["Accepted"],
+            &v,
+            &o.path,
+        );
         seqs.push(v["seq"].as_u64().expect("seq"));
     }
-    assert_eq!(seqs, vec![0, 1, 2, 3], "one envelope sequence per command key");
+    assert_eq!(
+        seqs,
+        vec![0, 1, 2, 3],
+        "one envelope sequence per command key"
+    );
     // Another operator cannot take it; an admin can force it.
     let adm = login(&http, &s, "adm", pw("adm")).await;
-    let r = http.post(s.url("/api/v1/control/take")).header("Cookie", &adm).send().await.expect("take");
+    let r = http
+        .post(s.url("/api/v1/control/take"))
+        .header("Cookie", &adm)
+        .send()
+        .await
+        .expect("take");
     let v = error_json(r, 409, "take held control without force").await;
     assert_eq!(v["code"], "control_held");
-    let r = http.post(s.url("/api/v1/control/take?force=true")).header("Cookie", &adm).send().await.expect("take");
+    let r = http
+        .post(s.url("/api/v1/control/take?force=true"))
+        .header("Cookie", &adm)
+        .send()
+        .await
+        .expect("take");
     assert_eq!(r.status(), 200, "admin forces");
     let o = cmds[0];
     let r = call(&http, &s, o, Some(&op_cookie), example_body(o)).await;
@@ -235,34 +325,126 @@ async fn openapi_matches_the_running_server() {
             .json(&serde_json::json!({"engaged": engaged, "reason": "test"}))
             .send()
     };
-    assert_eq!(estop(&op_cookie, true).await.expect("estop").status(), 202, "any operator may stop the robot");
-    error_json(estop(&op_cookie, false).await.expect("estop"), 409, "release without control").await;
-    assert_eq!(estop(&adm, false).await.expect("estop").status(), 202, "admin releases");
+    assert_eq!(
+        estop(&op_cookie, true).await.expect("estop").status(),
+        202,
+        "any operator may stop the robot"
+    );
+    error_json(
+        estop(&op_cookie, false).await.expect("estop"),
+        409,
+        "release without control",
+    )
+    .await;
+    assert_eq!(
+        estop(&adm, false).await.expect("estop").status(),
+        202,
+        "admin releases"
+    );
 
     // Bad input: typed 4xx JSON errors.
     let post = |path: &str, body: &str, ct: Option<&str>| {
-        let mut rb = http.post(s.url(path)).header("Cookie", adm.clone()).body(body.to_string());
+        let mut rb = http
+            .post(s.url(path))
+            .header("Cookie", adm.clone())
+            .body(body.to_string());
         if let Some(ct) = ct {
             rb = rb.header("Content-Type", ct.to_string());
         }
         rb.send()
     };
     let j = Some("application/json");
-    let v = error_json(post("/api/v1/cmd/speed", r#"{"v_mps": 9}"#, j).await.expect("req"), 400, "speed 9 m/s").await;
+    let v = error_json(
+        post("/api/v1/cmd/speed", r#"{"v_mps": 9}"#, j)
+            .await
+            .expect("req"),
+        400,
+        "speed 9 m/s",
+    )
+    .await;
     assert_eq!(v["code"], "invalid_command");
-    error_json(post("/api/v1/cmd/speed", r#"{"v_mps": -1}"#, j).await.expect("req"), 400, "negative speed").await;
-    let v = error_json(post("/api/v1/cmd/speed", "{not json", j).await.expect("req"), 400, "malformed").await;
+    error_json(
+        post("/api/v1/cmd/speed", r#"{"v_mps": -1}"#, j)
+            .await
+            .expect("req"),
+        400,
+        "negative speed",
+    )
+    .await;
+    let v = error_json(
+        post("/api/v1/cmd/speed", "{not json", j)
+            .await
+            .expect("req"),
+        400,
+        "malformed",
+    )
+    .await;
     assert_eq!(v["code"], "malformed_json");
-    error_json(post("/api/v1/cmd/speed", r#"{"v_mps": "fast"}"#, j).await.expect("req"), 422, "wrong type").await;
-    error_json(post("/api/v1/cmd/speed", r#"{"v_mps": 0.2}"#, None).await.expect("req"), 415, "no content type").await;
-    error_json(post("/api/v1/cmd/mode", r#"{"mode": "turbo"}"#, j).await.expect("req"), 400, "unknown mode").await;
-    error_json(post("/api/v1/cmd/goal", r#"{"goal": "c"}"#, j).await.expect("req"), 400, "unknown goal").await;
-    error_json(post("/api/v1/estop", &format!(r#"{{"engaged": true, "reason": "{}"}}"#, "x".repeat(200)), j).await.expect("req"), 400, "long reason").await;
+    error_json(
+        post("/api/v1/cmd/speed", r#"{"v_mps": "fast"}"#, j)
+            .await
+            .expect("req"),
+        422,
+        "wrong type",
+    )
+    .await;
+    error_json(
+        post("/api/v1/cmd/speed", r#"{"v_mps": 0.2}"#, None)
+            .await
+            .expect("req"),
+        415,
+        "no content type",
+    )
+    .await;
+    error_json(
+        post("/api/v1/cmd/mode", r#"{"mode": "turbo"}"#, j)
+            .await
+            .expect("req"),
+        400,
+        "unknown mode",
+    )
+    .await;
+    error_json(
+        post("/api/v1/cmd/goal", r#"{"goal": "c"}"#, j)
+            .await
+            .expect("req"),
+        400,
+        "unknown goal",
+    )
+    .await;
+    error_json(
+        post(
+            "/api/v1/estop",
+            &format!(r#"{{"engaged": true, "reason": "{}"}}"#, "x".repeat(200)),
+            j,
+        )
+        .await
+        .expect("req"),
+        400,
+        "long reason",
+    )
+    .await;
     let big = format!(r#"{{"v_mps": 0.1, "pad": "{}"}}"#, "x".repeat(20_000));
     let r = post("/api/v1/cmd/speed", &big, j).await.expect("req");
     assert_eq!(r.status(), 413, "bodies over 16 KiB are refused");
-    error_json(http.get(s.url("/api/v1/nothing")).send().await.expect("req"), 404, "unknown path").await;
-    error_json(http.get(s.url("/assets/secret.txt")).send().await.expect("req"), 404, "unknown asset").await;
+    error_json(
+        http.get(s.url("/api/v1/nothing"))
+            .send()
+            .await
+            .expect("req"),
+        404,
+        "unknown path",
+    )
+    .await;
+    error_json(
+        http.get(s.url("/assets/secret.txt"))
+            .send()
+            .await
+            .expect("req"),
+        404,
+        "unknown asset",
+    )
+    .await;
     // Cross-site state change refused even with a valid cookie.
     let r = http
         .post(s.url("/api/v1/cmd/stop"))
@@ -277,7 +459,9 @@ async fn openapi_matches_the_running_server() {
     // The WebSocket: cookie and Origin.
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     let ws_req = |cookie: Option<&str>, origin: Option<&str>| {
-        let mut req = format!("ws://{}/api/v1/ws", s.addr).into_client_request().expect("req");
+        let mut req = format!("ws://{}/api/v1/ws", s.addr)
+            .into_client_request()
+            .expect("req");
         if let Some(c) = cookie {
             req.headers_mut().insert("Cookie", c.parse().expect("hdr"));
         }
@@ -296,23 +480,39 @@ async fn openapi_matches_the_running_server() {
             Err(tokio_tungstenite::tungstenite::Error::Http(resp)) => {
                 assert_eq!(resp.status().as_u16(), want, "ws cookie={c:?} origin={o:?}")
             }
-            other => panic!("ws cookie={c:?} origin={o:?}: expected HTTP {want}, got {:?}", other.map(|_| ())),
+            other => panic!(
+                "ws cookie={c:?} origin={o:?}: expected HTTP {want}, got {:?}",
+                other.map(|_| ())
+            ),
         }
     }
-    let (mut ws, resp) = tokio_tungstenite::connect_async(ws_req(Some(&viewer), Some(&own))).await.expect("ws upgrade");
+    let (mut ws, resp) = tokio_tungstenite::connect_async(ws_req(Some(&viewer), Some(&own)))
+        .await
+        .expect("ws upgrade");
     assert_eq!(resp.status().as_u16(), 101);
     use futures_util::StreamExt;
-    let first = tokio::time::timeout(std::time::Duration::from_secs(5), ws.next()).await.expect("a frame").expect("open").expect("ok");
+    let first = tokio::time::timeout(std::time::Duration::from_secs(5), ws.next())
+        .await
+        .expect("a frame")
+        .expect("open")
+        .expect("ok");
     let f: serde_json::Value = serde_json::from_str(first.to_text().expect("text")).expect("json");
     assert_eq!(f["type"], "slow");
     assert_eq!(f["state"]["driver"]["user"], "adm");
     // Logging out ends the socket too.
-    let r = http.post(s.url("/api/v1/logout")).header("Cookie", &viewer).send().await.expect("logout");
+    let r = http
+        .post(s.url("/api/v1/logout"))
+        .header("Cookie", &viewer)
+        .send()
+        .await
+        .expect("logout");
     assert_eq!(r.status(), 204);
     let closed = tokio::time::timeout(std::time::Duration::from_secs(5), async {
         while let Some(m) = ws.next().await {
             match m {
-                Ok(tokio_tungstenite::tungstenite::Message::Close(Some(c))) => return Some(u16::from(c.code)),
+                Ok(tokio_tungstenite::tungstenite::Message::Close(Some(c))) => {
+                    return Some(u16::from(c.code))
+                }
                 Ok(_) => continue,
                 Err(_) => return None,
             }
@@ -322,29 +522,68 @@ async fn openapi_matches_the_running_server() {
     .await
     .expect("socket closes after logout");
     assert_eq!(closed, Some(4401));
-    error_json(http.get(s.url("/api/v1/me")).header("Cookie", &viewer).send().await.expect("req"), 401, "after logout").await;
+    error_json(
+        http.get(s.url("/api/v1/me"))
+            .header("Cookie", &viewer)
+            .send()
+            .await
+            .expect("req"),
+        401,
+        "after logout",
+    )
+    .await;
 
     // Login throttling.
     for i in 0..ward_teleop_gateway::auth::MAX_FAILURES_PER_USER {
-        let r = http.post(s.url("/api/v1/login")).json(&serde_json::json!({"username": "op", "password": format!("wrong{i}")})).send().await.expect("req");
+        let r = http
+            .post(s.url("/api/v1/login"))
+            .json(&serde_json::json!({"username": "op", "password": format!("wrong{i}")}))
+            .send()
+            .await
+            .expect("req");
         error_json(r, 401, "wrong password").await;
     }
-    let r = http.post(s.url("/api/v1/login")).json(&serde_json::json!({"username": "op", "password": pw("op")})).send().await.expect("req");
-    assert!(r.headers().get("retry-after").is_some(), "Retry-After on 429");
+    let r = http
+        .post(s.url("/api/v1/login"))
+        .json(&serde_json::json!({"username": "op", "password": pw("op")}))
+        .send()
+        .await
+        .expect("req");
+    assert!(
+        r.headers().get("retry-after").is_some(),
+        "Retry-After on 429"
+    );
     let v = error_json(r, 429, "throttled even with the right password").await;
     assert_eq!(v["code"], "rate_limited");
 
     // The audit trail has what happened, refusals included.
-    let r = http.get(s.url("/api/v1/audit?limit=500")).header("Cookie", &adm).send().await.expect("audit");
+    let r = http
+        .get(s.url("/api/v1/audit?limit=500"))
+        .header("Cookie", &adm)
+        .send()
+        .await
+        .expect("audit");
     assert_eq!(r.status(), 200);
     let rows: Vec<serde_json::Value> = r.json().await.expect("json");
     let has = |user: &str, kind: &str, outcome: &str| {
-        rows.iter().any(|r| r["user"] == user && r["kind"] == kind && r["outcome"].as_str().is_some_and(|o| o.starts_with(outcome)))
+        rows.iter().any(|r| {
+            r["user"] == user
+                && r["kind"] == kind
+                && r["outcome"]
+                    .as_str()
+                    .is_some_and(|o| o.starts_with(outcome))
+        })
     };
     assert!(has("op", "command", "sent"), "op's commands audited");
     assert!(has("op", "estop", "sent"), "op's E-stop audited");
-    assert!(has("nurse", "command", "refused"), "the viewer's refused drive audited");
-    assert!(has("op", "command", "refused"), "op's refused (no control) drive audited");
+    assert!(
+        has("nurse", "command", "refused"),
+        "the viewer's refused drive audited"
+    );
+    assert!(
+        has("op", "command", "refused"),
+        "op's refused (no control) drive audited"
+    );
     assert!(has("op", "login", "failed"), "failed logins audited");
     assert!(has("op", "login", "throttled"), "throttled logins audited");
     assert!(has("adm", "control", "ok"), "control changes audited");

@@ -93,7 +93,10 @@ fn pct(xs: &mut [f64], p: f64) -> f64 {
 fn latencies_ms(log: &Log, what: &HashMap<u64, Instant>) -> Vec<f64> {
     log.published
         .iter()
-        .filter_map(|(v, t)| what.get(v).map(|u| u.duration_since(*t).as_secs_f64() * 1e3))
+        .filter_map(|(v, t)| {
+            what.get(v)
+                .map(|u| u.duration_since(*t).as_secs_f64() * 1e3)
+        })
         .collect()
 }
 
@@ -102,7 +105,10 @@ async fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let secs: f64 = args.get(1).map_or(Ok(30.0), |s| s.parse())?;
     let rate_hz: f64 = args.get(2).map_or(Ok(5.0), |s| s.parse())?;
-    let store = std::env::temp_dir().join(format!("ward-swap-bench-{}/policy.json", std::process::id()));
+    let store = std::env::temp_dir().join(format!(
+        "ward-swap-bench-{}/policy.json",
+        std::process::id()
+    ));
 
     let mut sc = Scenario::new(1, ControllerKind::Ddpg, DelayProfile::constant(30.0));
     sc.lockstep = false;
@@ -129,19 +135,27 @@ async fn main() -> anyhow::Result<()> {
     let mut handles = Vec::new();
     {
         let (s, rx, o) = (sessions[0].clone(), stop_rx.clone(), o.clone());
-        handles.push(tokio::spawn(async move { run_task(&s, tasks.sim, o, rx).await.map(|_| ()) }));
+        handles.push(tokio::spawn(async move {
+            run_task(&s, tasks.sim, o, rx).await.map(|_| ())
+        }));
     }
     {
         let (s, rx, o) = (sessions[1].clone(), stop_rx.clone(), o.clone());
-        handles.push(tokio::spawn(async move { run_task(&s, tasks.sensors, o, rx).await.map(|_| ()) }));
+        handles.push(tokio::spawn(async move {
+            run_task(&s, tasks.sensors, o, rx).await.map(|_| ())
+        }));
     }
     {
         let (s, rx, o) = (sessions[2].clone(), stop_rx.clone(), o.clone());
-        handles.push(tokio::spawn(async move { run_task(&s, tasks.teleop, o, rx).await.map(|_| ()) }));
+        handles.push(tokio::spawn(async move {
+            run_task(&s, tasks.teleop, o, rx).await.map(|_| ())
+        }));
     }
     {
         let (s, rx, o) = (sessions[3].clone(), stop_rx.clone(), o.clone());
-        handles.push(tokio::spawn(async move { run_task(&s, agent, o, rx).await.map(|_| ()) }));
+        handles.push(tokio::spawn(async move {
+            run_task(&s, agent, o, rx).await.map(|_| ())
+        }));
     }
     // Let every session find the others before the first weights go out.
     tokio::time::sleep(Duration::from_secs(2)).await;
@@ -163,7 +177,9 @@ async fn main() -> anyhow::Result<()> {
         let mut c = trainer_cfg.clone();
         c.seed = version;
         let d = ward_rl::Ddpg::new(c)?;
-        let update = d.policy_weights(version).to_update(TrainingStats::default());
+        let update = d
+            .policy_weights(version)
+            .to_update(TrainingStats::default());
         let payload = encode("learner/bench", version, 0.0, &update);
         if let Ok(mut l) = log.lock() {
             l.published.insert(version, Instant::now());
@@ -221,8 +237,12 @@ async fn main() -> anyhow::Result<()> {
         pct(&mut log.swap_step_us, 0.99),
         pct(&mut log.swap_step_us, 1.0),
     );
-    println!("control step without swap: n {steps} p50 {sp50:.0} us p99 {sp99:.0} us max {smax:.0} us");
-    println!("control step with swap: n {swaps} p50 {wp50:.0} us p99 {wp99:.0} us max {wmax:.0} us");
+    println!(
+        "control step without swap: n {steps} p50 {sp50:.0} us p99 {sp99:.0} us max {smax:.0} us"
+    );
+    println!(
+        "control step with swap: n {swaps} p50 {wp50:.0} us p99 {wp99:.0} us max {wmax:.0} us"
+    );
     println!(
         "missed control deadlines ({:.0} ms): {missed} of {}; worst step with swap = {:.2}% of the deadline",
         deadline_us / 1e3,

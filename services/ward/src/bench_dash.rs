@@ -90,7 +90,9 @@ fn cpu_s(prefix: &str) -> (f64, f64) {
     // USER_HZ is 100 on Linux.
     let ticks = |stat: &str| -> f64 {
         // Fields after the parenthesised name: state is field 3; utime 14, stime 15.
-        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else { return 0.0 };
+        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
+            return 0.0;
+        };
         let f: Vec<&str> = rest.split_whitespace().collect();
         let u: f64 = f.get(11).and_then(|x| x.parse().ok()).unwrap_or(0.0);
         let s: f64 = f.get(12).and_then(|x| x.parse().ok()).unwrap_or(0.0);
@@ -142,7 +144,8 @@ async fn client(
     use tokio_tungstenite::tungstenite::client::IntoClientRequest;
     let mut req = format!("ws://{addr}/api/v1/ws").into_client_request()?;
     req.headers_mut().insert("Cookie", cookie.parse()?);
-    req.headers_mut().insert("Origin", format!("http://{addr}").parse()?);
+    req.headers_mut()
+        .insert("Origin", format!("http://{addr}").parse()?);
     let (mut ws, _) = tokio_tungstenite::connect_async(req).await?;
     let mut st = ClientStats {
         frames: 0,
@@ -165,7 +168,8 @@ async fn client(
                 st.frames += 1;
                 if let Some(tick) = v["tick"].as_u64() {
                     if let Some(at) = bus.lock().ok().and_then(|b| b.tel_at.get(&tick).copied()) {
-                        st.latencies_ms.push(now.saturating_duration_since(at).as_secs_f64() * 1e3);
+                        st.latencies_ms
+                            .push(now.saturating_duration_since(at).as_secs_f64() * 1e3);
                     }
                 }
             }
@@ -248,7 +252,10 @@ async fn phase(
         let b = bus.lock().map_err(|_| anyhow::anyhow!("bus lock"))?;
         deadlines(&b, t0, t1)
     };
-    let mut lat: Vec<f64> = stats.iter().flat_map(|s| s.latencies_ms.iter().copied()).collect();
+    let mut lat: Vec<f64> = stats
+        .iter()
+        .flat_map(|s| s.latencies_ms.iter().copied())
+        .collect();
     let hz: Vec<f64> = stats.iter().map(|s| s.frames as f64 / wall).collect();
     let total = 100.0 * (cpu1 - cpu0) / wall;
     let clients = 100.0 * client_cpu_s / wall;
@@ -265,7 +272,11 @@ async fn phase(
         step_p99_ms: pct(&mut steps, 99.0),
         step_max_ms: pct(&mut steps, 100.0),
         frames_hz_min: hz.iter().copied().fold(f64::NAN, f64::min),
-        frames_hz_mean: if hz.is_empty() { f64::NAN } else { hz.iter().sum::<f64>() / hz.len() as f64 },
+        frames_hz_mean: if hz.is_empty() {
+            f64::NAN
+        } else {
+            hz.iter().sum::<f64>() / hz.len() as f64
+        },
         latency_samples: lat.len(),
         latency_p50_ms: pct(&mut lat, 50.0),
         latency_p99_ms: pct(&mut lat, 99.0),
@@ -335,8 +346,14 @@ pub async fn run(a: BenchArgs) -> anyhow::Result<()> {
     // Wait for the dashboard and for telemetry to flow.
     let t0 = Instant::now();
     let addr = loop {
-        anyhow::ensure!(!platform.is_finished(), "the platform stopped during start-up");
-        anyhow::ensure!(t0.elapsed() < Duration::from_secs(60), "no telemetry after 60 s");
+        anyhow::ensure!(
+            !platform.is_finished(),
+            "the platform stopped during start-up"
+        );
+        anyhow::ensure!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no telemetry after 60 s"
+        );
         let flowing = bus.lock().map(|b| b.tel_at.len() > 20).unwrap_or(false);
         if let (Some(a), true) = (bound.get(), flowing) {
             break *a;
@@ -349,13 +366,23 @@ pub async fn run(a: BenchArgs) -> anyhow::Result<()> {
         a.phase_s, a.clients, a.phase_s
     );
     let reference = phase("reference (0 clients)", 0, a.phase_s, addr, &cookie, &bus).await?;
-    let loaded = phase(&format!("{} clients", a.clients), a.clients, a.phase_s, addr, &cookie, &bus).await?;
+    let loaded = phase(
+        &format!("{} clients", a.clients),
+        a.clients,
+        a.phase_s,
+        addr,
+        &cookie,
+        &bus,
+    )
+    .await?;
     let _ = tx.send(true);
     let out = platform.await??;
     for s in subs {
         let _ = s.undeclare().await;
     }
-    obs.close().await.map_err(|e| anyhow::anyhow!("close: {e}"))?;
+    obs.close()
+        .await
+        .map_err(|e| anyhow::anyhow!("close: {e}"))?;
     let _ = std::fs::remove_dir_all(&dir);
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     if a.json {
@@ -367,13 +394,34 @@ pub async fn run(a: BenchArgs) -> anyhow::Result<()> {
             }))?
         );
     } else {
-        println!("bench-dashboard on {cores} cores, link delay `{}`, {} control ticks in total", a.delay, out.agent_ticks);
+        println!(
+            "bench-dashboard on {cores} cores, link delay `{}`, {} control ticks in total",
+            a.delay, out.agent_ticks
+        );
         println!(
             "{:<22} {:>6} {:>7} {:>7} {:>7} {:>6} {:>7} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8}",
-            "phase", "ticks", "missed", "step50", "step99", "cpu%", "server%", "client%", "Hz min", "Hz mean", "lat p50", "lat p99", "lat max"
+            "phase",
+            "ticks",
+            "missed",
+            "step50",
+            "step99",
+            "cpu%",
+            "server%",
+            "client%",
+            "Hz min",
+            "Hz mean",
+            "lat p50",
+            "lat p99",
+            "lat max"
         );
         for p in [&reference, &loaded] {
-            let f = |x: f64, unit: &str| if x.is_finite() { format!("{x:.2}{unit}") } else { "-".into() };
+            let f = |x: f64, unit: &str| {
+                if x.is_finite() {
+                    format!("{x:.2}{unit}")
+                } else {
+                    "-".into()
+                }
+            };
             println!(
                 "{:<22} {:>6} {:>7} {:>7} {:>7} {:>6.1} {:>7.1} {:>7.1} {:>7} {:>8} {:>8} {:>8} {:>8}",
                 p.name, p.ticks, p.missed_deadlines, f(p.step_p50_ms, "ms"), f(p.step_p99_ms, "ms"), p.cpu_total_pct,

@@ -150,11 +150,9 @@ pub async fn run_on(
         let o = plain.clone();
         async move {
             match dashboard {
-                Some(d) if !lock => {
-                    ward_teleop_gateway::run(&s2, tasks.teleop, mission, d, o, rx)
-                        .await
-                        .map(|_| ())
-                }
+                Some(d) if !lock => ward_teleop_gateway::run(&s2, tasks.teleop, mission, d, o, rx)
+                    .await
+                    .map(|_| ()),
                 _ => run_task(&s2, tasks.teleop, o, rx).await.map(|_| ()),
             }
         }

@@ -180,7 +180,9 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
     let mut plain_policy = None;
     let mut noise_study = Vec::new();
     if let (Some(tc), true) = (&cfg.train, wants_ddpg) {
-        let run_one = |tc: &TrainConfig, what: &str| -> anyhow::Result<(TrainReport, Option<ward_proto::PolicyUpdate>)> {
+        let run_one = |tc: &TrainConfig,
+                       what: &str|
+         -> anyhow::Result<(TrainReport, Option<ward_proto::PolicyUpdate>)> {
             if cfg.progress {
                 eprintln!(
                     "training ddpg ({what}) online for {} episodes, weighting {:?}, xi {} ...",
@@ -302,12 +304,9 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
     let simulated_s = jobs.len() as f64 * cfg.duration_s;
     let fig7 = fig7.into_inner().unwrap_or_default();
     let plots = match &cfg.plots_dir {
-        Some(dir) => crate::figures::write_all(
-            dir,
-            training.as_ref(),
-            &noise_study,
-            fig7.as_deref(),
-        )?,
+        Some(dir) => {
+            crate::figures::write_all(dir, training.as_ref(), &noise_study, fig7.as_deref())?
+        }
         None => Vec::new(),
     };
     Ok(EvalReport {
@@ -391,8 +390,15 @@ pub fn paper_tables(r: &EvalReport) -> String {
     let mut s = String::new();
     let c = &r.controllers;
     if let (Some(plain), Some(opt)) = (c.get("ddpg-plain"), c.get("ddpg")) {
-        let _ = writeln!(s, "\nTable 2. Effect of optimization (weighted replay, Algorithm 1).");
-        let _ = writeln!(s, "{:<22} {:>20} {:>16}", "Parameters", "Non-Optimized Mean", "Optimized Mean");
+        let _ = writeln!(
+            s,
+            "\nTable 2. Effect of optimization (weighted replay, Algorithm 1)."
+        );
+        let _ = writeln!(
+            s,
+            "{:<22} {:>20} {:>16}",
+            "Parameters", "Non-Optimized Mean", "Optimized Mean"
+        );
         let n = plain.per_trial.len();
         let _ = writeln!(s, "{:<22} {:>20} {:>16}", "N_exp", n, opt.per_trial.len());
         let rows: [(&str, fn(&ControllerReport) -> f64); 6] = [
@@ -408,7 +414,10 @@ pub fn paper_tables(r: &EvalReport) -> String {
         }
     }
     if let (Some(spid), Some(ddpg)) = (c.get("spid"), c.get("ddpg")) {
-        let _ = writeln!(s, "\nTable 3. Comparison of mean value of DDPG with other algorithms.");
+        let _ = writeln!(
+            s,
+            "\nTable 3. Comparison of mean value of DDPG with other algorithms."
+        );
         let _ = writeln!(
             s,
             "{:<12} {:>10} {:>10} {:>10} {:>10}",
@@ -431,7 +440,11 @@ pub fn paper_tables(r: &EvalReport) -> String {
         let _ = writeln!(
             s,
             "{:<12} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
-            "Mean_diff", spid.mean_abs_diff, ddpg.mean_abs_diff, spid.best.mean_abs_diff, ddpg.best.mean_abs_diff
+            "Mean_diff",
+            spid.mean_abs_diff,
+            ddpg.mean_abs_diff,
+            spid.best.mean_abs_diff,
+            ddpg.best.mean_abs_diff
         );
         let _ = writeln!(
             s,
@@ -453,22 +466,39 @@ pub fn paper_tables(r: &EvalReport) -> String {
             let _ = writeln!(
                 s,
                 "{:<8} {:>8.0} {:>8.0} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
-                a.seed, a.n_error, b.n_error, a.mean_abs_diff, b.mean_abs_diff, a.std_diff, b.std_diff
+                a.seed,
+                a.n_error,
+                b.n_error,
+                a.mean_abs_diff,
+                b.mean_abs_diff,
+                a.std_diff,
+                b.std_diff
             );
         }
         let _ = writeln!(
             s,
             "{:<8} {:>8.3} {:>8.3} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
-            "Average", spid.n_error, ddpg.n_error, spid.mean_abs_diff, ddpg.mean_abs_diff, spid.std_diff, ddpg.std_diff
+            "Average",
+            spid.n_error,
+            ddpg.n_error,
+            spid.mean_abs_diff,
+            ddpg.mean_abs_diff,
+            spid.std_diff,
+            ddpg.std_diff
         );
-        let ratio = if ddpg.n_error > 0.0 { spid.n_error / ddpg.n_error } else { f64::INFINITY };
+        let ratio = if ddpg.n_error > 0.0 {
+            spid.n_error / ddpg.n_error
+        } else {
+            f64::INFINITY
+        };
         let _ = writeln!(s, "n_error(spid) / n_error(ddpg) = {ratio:.2}");
     }
     if let Some(e) = r.training_episodes {
         let _ = writeln!(
             s,
             "training: {e} episodes, converged after {}",
-            r.episodes_to_converge.map_or_else(|| "-".to_string(), |x| x.to_string())
+            r.episodes_to_converge
+                .map_or_else(|| "-".to_string(), |x| x.to_string())
         );
     }
     for p in &r.plots {

@@ -15,7 +15,10 @@ use crate::train::TrainReport;
 pub const FIG7_SPAN_S: f64 = 240.0;
 
 fn per_episode(t: &TrainReport, f: impl Fn(&crate::train::EpisodeRow) -> f64) -> Vec<(f64, f64)> {
-    t.episodes.iter().map(|e| (f64::from(e.episode), f(e))).collect()
+    t.episodes
+        .iter()
+        .map(|e| (f64::from(e.episode), f(e)))
+        .collect()
 }
 
 /// Writes every figure there is data for; returns the files written.

@@ -10,8 +10,8 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use tokio::sync::watch;
 use ward::embedded;
-use ward::probe::{self, ProbeCmd};
 use ward::eval::{self, EvalConfig};
+use ward::probe::{self, ProbeCmd};
 use ward::scenario::Scenario;
 use ward_nav::Mission;
 use ward_proto::{ControllerKind, Id};
@@ -125,7 +125,12 @@ struct UserArgs {
     #[command(subcommand)]
     cmd: UserCmd,
     /// Dashboard users file.
-    #[arg(long, env = "WARD_USERS_FILE", default_value = "ward-data/users.toml", global = true)]
+    #[arg(
+        long,
+        env = "WARD_USERS_FILE",
+        default_value = "ward-data/users.toml",
+        global = true
+    )]
     users_file: std::path::PathBuf,
 }
 
@@ -149,7 +154,8 @@ enum UserCmd {
 
 fn read_password(env: &Option<String>) -> anyhow::Result<String> {
     if let Some(var) = env {
-        return std::env::var(var).with_context(|| format!("environment variable {var} is not set"));
+        return std::env::var(var)
+            .with_context(|| format!("environment variable {var} is not set"));
     }
     if std::io::IsTerminal::is_terminal(&std::io::stdin()) {
         let a = rpassword::prompt_password("Password: ")?;
@@ -183,7 +189,11 @@ fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
             );
         }
         UserCmd::Remove { name } => {
-            anyhow::ensure!(users.remove(&name), "no user `{name}` in {}", path.display());
+            anyhow::ensure!(
+                users.remove(&name),
+                "no user `{name}` in {}",
+                path.display()
+            );
             users.save(path)?;
             println!("removed user `{name}` from {}", path.display());
         }
@@ -655,7 +665,9 @@ fn main() -> anyhow::Result<()> {
                         .await?;
                         std::process::exit(code)
                     }
-                    Cmd::Eval(_) | Cmd::TuneSpid(_) | Cmd::Train(_) | Cmd::User(_) => unreachable!("handled above"),
+                    Cmd::Eval(_) | Cmd::TuneSpid(_) | Cmd::Train(_) | Cmd::User(_) => {
+                        unreachable!("handled above")
+                    }
                 }
             })
         }

@@ -25,7 +25,9 @@ pub struct Chart<'a> {
 
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
-    #[error("no TrueType font found (set WARD_PLOT_FONT or install fonts-dejavu-core); looked in {0}")]
+    #[error(
+        "no TrueType font found (set WARD_PLOT_FONT or install fonts-dejavu-core); looked in {0}"
+    )]
     NoFont(String),
     #[error("chart {0:?} has no finite points")]
     Empty(String),
@@ -46,7 +48,11 @@ fn ensure_font() -> Result<(), PlotError> {
     FONT.get_or_init(|| {
         let mut tried: Vec<String> = Vec::new();
         let env = std::env::var("WARD_PLOT_FONT").ok();
-        for p in env.iter().map(String::as_str).chain(FONT_PATHS.iter().copied()) {
+        for p in env
+            .iter()
+            .map(String::as_str)
+            .chain(FONT_PATHS.iter().copied())
+        {
             tried.push(p.to_string());
             if let Ok(bytes) = std::fs::read(p) {
                 // plotters keeps a &'static to the font for the process's life.
@@ -126,7 +132,9 @@ fn draw<DB: DrawingBackend>(
         c.draw_series(LineSeries::new(pts, colour.stroke_width(2)))
             .map_err(|e| e.to_string())?
             .label(s.name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2)));
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
     }
     c.configure_series_labels()
         .background_style(WHITE.mix(0.85))
@@ -189,7 +197,10 @@ mod tests {
         };
         let [svg, png] = write_chart(&dir.join("fig"), &chart).expect("plots written");
         let text = std::fs::read_to_string(&svg).expect("svg");
-        assert!(text.contains("<svg") && text.contains("polyline"), "an SVG with lines");
+        assert!(
+            text.contains("<svg") && text.contains("polyline"),
+            "an SVG with lines"
+        );
         let bytes = std::fs::read(&png).expect("png");
         assert_eq!(&bytes[1..4], b"PNG");
         let empty = Chart {

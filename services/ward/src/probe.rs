@@ -301,7 +301,11 @@ pub async fn run(
                 } else {
                     alive(&session, &keys).await?
                 };
-                missing = want.iter().filter(|w| !have.contains(*w)).cloned().collect();
+                missing = want
+                    .iter()
+                    .filter(|w| !have.contains(*w))
+                    .cloned()
+                    .collect();
                 let tel_ok = {
                     let s = seen.lock().map_err(|_| anyhow!("probe state poisoned"))?;
                     match telemetry {
@@ -382,7 +386,10 @@ pub async fn run(
                     .map_err(|e| anyhow!("put {key}: {e}"))?;
                 tokio::time::sleep(Duration::from_secs(1)).await;
             }
-            println!("{}", serde_json::json!({"ok": true, "key": key, "src": src, "count": count}));
+            println!(
+                "{}",
+                serde_json::json!({"ok": true, "key": key, "src": src, "count": count})
+            );
             0
         }
     };

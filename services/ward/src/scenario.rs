@@ -7,9 +7,9 @@ use std::sync::Arc;
 use ward_nav::Mission;
 use ward_proto::{ControllerKind, Id};
 use ward_robot_agent::{AgentConfig, RobotAgent};
+use ward_runtime::Task as _;
 use ward_sensor_gateway::{GatewayConfig, SensorGateway};
 use ward_sim::{DelayProfile, OperatorParams};
-use ward_runtime::Task as _;
 use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
 use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
@@ -240,7 +240,10 @@ impl<T: ward_runtime::Task> ward_runtime::Task for Shared<T> {
         &self.id
     }
     fn subscriptions(&self) -> Vec<String> {
-        self.inner.lock().map(|t| t.subscriptions()).unwrap_or_default()
+        self.inner
+            .lock()
+            .map(|t| t.subscriptions())
+            .unwrap_or_default()
     }
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut ward_runtime::Outbox) {
         if let Ok(mut t) = self.inner.lock() {

@@ -220,7 +220,14 @@ pub fn table(r: &TrainReport) -> String {
         let _ = writeln!(
             s,
             "{:>4} {:>10.3} {:>9.3} {:>6} | {:>7.0} {:>8.3} {:>8.3} {:>7.1}",
-            e.episode, e.avg_reward, e.avg_q, e.transitions, e.n_error, e.mean_abs_diff, e.std_diff, e.duration_s
+            e.episode,
+            e.avg_reward,
+            e.avg_q,
+            e.transitions,
+            e.n_error,
+            e.mean_abs_diff,
+            e.std_diff,
+            e.duration_s
         );
     }
     let _ = writeln!(

@@ -43,10 +43,23 @@ fn hospital_deployment_survives_chaos() {
     assert_eq!(num("failures"), 0.0);
     assert_eq!(num("collisions"), 0.0, "collisions");
     assert!(num("b_arrivals") >= 1.0, "the robot never reached B");
-    assert!(num("driven_after_faults_m") >= 5.0, "the robot stopped driving");
-    assert_eq!(num("acl_sensor_cmd_acked"), 0.0, "sensor gateway commanded the robot");
-    assert!(num("acl_teleop_cmd_acked") >= 1.0, "ACL control case failed");
-    assert!(num("acl_router_denials_logged") >= 1.0, "denial not counted");
+    assert!(
+        num("driven_after_faults_m") >= 5.0,
+        "the robot stopped driving"
+    );
+    assert_eq!(
+        num("acl_sensor_cmd_acked"),
+        0.0,
+        "sensor gateway commanded the robot"
+    );
+    assert!(
+        num("acl_teleop_cmd_acked") >= 1.0,
+        "ACL control case failed"
+    );
+    assert!(
+        num("acl_router_denials_logged") >= 1.0,
+        "denial not counted"
+    );
     assert_eq!(s["client_without_credentials"], "refused");
     assert_eq!(s["client_with_wrong_password"], "refused");
     assert_eq!(s["learner_resumed"], true, "learner did not resume");

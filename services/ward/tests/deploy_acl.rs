@@ -13,7 +13,9 @@ use std::time::Duration;
 use ward_runtime::{open_session, ZenohConfig};
 
 fn deploy(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy").join(p)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../deploy")
+        .join(p)
 }
 
 fn free_port() -> u16 {
@@ -51,11 +53,16 @@ impl Fixture {
     }
 
     fn router_config(&self) -> zenoh::Config {
-        let mut c = zenoh::Config::from_file(deploy("zenoh/router.json5")).expect("router.json5 parses");
+        let mut c =
+            zenoh::Config::from_file(deploy("zenoh/router.json5")).expect("router.json5 parses");
         let set = |c: &mut zenoh::Config, k: &str, v: String| {
             c.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"))
         };
-        set(&mut c, "listen/endpoints", format!("[\"{}\"]", self.endpoint));
+        set(
+            &mut c,
+            "listen/endpoints",
+            format!("[\"{}\"]", self.endpoint),
+        );
         set(&mut c, "connect/endpoints", "[]".into());
         set(
             &mut c,
@@ -138,8 +145,16 @@ async fn acl_drops_a_sensor_gateways_robot_command() {
     tokio::time::sleep(Duration::from_millis(700)).await;
     let got: Vec<Vec<u8>> = rx.try_iter().collect();
     let from = |w: &[u8]| got.iter().filter(|g| g.as_slice() == w).count();
-    assert_eq!(from(b"from-sensor"), 0, "the sensor gateway's command arrived");
-    assert_eq!(from(b"from-teleop"), 3, "the teleop gateway's commands (the control) did not all arrive");
+    assert_eq!(
+        from(b"from-sensor"),
+        0,
+        "the sensor gateway's command arrived"
+    );
+    assert_eq!(
+        from(b"from-teleop"),
+        3,
+        "the teleop gateway's commands (the control) did not all arrive"
+    );
     for s in [sensor, teleop, agent, router] {
         s.close().await.expect("close");
     }

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 use ward_proto::Action;
 
-use super::{App, ApiError, Authed, Body};
+use super::{ApiError, App, Authed, Body};
 use crate::audit::AuditEvent;
 use crate::auth::{COOKIE, LIFETIME};
 use crate::control::{self, Refusal, Role};
@@ -31,7 +31,15 @@ pub async fn fallback(uri: Uri) -> ApiError {
     ApiError::not_found(uri.path())
 }
 
-fn note(app: &App, user: &str, role: Option<Role>, kind: &'static str, action: &str, detail: String, outcome: String) {
+fn note(
+    app: &App,
+    user: &str,
+    role: Option<Role>,
+    kind: &'static str,
+    action: &str,
+    detail: String,
+    outcome: String,
+) {
     app.shared.audit.record(AuditEvent::Note {
         user: user.to_string(),
         role: role.map(|r| r.as_str().to_string()),
@@ -74,11 +82,23 @@ pub async fn login(
     Body(req): Body<LoginReq>,
 ) -> Result<Response, ApiError> {
     if req.username.len() > 64 || req.password.len() > 1024 {
-        return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_body", "username or password too long"));
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_body",
+            "username or password too long",
+        ));
     }
     let now = Instant::now();
     if let Err(wait) = app.limiter().attempt(peer.ip(), &req.username, now) {
-        note(&app, &req.username, None, "login", "login", format!("{{\"from\":\"{}\"}}", peer.ip()), "throttled".into());
+        note(
+            &app,
+            &req.username,
+            None,
+            "login",
+            "login",
+            format!("{{\"from\":\"{}\"}}", peer.ip()),
+            "throttled".into(),
+        );
         let mut e = ApiError::new(
             StatusCode::TOO_MANY_REQUESTS,
             "rate_limited",
@@ -95,16 +115,40 @@ pub async fn login(
         .map_err(|e| ApiError::internal(format!("login check failed: {e}")))?;
     let Some(role) = role else {
         app.limiter().failed(&req.username, now);
-        note(&app, &req.username, None, "login", "login", format!("{{\"from\":\"{}\"}}", peer.ip()), "failed".into());
-        return Err(ApiError::new(StatusCode::UNAUTHORIZED, "bad_credentials", "wrong username or password"));
+        note(
+            &app,
+            &req.username,
+            None,
+            "login",
+            "login",
+            format!("{{\"from\":\"{}\"}}", peer.ip()),
+            "failed".into(),
+        );
+        return Err(ApiError::new(
+            StatusCode::UNAUTHORIZED,
+            "bad_credentials",
+            "wrong username or password",
+        ));
     };
     app.limiter().succeeded(&req.username);
     let token = app.sessions().create(&req.username, role, now);
-    note(&app, &req.username, Some(role), "login", "login", format!("{{\"from\":\"{}\"}}", peer.ip()), "ok".into());
+    note(
+        &app,
+        &req.username,
+        Some(role),
+        "login",
+        "login",
+        format!("{{\"from\":\"{}\"}}", peer.ip()),
+        "ok".into(),
+    );
     let cookie = format!(
         "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
         LIFETIME.as_secs(),
-        if app.cfg.secure_cookie { "; Secure" } else { "" }
+        if app.cfg.secure_cookie {
+            "; Secure"
+        } else {
+            ""
+        }
     );
     let mut r = Json(me_of(&app, &req.username, role)).into_response();
     r.headers_mut().insert(
@@ -118,9 +162,25 @@ pub async fn logout(State(app): State<App>, a: Authed) -> Response {
     app.sessions().remove(&a.token);
     let still = app.sessions().user_has_session(&a.user);
     if !still && app.shared.control().drop_user(&a.user) {
-        note(&app, &a.user, Some(a.role), "control", "release (logout)", String::new(), "ok".into());
+        note(
+            &app,
+            &a.user,
+            Some(a.role),
+            "control",
+            "release (logout)",
+            String::new(),
+            "ok".into(),
+        );
     }
-    note(&app, &a.user, Some(a.role), "login", "logout", String::new(), "ok".into());
+    note(
+        &app,
+        &a.user,
+        Some(a.role),
+        "login",
+        "logout",
+        String::new(),
+        "ok".into(),
+    );
     let mut r = StatusCode::NO_CONTENT.into_response();
     r.headers_mut().insert(
         header::SET_COOKIE,
@@ -208,18 +268,27 @@ pub async fn audit(
     q: Result<Query<AuditQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Vec<crate::audit::AuditRow>>, ApiError> {
     if !control::may_read_audit(a.role) {
-        return Err(ApiError::forbidden(format!("role `{}` may not read the audit trail", a.role)));
+        return Err(ApiError::forbidden(format!(
+            "role `{}` may not read the audit trail",
+            a.role
+        )));
     }
-    let Query(q) = q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    let Query(q) =
+        q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
     let limit = q.limit.unwrap_or(100);
     if !(1..=10_000).contains(&limit) {
-        return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", "limit must be 1 … 10000"));
+        return Err(ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "invalid_query",
+            "limit must be 1 … 10000",
+        ));
     }
     let audit = app.shared.audit.reader();
-    let rows = tokio::task::spawn_blocking(move || audit.recent(limit, q.user.as_deref(), q.humans))
-        .await
-        .map_err(|e| ApiError::internal(e.to_string()))?
-        .map_err(|e| ApiError::internal(e.to_string()))?;
+    let rows =
+        tokio::task::spawn_blocking(move || audit.recent(limit, q.user.as_deref(), q.humans))
+            .await
+            .map_err(|e| ApiError::internal(e.to_string()))?
+            .map_err(|e| ApiError::internal(e.to_string()))?;
     Ok(Json(rows))
 }
 
@@ -246,31 +315,74 @@ pub async fn take_control(
     a: Authed,
     q: Result<Query<TakeQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<ControlDto>, ApiError> {
-    let Query(q) = q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    let Query(q) =
+        q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
     let before = app.shared.control().holder().cloned();
-    let r = app.shared.control().take(&a.user, a.role, q.force, unix_now_s());
-    let detail = format!("{{\"force\":{},\"from\":{:?}}}", q.force, before.map(|h| h.user));
+    let r = app
+        .shared
+        .control()
+        .take(&a.user, a.role, q.force, unix_now_s());
+    let detail = format!(
+        "{{\"force\":{},\"from\":{:?}}}",
+        q.force,
+        before.map(|h| h.user)
+    );
     match r {
         Ok(()) => {
-            note(&app, &a.user, Some(a.role), "control", "take", detail, "ok".into());
+            note(
+                &app,
+                &a.user,
+                Some(a.role),
+                "control",
+                "take",
+                detail,
+                "ok".into(),
+            );
             Ok(Json(control_dto(&app)))
         }
         Err(e) => {
-            note(&app, &a.user, Some(a.role), "control", "take", detail, format!("refused: {e}"));
+            note(
+                &app,
+                &a.user,
+                Some(a.role),
+                "control",
+                "take",
+                detail,
+                format!("refused: {e}"),
+            );
             Err(e.into())
         }
     }
 }
 
-pub async fn release_control(State(app): State<App>, a: Authed) -> Result<Json<ControlDto>, ApiError> {
+pub async fn release_control(
+    State(app): State<App>,
+    a: Authed,
+) -> Result<Json<ControlDto>, ApiError> {
     let r = app.shared.control().release(&a.user, a.role);
     match r {
         Ok(()) => {
-            note(&app, &a.user, Some(a.role), "control", "release", String::new(), "ok".into());
+            note(
+                &app,
+                &a.user,
+                Some(a.role),
+                "control",
+                "release",
+                String::new(),
+                "ok".into(),
+            );
             Ok(Json(control_dto(&app)))
         }
         Err(e) => {
-            note(&app, &a.user, Some(a.role), "control", "release", String::new(), format!("refused: {e}"));
+            note(
+                &app,
+                &a.user,
+                Some(a.role),
+                "control",
+                "release",
+                String::new(),
+                format!("refused: {e}"),
+            );
             Err(e.into())
         }
     }
@@ -284,14 +396,45 @@ pub struct Accepted {
     pub status: &'static str,
 }
 
-fn refuse(app: &App, a: &Authed, kind: &'static str, what: &str, detail: String, r: Refusal) -> ApiError {
-    note(app, &a.user, Some(a.role), kind, what, detail, format!("refused: {r}"));
+fn refuse(
+    app: &App,
+    a: &Authed,
+    kind: &'static str,
+    what: &str,
+    detail: String,
+    r: Refusal,
+) -> ApiError {
+    note(
+        app,
+        &a.user,
+        Some(a.role),
+        kind,
+        what,
+        detail,
+        format!("refused: {r}"),
+    );
     r.into()
 }
 
-async fn send(app: &App, a: &Authed, action: Result<Action, Refusal>, what: &str, detail: String) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+async fn send(
+    app: &App,
+    a: &Authed,
+    action: Result<Action, Refusal>,
+    what: &str,
+    detail: String,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     if a.role < Role::Operator {
-        return Err(refuse(app, a, "command", what, detail, Refusal::Forbidden { role: a.role, what: "drive" }));
+        return Err(refuse(
+            app,
+            a,
+            "command",
+            what,
+            detail,
+            Refusal::Forbidden {
+                role: a.role,
+                what: "drive",
+            },
+        ));
     }
     let action = action.map_err(|r| refuse(app, a, "command", what, detail, r))?;
     let (tx, rx) = oneshot::channel();
@@ -304,7 +447,10 @@ async fn send(app: &App, a: &Authed, action: Result<Action, Refusal>, what: &str
     wait_sent(ok, rx).await
 }
 
-async fn wait_sent(ok: bool, rx: oneshot::Receiver<Result<Sent, Refusal>>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+async fn wait_sent(
+    ok: bool,
+    rx: oneshot::Receiver<Result<Sent, Refusal>>,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     if !ok {
         return Err(ApiError::unavailable("the teleop gateway is shutting down"));
     }
@@ -318,8 +464,12 @@ async fn wait_sent(ok: bool, rx: oneshot::Receiver<Result<Sent, Refusal>>) -> Re
         )),
         // The task audited the refusal itself.
         Ok(Ok(Err(r))) => Err(r.into()),
-        Ok(Err(_)) => Err(ApiError::unavailable("the teleop gateway stopped before sending")),
-        Err(_) => Err(ApiError::unavailable("the teleop gateway did not take the command in time")),
+        Ok(Err(_)) => Err(ApiError::unavailable(
+            "the teleop gateway stopped before sending",
+        )),
+        Err(_) => Err(ApiError::unavailable(
+            "the teleop gateway did not take the command in time",
+        )),
     }
 }
 
@@ -329,11 +479,25 @@ pub struct SpeedReq {
     pub v_mps: f64,
 }
 
-pub async fn cmd_speed(State(app): State<App>, a: Authed, Body(r): Body<SpeedReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
-    send(&app, &a, control::speed_action(r.v_mps), "speed", format!("{{\"v_mps\":{}}}", r.v_mps)).await
+pub async fn cmd_speed(
+    State(app): State<App>,
+    a: Authed,
+    Body(r): Body<SpeedReq>,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    send(
+        &app,
+        &a,
+        control::speed_action(r.v_mps),
+        "speed",
+        format!("{{\"v_mps\":{}}}", r.v_mps),
+    )
+    .await
 }
 
-pub async fn cmd_stop(State(app): State<App>, a: Authed) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+pub async fn cmd_stop(
+    State(app): State<App>,
+    a: Authed,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     send(&app, &a, Ok(Action::Stop), "stop", String::new()).await
 }
 
@@ -343,7 +507,11 @@ pub struct ModeReq {
     pub mode: String,
 }
 
-pub async fn cmd_mode(State(app): State<App>, a: Authed, Body(r): Body<ModeReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+pub async fn cmd_mode(
+    State(app): State<App>,
+    a: Authed,
+    Body(r): Body<ModeReq>,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     let d = serde_json::json!({"mode": r.mode}).to_string();
     send(&app, &a, control::mode_action(&r.mode), "mode", d).await
 }
@@ -354,7 +522,11 @@ pub struct GoalReq {
     pub goal: String,
 }
 
-pub async fn cmd_goal(State(app): State<App>, a: Authed, Body(r): Body<GoalReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+pub async fn cmd_goal(
+    State(app): State<App>,
+    a: Authed,
+    Body(r): Body<GoalReq>,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     let d = serde_json::json!({"goal": r.goal}).to_string();
     send(&app, &a, control::goal_action(&r.goal), "goal", d).await
 }
@@ -366,13 +538,32 @@ pub struct EStopReq {
     pub reason: Option<String>,
 }
 
-pub async fn estop(State(app): State<App>, a: Authed, Body(r): Body<EStopReq>) -> Result<(StatusCode, Json<Accepted>), ApiError> {
-    let what = if r.engaged { "e-stop engage" } else { "e-stop release" };
+pub async fn estop(
+    State(app): State<App>,
+    a: Authed,
+    Body(r): Body<EStopReq>,
+) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    let what = if r.engaged {
+        "e-stop engage"
+    } else {
+        "e-stop release"
+    };
     let detail = serde_json::json!({"engaged": r.engaged, "reason": r.reason}).to_string();
     if a.role < Role::Operator {
-        return Err(refuse(&app, &a, "estop", what, detail, Refusal::Forbidden { role: a.role, what: "use the E-stop" }));
+        return Err(refuse(
+            &app,
+            &a,
+            "estop",
+            what,
+            detail,
+            Refusal::Forbidden {
+                role: a.role,
+                what: "use the E-stop",
+            },
+        ));
     }
-    let reason = control::estop_reason(r.reason.as_deref()).map_err(|e| refuse(&app, &a, "estop", what, detail, e))?;
+    let reason = control::estop_reason(r.reason.as_deref())
+        .map_err(|e| refuse(&app, &a, "estop", what, detail, e))?;
     let (tx, rx) = oneshot::channel();
     let ok = app.shared.submit(Input::EStop {
         user: a.user.clone(),

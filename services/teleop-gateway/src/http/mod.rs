@@ -88,7 +88,11 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 impl App {
-    pub fn new(shared: Arc<Shared>, mission: Arc<Mission>, cfg: DashboardConfig) -> anyhow::Result<App> {
+    pub fn new(
+        shared: Arc<Shared>,
+        mission: Arc<Mission>,
+        cfg: DashboardConfig,
+    ) -> anyhow::Result<App> {
         let users = Users::load(&cfg.users_file)?;
         let stamp = mtime(&cfg.users_file);
         Ok(App(Arc::new(AppInner {
@@ -139,7 +143,8 @@ impl App {
     }
 
     pub fn map_png(&self) -> &[u8] {
-        self.map_png.get_or_init(|| assets::grid_png(&self.mission.grid))
+        self.map_png
+            .get_or_init(|| assets::grid_png(&self.mission.grid))
     }
 
     /// Is `origin` this server's own (same host as the request) or an allowed one?
@@ -193,7 +198,11 @@ impl FromRequestParts<App> for Authed {
             .touch(&token, Instant::now())
             .ok_or_else(ApiError::unauthenticated)?;
         if !matches!(parts.method, Method::GET | Method::HEAD) {
-            if let Some(o) = parts.headers.get(header::ORIGIN).and_then(|o| o.to_str().ok()) {
+            if let Some(o) = parts
+                .headers
+                .get(header::ORIGIN)
+                .and_then(|o| o.to_str().ok())
+            {
                 if !app.origin_ok(o, &parts.headers) {
                     return Err(ApiError::bad_origin(o));
                 }
@@ -226,8 +235,16 @@ fn table() -> Vec<(Method, &'static str, MethodRouter<App>)> {
         (Method::GET, "/api/v1/presence", get(api::presence)),
         (Method::GET, "/api/v1/policy", get(api::policy)),
         (Method::GET, "/api/v1/audit", get(api::audit)),
-        (Method::POST, "/api/v1/control/take", post(api::take_control)),
-        (Method::POST, "/api/v1/control/release", post(api::release_control)),
+        (
+            Method::POST,
+            "/api/v1/control/take",
+            post(api::take_control),
+        ),
+        (
+            Method::POST,
+            "/api/v1/control/release",
+            post(api::release_control),
+        ),
         (Method::POST, "/api/v1/cmd/speed", post(api::cmd_speed)),
         (Method::POST, "/api/v1/cmd/stop", post(api::cmd_stop)),
         (Method::POST, "/api/v1/cmd/mode", post(api::cmd_mode)),

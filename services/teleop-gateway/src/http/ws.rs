@@ -15,7 +15,7 @@ use axum::response::Response;
 use serde::Serialize;
 use tokio::sync::{broadcast, watch};
 
-use super::{api, App, ApiError, Authed};
+use super::{api, ApiError, App, Authed};
 use crate::state;
 
 pub async fn upgrade(
@@ -25,7 +25,11 @@ pub async fn upgrade(
     ws: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Result<Response, ApiError> {
     let origin = api::origin(&headers).ok_or_else(|| {
-        ApiError::new(StatusCode::FORBIDDEN, "bad_origin", "a WebSocket request needs an Origin header")
+        ApiError::new(
+            StatusCode::FORBIDDEN,
+            "bad_origin",
+            "a WebSocket request needs an Origin header",
+        )
     })?;
     if !app.origin_ok(origin, &headers) {
         return Err(ApiError::bad_origin(origin));

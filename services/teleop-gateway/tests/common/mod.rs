@@ -48,7 +48,9 @@ impl Server {
         }
         u.save(&users_file).expect("save users");
         let audit_db = dir.join("audit.db");
-        let session = open_session(&ZenohConfig::default()).await.expect("zenoh session");
+        let session = open_session(&ZenohConfig::default())
+            .await
+            .expect("zenoh session");
         let task = TeleopGateway::new(TeleopConfig {
             site: Id::new("gh1").expect("id"),
             instance: Id::new("main").expect("id"),
@@ -59,7 +61,11 @@ impl Server {
             tick_s: 0.1,
         })
         .expect("gateway");
-        let dash = DashboardConfig::new("127.0.0.1:0".parse().expect("addr"), users_file, audit_db.clone());
+        let dash = DashboardConfig::new(
+            "127.0.0.1:0".parse().expect("addr"),
+            users_file,
+            audit_db.clone(),
+        );
         let bound = dash.bound.clone();
         let mission = tokio::task::spawn_blocking(ward_nav::Mission::embedded_ward)
             .await
@@ -75,7 +81,10 @@ impl Server {
                 break *a;
             }
             assert!(!handle.is_finished(), "gateway stopped during start-up");
-            assert!(t0.elapsed() < Duration::from_secs(30), "dashboard never bound");
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "dashboard never bound"
+            );
             tokio::time::sleep(Duration::from_millis(20)).await;
         };
         Server {
@@ -125,5 +134,9 @@ pub async fn login(http: &reqwest::Client, s: &Server, user: &str, pw: &str) -> 
 }
 
 pub fn pw(user: &str) -> &'static str {
-    USERS.iter().find(|u| u.0 == user).map(|u| u.2).expect("known user")
+    USERS
+        .iter()
+        .find(|u| u.0 == user)
+        .map(|u| u.2)
+        .expect("known user")
 }
