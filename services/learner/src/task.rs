@@ -127,7 +127,7 @@ impl LearnerTask {
         self.stats
     }
 
-    fn on_batch(&mut self, key: &str, b: ExperienceBatch, stamp_s: f64, out: &mut Outbox) {
+    fn on_batch(&mut self, b: ExperienceBatch, stamp_s: f64, out: &mut Outbox) {
         let robot = b.robot.to_string();
         let steps: Vec<Step> = b
             .steps
@@ -174,26 +174,30 @@ impl LearnerTask {
             self.published.inc();
         }
         self.batches_since_checkpoint += 1;
-        if let Some(path) = &self.cfg.checkpoint {
+        if let Some(path) = self.cfg.checkpoint.clone() {
             let by_updates = self.trainer.total_updates()
                 >= self.last_checkpoint_updates + self.cfg.checkpoint_every_updates;
             let by_batches = self.batches_since_checkpoint >= self.cfg.checkpoint_every_batches;
             if by_updates || by_batches {
-                match checkpoint::save(&self.trainer, path) {
-                    Ok(()) => {
-                        self.last_checkpoint_updates = self.trainer.total_updates();
-                        self.batches_since_checkpoint = 0;
-                        self.durable = self.trainer.streams.clone();
-                        self.checkpoints.inc();
-                    }
-                    Err(e) => tracing::warn!(path = %path.display(), "checkpoint failed: {e}"),
-                }
+                self.save_checkpoint(&path);
             }
         } else {
             // Nothing is durable without a checkpoint: acknowledge what was received.
             self.durable = self.trainer.streams.clone();
         }
-        let _ = key;
+    }
+
+    /// Saves the trainer; what it holds becomes durable (acked as such).
+    fn save_checkpoint(&mut self, path: &std::path::Path) {
+        match checkpoint::save(&self.trainer, path) {
+            Ok(()) => {
+                self.last_checkpoint_updates = self.trainer.total_updates();
+                self.batches_since_checkpoint = 0;
+                self.durable = self.trainer.streams.clone();
+                self.checkpoints.inc();
+            }
+            Err(e) => tracing::warn!(path = %path.display(), "checkpoint failed: {e}"),
+        }
     }
 
     /// Acknowledges every known stream (or only `only`).
@@ -262,7 +266,7 @@ impl Task for LearnerTask {
                 } else {
                     self.trainer.streams.insert(env.src.clone(), expected + 1);
                     self.batches.inc();
-                    self.on_batch(key, env.body, env.stamp_s, out);
+                    self.on_batch(env.body, env.stamp_s, out);
                 }
                 self.ack(Some(&env.src), env.stamp_s, out);
             }
@@ -278,16 +282,8 @@ impl Task for LearnerTask {
         // Experience that came in since the last checkpoint becomes durable
         // within ~10 s even when robots stop sending (so they can forget it).
         if self.batches_since_checkpoint > 0 && self.timer_calls % 5 == 4 {
-            if let Some(path) = &self.cfg.checkpoint {
-                match checkpoint::save(&self.trainer, path) {
-                    Ok(()) => {
-                        self.last_checkpoint_updates = self.trainer.total_updates();
-                        self.batches_since_checkpoint = 0;
-                        self.durable = self.trainer.streams.clone();
-                        self.checkpoints.inc();
-                    }
-                    Err(e) => tracing::warn!(path = %path.display(), "checkpoint failed: {e}"),
-                }
+            if let Some(path) = self.cfg.checkpoint.clone() {
+                self.save_checkpoint(&path);
             }
         }
         self.ack(None, now_s, out);

@@ -467,18 +467,12 @@ impl RobotAgent {
                 ))
     }
 
-    /// What the actor sees now.
-    fn observe(&self, hw: &HwState, v: f64, dwelling: bool) -> Observation {
+    /// What the actor sees now (RL steps run only while driving).
+    fn observe(&self, hw: &HwState, v: f64) -> Observation {
         let leg = &self.mission.legs[self.leg];
         let v_now = leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M);
         let reach = v_now.max(0.3);
-        let plan = |k: f64| {
-            if dwelling {
-                0.0
-            } else {
-                leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M + reach * k)
-            }
-        };
+        let plan = |k: f64| leg.profile.at(self.s_m + PLAN_LOOKAHEAD_M + reach * k);
         let door_ahead = self.door_s[self.leg]
             .iter()
             .filter(|(_, ds)| *ds > self.s_m - 0.3 && *ds < self.s_m + 10.0)
@@ -509,12 +503,7 @@ impl RobotAgent {
         Observation {
             v_mps: v,
             accel_mps2: self.accel_mps2,
-            v_plan_mps: [
-                if dwelling { 0.0 } else { v_now },
-                plan(1.0),
-                plan(2.0),
-                plan(3.0),
-            ],
+            v_plan_mps: [v_now, plan(1.0), plan(2.0), plan(3.0)],
             door_ahead,
             person_range_m: hw.person_range_m,
             person_range_prev_m: self.person_range_prev_m,
@@ -525,8 +514,8 @@ impl RobotAgent {
     }
 
     /// One RL step of the learned controller: act, record, stream.
-    fn rl_step(&mut self, hw: &HwState, v: f64, t: f64, dwelling: bool, out: &mut Outbox) {
-        let obs = self.observe(hw, v, dwelling).to_vec();
+    fn rl_step(&mut self, hw: &HwState, v: f64, t: f64, out: &mut Outbox) {
+        let obs = self.observe(hw, v).to_vec();
         self.person_range_prev_m = hw.person_range_m;
         let mut a = [0f32; rl::ACTION_DIM];
         let acted = match self.policy.actor() {
@@ -654,7 +643,7 @@ impl RobotAgent {
             && !dwelling
             && hw.tick % rl::RL_STEP_TICKS == 0
         {
-            self.rl_step(&hw, v, t, dwelling, out);
+            self.rl_step(&hw, v, t, out);
         }
         let (v_ref, last) = self.reference_mps(v_plan, t);
         // Nobody may drive past the end of the route: cap by the stopping distance.

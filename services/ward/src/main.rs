@@ -454,12 +454,8 @@ fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
     s.spid = spid_gains(&c.spid_gains)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
     s.agent_state_dir = c.agent_state_dir.clone();
-    let mut lc = ward_learner::LearnerConfig::paper(
-        ward_robot_agent::ddpg::STATE_DIM,
-        ward_robot_agent::ddpg::ACTION_DIM,
-    );
+    let mut lc = ward::train::learner_config();
     lc.publish_every_updates = c.publish_every_updates;
-    lc.updates_per_transition = ward::train::UPDATES_PER_TRANSITION;
     s.learner_cfg = Some(lc);
     Ok(s)
 }

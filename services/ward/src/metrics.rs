@@ -35,18 +35,26 @@ pub struct TrialMetrics {
     pub distance_m: f64,
 }
 
-/// One 0.5 s sample: (|v − v_ref| cm/s, v_ref cm/s).
-fn samples(trace: &[TickRecord]) -> Vec<(f64, f64)> {
-    let mut out = Vec::with_capacity(trace.len() / 5 + 1);
+/// The records sampled every 0.5 s. The sample at t = 0 is the trivial
+/// standstill; eq. 11 sums i = 1..3600.
+fn sampled(trace: &[TickRecord]) -> impl Iterator<Item = &TickRecord> {
     let mut next_t = SAMPLE_PERIOD_S;
-    for r in trace {
-        // The sample at t = 0 is the trivial standstill; eq. 11 sums i = 1..3600.
-        if r.t_s + 1e-9 >= next_t {
-            out.push(((r.v_mps - r.v_ref_mps).abs() * 100.0, r.v_ref_mps * 100.0));
+    trace.iter().filter(move |r| {
+        let take = r.t_s + 1e-9 >= next_t;
+        if take {
             next_t += SAMPLE_PERIOD_S;
         }
-    }
-    out
+        take
+    })
+}
+
+/// One sample: (|v − v_ref| cm/s, v_ref cm/s).
+fn sample(r: &TickRecord) -> (f64, f64) {
+    ((r.v_mps - r.v_ref_mps).abs() * 100.0, r.v_ref_mps * 100.0)
+}
+
+fn samples(trace: &[TickRecord]) -> Vec<(f64, f64)> {
+    sampled(trace).map(sample).collect()
 }
 
 fn stats<'a>(diffs: impl Iterator<Item = &'a (f64, f64)> + Clone, errors: usize) -> Stats {
@@ -135,7 +143,6 @@ pub struct EpisodeMetrics {
 /// runs over the whole trace, so the episodes' samples are exactly the trial's.
 pub fn episode_metrics(trace: &[TickRecord]) -> Vec<EpisodeMetrics> {
     let mut out = Vec::new();
-    let mut next_t = SAMPLE_PERIOD_S;
     let mut cur: Vec<(f64, f64)> = Vec::new();
     let mut ep = trace.first().map_or(0, |r| r.goals_reached);
     let mut t0 = trace.first().map_or(0.0, |r| r.t_s);
@@ -151,6 +158,10 @@ pub fn episode_metrics(trace: &[TickRecord]) -> Vec<EpisodeMetrics> {
         });
         cur.clear();
     };
+    // Episodes are cut at the tick the goal count changes (exact durations);
+    // samples follow the trial's 0.5 s grid. The last, unfinished episode is
+    // not reported.
+    let mut next_t = SAMPLE_PERIOD_S;
     for r in trace {
         if r.goals_reached != ep {
             close(ep, &mut cur, r.t_s - t0);
@@ -158,12 +169,10 @@ pub fn episode_metrics(trace: &[TickRecord]) -> Vec<EpisodeMetrics> {
             t0 = r.t_s;
         }
         if r.t_s + 1e-9 >= next_t {
-            cur.push(((r.v_mps - r.v_ref_mps).abs() * 100.0, r.v_ref_mps * 100.0));
+            cur.push(sample(r));
             next_t += SAMPLE_PERIOD_S;
         }
     }
-    // The last episode is complete only if the run stopped at a goal.
-    let _ = trace.last().map(|r| r.t_s - t0);
     out
 }
 

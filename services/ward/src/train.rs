@@ -28,6 +28,17 @@ use crate::scenario::Scenario;
 /// and updates are cheap, so the learner reuses each transition more.
 pub const UPDATES_PER_TRANSITION: f32 = 8.0;
 
+/// The learner for the robot's observation: the paper's preset with
+/// [`UPDATES_PER_TRANSITION`].
+pub fn learner_config() -> ward_learner::LearnerConfig {
+    let mut lc = ward_learner::LearnerConfig::paper(
+        ward_robot_agent::ddpg::STATE_DIM,
+        ward_robot_agent::ddpg::ACTION_DIM,
+    );
+    lc.updates_per_transition = UPDATES_PER_TRANSITION;
+    lc
+}
+
 /// The world seed of training runs (evaluation seeds are 1–15, tuning 1001–1006).
 pub const TRAIN_SEED: u64 = 2001;
 
@@ -150,10 +161,7 @@ pub fn train(
     sc.stop_after_goals = Some(cfg.episodes);
     sc.spid = cfg.spid.clone();
     sc.explore = Some((cfg.sigma0, cfg.noise_decay, cfg.sigma_min));
-    let mut lc = ward_learner::LearnerConfig::paper(
-        ward_robot_agent::ddpg::STATE_DIM,
-        ward_robot_agent::ddpg::ACTION_DIM,
-    );
+    let mut lc = learner_config();
     lc.weighting = cfg.weighting;
     lc.updates_per_transition = cfg.updates_per_transition;
     lc.ddpg.noise_decay = cfg.noise_decay as f32;
