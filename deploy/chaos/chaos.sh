@@ -152,11 +152,19 @@ done
 say "acl: denials of legitimate traffic so far (all routers): $legit_denials"
 (( legit_denials == 0 )) || fail "the ACL denied legitimate traffic ($legit_denials messages; see the routers' 'acl denial:' lines)"
 kv acl_legit_denials "$legit_denials"
-probe sensor-gateway put-cmd --src acl-test/sensor --count 3 >/dev/null
 probe teleop-gateway put-cmd --src acl-test/teleop --count 3 >/dev/null
-sleep 4
+# The router counts denials from zenoh's cached ACL decisions, which a put can
+# miss while its publisher's declaration is still propagating (seen once under
+# load): up to three rounds of 3 puts until the count moves. Every round's
+# commands must still never reach the robot (checked below on all of them).
+for round in 1 2 3; do
+    probe sensor-gateway put-cmd --src acl-test/sensor --count 3 >/dev/null
+    sleep 4
+    deny_after="$(docker logs "$(cname router-ward)" 2>&1 | g -c 'unauthorized to.*robot/r1/cmd' || true)"
+    (( deny_after > deny_before )) && break
+    say "acl: round $round of sensor-gateway commands not yet counted by router-ward; again"
+done
 w="$(last_watch monitor-ward)"
-deny_after="$(docker logs "$(cname router-ward)" 2>&1 | g -c 'unauthorized to.*robot/r1/cmd' || true)"
 deny_total="$(docker logs "$(cname router-ward)" 2>&1 | g -o 'acl denials total=[0-9]*' | tail -1 | cut -d= -f2)"
 sensor_acks="$(g -o '"acl-test/sensor":[0-9]*' <<<"$w" | cut -d: -f2)"
 teleop_acks="$(g -o '"acl-test/teleop":[0-9]*' <<<"$w" | cut -d: -f2)"

@@ -93,6 +93,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         achieved / big,
         achieved / shaped
     );
-    println!("actor_forward_one_us {fwd_us:.3}");
+    // Reference: the robot's 0.1 s control tick, which runs the actor at most once.
+    println!(
+        "actor_forward_one_us {fwd_us:.3} ({:.1e} of the 100 ms control tick)",
+        fwd_us / 100_000.0
+    );
     Ok(())
 }
