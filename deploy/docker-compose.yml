@@ -242,6 +242,8 @@ services:
       WARD_ZENOH_USER: learner
       WARD_ZENOH_CONNECT: tcp/router-compute:7448
       WARD_LEARNER_CHECKPOINT: /var/lib/ward/learner/learner.ckpt
+      # Transitions before the first update (the paper's 1000 = 500 s of driving).
+      WARD_LEARNER_WARMUP_TRANSITIONS: ${WARD_LEARNER_WARMUP_TRANSITIONS:-1000}
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./secrets/pw/learner:/run/secrets/zenoh-password:ro

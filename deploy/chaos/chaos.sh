@@ -15,11 +15,15 @@
 # keeps driving (ddpg, or the spid fallback before a policy arrives); every
 # service reconnects within RECOVERY_BOUND_S after each fault heals; the
 # learner resumes from its checkpoint; no experience batch is lost (the
-# learner has accepted, in order, every batch the robot numbered); the
-# operator side (the dashboard's data) shows the robot again; a sensor
+# learner has accepted, in order, every batch the robot numbered); no audit
+# record is lost (every command the gateway numbered has exactly one row, the
+# robot's acks filled theirs, and each command an operator sent through the
+# dashboard in a fault window is there); the dashboard, logged in on the
+# published port, shows the robot again after each fault; a sensor
 # gateway's robot command is dropped and counted, a client without
 # credentials cannot connect, and only the dashboard port is published.
-# Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log}.
+# Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log,human-commands.jsonl,audit-*.json}.
+# Needs docker (with compose), curl-free python3 (deploy/chaos/dash.py is the dashboard client).
 set -euo pipefail
 [[ "${CHAOS_TRACE:-0}" == 1 ]] && set -x
 HERE="$(cd "$(dirname "$0")" && pwd)"
@@ -31,6 +35,10 @@ export WARD_IMAGE="${WARD_IMAGE:-ward:chaos}"
 export WARD_CONTROLLER="${WARD_CONTROLLER:-ddpg}"
 export WARD_DELAY="${CHAOS_DELAY:-ramp:0:30:240,jitter:0.5,spikes:0.01:10:5,loss:0.2}"
 export WARD_DASHBOARD_PORT="${WARD_DASHBOARD_PORT:-18080}"
+# The learner starts updating after 100 transitions (50 s of driving) rather
+# than the paper's 1000, so most faults hit a robot driving a learned policy.
+export WARD_LEARNER_WARMUP_TRANSITIONS="${WARD_LEARNER_WARMUP_TRANSITIONS:-100}"
+export DASH_URL="http://127.0.0.1:$WARD_DASHBOARD_PORT"
 RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-15}"
 PARTITION_S="${PARTITION_S:-60}"
 PAUSE_S="${PAUSE_S:-30}"
@@ -48,6 +56,7 @@ say() { printf 'T+%4ds  %s\n' $((SECONDS - T0)) "$*" | tee -a "$ARTIFACTS/timeli
 fail() { say "FAIL: $*"; FAILS+=("$*"); }
 kv() { SUMMARY+=("\"$1\": $2"); }
 
+command -v python3 >/dev/null || { echo "chaos: python3 is not installed: the dashboard client deploy/chaos/dash.py needs it" >&2; exit 2; }
 command -v docker >/dev/null || { echo "chaos: docker is not installed: the chaos test needs a Docker engine" >&2; exit 2; }
 docker info >/dev/null 2>&1 || { echo "chaos: the Docker engine is not reachable (is dockerd running?)" >&2; exit 2; }
 [[ -n "${WARD_BIN:-}" && -x "$WARD_BIN" ]] || { echo "chaos: WARD_BIN must name the ward binary to ship" >&2; exit 2; }
@@ -96,6 +105,52 @@ recover() { # recover <what> <monitor> <telemetry view> [alive list]
     fi
 }
 
+# What the robot drives with now (its own telemetry on the ward node).
+driving() {
+    local t
+    t="$(g -o '"tel":{[^}]*}' <<<"$(last_watch monitor-ward)")"
+    local c p
+    c="$(g -o '"controller":"[a-z]*"' <<<"$t" | cut -d'"' -f4)"
+    p="$(g -o '"policy_version":[0-9a-z]*' <<<"$t" | cut -d: -f2)"
+    if [[ -z "$p" || "$p" == null ]]; then echo "${c:-?} (spid fallback: no policy yet)"; else echo "$c (policy v$p)"; fi
+}
+FAULTS_UNDER_DDPG=0 FAULTS=0
+fault_ctl() { # records what the robot drove with when a fault struck
+    local d; d="$(driving)"
+    FAULTS=$((FAULTS + 1))
+    [[ "$d" == *"policy v"* ]] && FAULTS_UNDER_DDPG=$((FAULTS_UNDER_DDPG + 1))
+    say "  robot driving: $d"
+}
+
+# ---------------------------------------------------------------- dashboard client
+export DASH_JAR="$ARTIFACTS/dash-cookies.txt"
+SENT="$ARTIFACTS/human-commands.jsonl"
+dash() { python3 "$HERE/dash.py" "$@"; }
+# An operator's harmless command (set_mode to the robot's current mode) through
+# the dashboard API: take control, send, release. Its audit row is checked at the end.
+human() {
+    local o
+    o="$(dash command "$1" "$SENT" || true)"
+    if [[ "$o" == *'"seq"'* ]]; then
+        say "  operator command via the dashboard ($1): accepted, seq $(json_num "${o// /}" seq)"
+    else
+        say "  operator command via the dashboard ($1): not accepted ($(g -o '"take": [a-zA-Z0-9]*' <<<"$o"), $(g -o '"status": [0-9]*' <<<"$o"))"
+    fi
+}
+# Until the dashboard shows fresh telemetry of the robot; asserts the bound.
+dash_back() { # dash_back <after what>
+    local out
+    if out="$(dash wait-robot 120)"; then
+        local el; el="$(json_num "${out// /}" elapsed_s)"
+        say "dashboard shows the robot again after $1: at ($(json_num "${out// /}" x_m), $(json_num "${out// /}" y_m)) within ${el} s"
+        kv "dashboard_back_${1// /_}_s" "$el"
+        awk "BEGIN{exit !($el > $RECOVERY_BOUND_S)}" && fail "the dashboard showed the robot only after ${el} s > ${RECOVERY_BOUND_S} s after $1"
+        return 0
+    fi
+    fail "the dashboard does not show the robot after $1: $out"
+    kv "dashboard_back_${1// /_}_s" null
+}
+
 kill9() { # kill -9 the service's process from the host: docker's restart policy must bring it back
     local c pid
     c="$(cname "$1")"
@@ -133,6 +188,19 @@ T0=$SECONDS
 say "up: all containers healthy"
 recover "start" monitor-ops down
 
+# A dashboard user for the test (password through the environment, never argv),
+# logged in on the published port like a browser.
+: >"$SENT"
+CHAOS_DASH_PW="$(head -c 64 /dev/urandom | base64 | tr -dc 'A-Za-z0-9' | head -c 24)"
+export CHAOS_DASH_PW
+docker exec -e CHAOS_DASH_PW "$(cname teleop-gateway)" ward user add chaos --role admin --password-env CHAOS_DASH_PW >/dev/null \
+    || fail "could not add the dashboard user"
+if out="$(dash login chaos CHAOS_DASH_PW)"; then say "dashboard: logged in as chaos (admin) at $DASH_URL"
+else fail "dashboard login failed: $out"; fi
+dash_back "start"
+human "before faults 1"
+human "before faults 2"
+
 # ---------------------------------------------------------------- security
 ports="$(for c in $(hs compose ps -q); do docker inspect -f '{{.Name}}{{range $p, $b := .NetworkSettings.Ports}}{{if $b}} {{$p}}->{{(index $b 0).HostPort}}{{end}}{{end}}' "$c"; done)"
 published="$(grep -- '->' <<<"$ports" | sed 's#^/##' || true)"
@@ -166,8 +234,9 @@ for round in 1 2 3; do
 done
 w="$(last_watch monitor-ward)"
 deny_total="$(docker logs "$(cname router-ward)" 2>&1 | g -o 'acl denials total=[0-9]*' | tail -1 | cut -d= -f2)"
-sensor_acks="$(g -o '"acl-test/sensor":[0-9]*' <<<"$w" | cut -d: -f2)"
-teleop_acks="$(g -o '"acl-test/teleop":[0-9]*' <<<"$w" | cut -d: -f2)"
+acked_srcs="$(g -o '"acked_cmd_srcs":{[^}]*}' <<<"$w")"
+sensor_acks="$(g -o '"acl-test/sensor":[0-9]*' <<<"$acked_srcs" | cut -d: -f2)"
+teleop_acks="$(g -o '"acl-test/teleop":[0-9]*' <<<"$acked_srcs" | cut -d: -f2)"
 say "acl: sensor-gateway's robot commands acknowledged by the robot: ${sensor_acks:-0} (must be 0); teleop-gateway's (control): ${teleop_acks:-0}; router-ward denials of puts on robot/r1/cmd logged: $((deny_after - deny_before)), router denial counter: ${deny_total:-0}"
 [[ -z "$sensor_acks" ]] || fail "a sensor gateway's command reached the robot"
 [[ -n "$teleop_acks" ]] || fail "control failed: the teleop gateway's command did not reach the robot (test cannot tell ACL from breakage)"
@@ -197,6 +266,8 @@ until [[ "$(docker logs "$(cname learner)" 2>&1 | g -c 'learner checkpoint saved
 done
 ack_before="$(g -o '"learner_ack":\[[0-9]*,[0-9]*\]' <<<"$(last_watch monitor-ward)" | g -o '[0-9]*\]' | tr -d ']')"
 kill9 learner
+fault_ctl
+human "learner restarting"
 recover "learner kill" monitor-ward direct "learner/main"
 resume="$(docker logs "$(cname learner)" 2>&1 | g 'resumed from checkpoint' | tail -1 || true)"
 if [[ -n "$resume" ]]; then say "learner: ${resume##*INFO }"; else fail "learner did not resume from its checkpoint"; fi
@@ -206,39 +277,48 @@ kv learner_received_before_kill "${ack_before:-0}"
 say "fault: partition of the ward node for ${PARTITION_S} s (router-ward off the backbone)"
 backbone="$(net backbone)"
 docker network disconnect "$backbone" "$(cname router-ward)"
+t_cut=$SECONDS
+fault_ctl
 sleep 5
+human "ward partitioned"
 w="$(last_watch monitor-ops)"
 say "during partition: operator side sees telemetry $(json_num "$(g -o '"tel_down":{[^}]*}' <<<"$w")" age_s) s old; robot side v=$(json_num "$(g -o '"tel":{[^}]*}' <<<"$(last_watch monitor-ward)")" v_mps) m/s"
-sleep $((PARTITION_S - 5))
+sleep_until() { local left=$(( $1 - SECONDS )); (( left > 0 )) && sleep "$left"; return 0; }
+sleep_until $((t_cut + PARTITION_S))
 docker network connect --alias router-ward "$backbone" "$(cname router-ward)"
 say "heal: ward node reconnected to the backbone"
 recover "ward partition" monitor-ops down
+dash_back "ward partition"
 
 kill9 robot-agent
+fault_ctl
+human "robot agent restarting"
 recover "robot agent kill" monitor-ward direct
 
 kill9 router-ward
+fault_ctl
+human "router-ward restarting"
 recover "router kill" monitor-ward direct
 recover "router kill seen from ops" monitor-ops down
+dash_back "router kill"
 
 say "fault: docker pause of the ops node (router-ops, teleop-gateway) for ${PAUSE_S} s"
 docker pause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
-sleep "$PAUSE_S"
+t_cut=$SECONDS
+fault_ctl
+# The paused gateway cannot answer: the command times out here, and the
+# gateway takes it (and audits it) when it wakes.
+human "ops paused"
+sleep_until $((t_cut + PAUSE_S))
 docker unpause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
 say "heal: ops node unpaused"
 recover "ops pause" monitor-ops down
-# The dashboard: its HTTP health when this build has one, else the data it shows
-# (the operator-side telemetry the teleop gateway receives, checked just above).
-if curl -fsS -m 3 "http://127.0.0.1:$WARD_DASHBOARD_PORT/healthz" >/dev/null 2>&1; then
-    say "dashboard: /healthz answers on the published port"; kv dashboard_http true
-else
-    if [[ "$LAST_RECOVERED" == 1 ]]; then
-        say "dashboard: no HTTP endpoint in this build; the operator-side telemetry it shows flows again (checked above)"
-    else
-        say "dashboard: no HTTP endpoint in this build, and the operator side does not see the robot again"
-    fi
-    kv dashboard_http false
-fi
+dash_back "ops pause"
+# The command sent into the pause took control when the gateway woke; give it back.
+dash release >/dev/null || true
+human "after faults 1"
+human "after faults 2"
+kv faults "$FAULTS"; kv faults_under_ddpg "$FAULTS_UNDER_DDPG"
 
 # ---------------------------------------------------------------- outcome
 say "waiting for the robot to reach B and for the learner to hold all experience"
@@ -294,8 +374,46 @@ say "experience: robot numbered ${agent_next:-?} batches (dropped ${agent_droppe
 # experience_numbered: as of the robot's last report (every 30 s).
 kv experience_numbered "${agent_next:-null}"; kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
 kv experience_dropped "${agent_dropped:-null}"; kv experience_resent "${agent_resent:-0}"
-say "audit: the teleop gateway keeps no audit trail in this build (dashboard issue); not checked"
-kv audit_checked false
+# No audit record lost: `ward audit check` on the gateway's database between two
+# reads of its counters, then the operators' commands one by one (dash.py).
+audit_ok=0
+for try in 1 2 3 4 5 6 7 8 9 10; do
+    dash state >"$ARTIFACTS/audit-check.json.before" || true
+    docker exec "$(cname teleop-gateway)" ward audit check >"$ARTIFACTS/audit-check.json" 2>"$ARTIFACTS/audit-check.err" || true
+    dash state >"$ARTIFACTS/audit-check.json.after" || true
+    last_watch monitor-ward >"$ARTIFACTS/watch-ward-last.json"
+    if acct="$(dash account "$ARTIFACTS/audit-check.json" "$ARTIFACTS/watch-ward-last.json" 2>&1)"; then audit_ok=1; break; fi
+    sleep 1   # the writer commits in bursts: a read can fall between two
+done
+echo "$acct" >"$ARTIFACTS/audit-account.json"
+a1="${acct// /}"
+say "audit: run $(g -o '"run":"[^"]*"' <<<"$a1" | head -1 | cut -d'"' -f4): $(json_num "$a1" rows) command rows numbered without gap or double (gateway published $(json_num "$a1" published_before)…$(json_num "$a1" published_after)); robot acks matched $(json_num "$a1" acks_matched), unmatched $(json_num "$a1" acks_unmatched), write failures $(json_num "$a1" failures); robot's highest acked command $(g -o '"robot_max_acked_seq":{[^}]*}' <<<"$a1" | g -o '[0-9]*}' | tr -d '}') (of $(g -o '"robot_acked":{[^}]*}' <<<"$a1" | g -o '[0-9]*}' | tr -d '}') it acked, seen on the ward node)"
+(( audit_ok )) || fail "audit trail incomplete: $(g -o '"problems": \[.*\]' <<<"$acct")"
+if hv="$(dash verify "$SENT")"; then hv_ok=true; else hv_ok=false; fi
+echo "$hv" >"$ARTIFACTS/audit-humans.json"
+h1="${hv// /}"
+say "audit: operators' dashboard commands: $(json_num "$h1" accepted) of $(json_num "$h1" tried) accepted, each with exactly one row: $hv_ok; applied by the robot (ack back): $(json_num "$h1" applied), delays $(g -o '"applied_delays_s":\[[^]]*\]' <<<"$h1" | cut -d: -f2) s; rows of commands whose reply the test never got: $(json_num "$h1" rows_without_reply)"
+[[ "$hv_ok" == true ]] || fail "an operator's command has no (or two) audit rows: $hv"
+h_acc="$(json_num "$h1" accepted)"
+(( ${h_acc:-0} >= 5 )) || fail "too few operator commands accepted to account ($(json_num "$h1" accepted))"
+kv audit_complete "$([[ $audit_ok == 1 ]] && echo true || echo false)"
+kv audit_rows "$(json_num "$a1" rows)"; kv audit_acks_matched "$(json_num "$a1" acks_matched)"
+kv audit_human_accepted "$(json_num "$h1" accepted)"; kv audit_human_applied "$(json_num "$h1" applied)"
+
+# Nothing restarted but what the test killed: a service that dies on its own
+# (and is brought back by docker) is a failure even if everything recovers.
+unexpected=0 restarts=""
+for svc in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner; do
+    n="$(docker inspect -f '{{.RestartCount}}' "$(cname "$svc")" 2>/dev/null || echo '?')"
+    case "$svc" in learner|robot-agent|router-ward) want=1 ;; *) want=0 ;; esac
+    restarts+="$svc=$n "
+    if [[ "$n" != "$want" ]]; then
+        unexpected=$((unexpected + 1))
+        fail "$svc restarted $n times; the test killed it $want times (exit code $(docker inspect -f '{{.State.ExitCode}}' "$(cname "$svc")" 2>/dev/null) last)"
+    fi
+done
+say "restarts: ${restarts% } (only the killed ones may have restarted, once)"
+kv unexpected_restarts "$unexpected"
 
 kv duration_s $((SECONDS - T0))
 kv recovery_bound_s "$RECOVERY_BOUND_S"

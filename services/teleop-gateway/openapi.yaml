@@ -54,7 +54,7 @@ components:
         driver: { $ref: "#/components/schemas/Driver" }
     State:
       type: object
-      required: [site, robot, now_s, clock, telemetry, telemetry_age_s, driver, lateness, counts]
+      required: [site, robot, now_s, clock, telemetry, telemetry_age_s, driver, lateness, counts, audit]
       properties:
         site: { type: string }
         robot: { type: string }
@@ -88,7 +88,23 @@ components:
             unacked_s: { type: number, nullable: true }
             telemetry_age_s: { type: number, nullable: true }
             message: { type: string }
-        counts: { type: object }
+        counts:
+          type: object
+          description: messages handled this run; script_sent + human_sent = the numbered commands and E-stops published
+          properties:
+            script_sent: { type: integer }
+            human_sent: { type: integer }
+            acks: { type: integer }
+        audit:
+          type: object
+          required: [run, written, acks_matched, acks_unmatched, failures]
+          description: the audit writer's counters for this gateway run (rows carry `run`)
+          properties:
+            run: { type: string }
+            written: { type: integer, description: rows written }
+            acks_matched: { type: integer, description: robot acks that filled their command's row }
+            acks_unmatched: { type: integer, description: robot acks with no row to fill (should stay 0) }
+            failures: { type: integer, description: events not written (logged in full; should stay 0) }
     Map:
       type: object
       required: [image, resolution_m, width_px, height_px, origin_m, width_m, height_m, route_m, route_len_m, layout]

@@ -145,6 +145,8 @@ pub struct RobotAgent {
     episode: u64,
     step_index: u64,
     steps: Vec<ExperienceStep>,
+    /// The open batch a killed run left in the spool, sent at the first tick.
+    reopened: Option<ExperienceBatch>,
     cmd_samples: Vec<CommandSample>,
     /// Experience sent but not yet durable at the learner.
     pub experience: ExperienceOutbox,
@@ -169,7 +171,7 @@ impl RobotAgent {
     pub fn new(cfg: AgentConfig, mission: Arc<Mission>) -> Result<Self, ward_proto::IdError> {
         let keys = Keys::new(cfg.site.clone());
         let r = &cfg.robot;
-        Ok(RobotAgent {
+        let mut agent = RobotAgent {
             id: TaskId {
                 service: Id::new(SERVICE)?,
                 instance: r.clone(),
@@ -263,8 +265,14 @@ impl RobotAgent {
             rejections: Rejections::default(),
             gate: Gate::default(),
             ticks: 0,
+            reopened: None,
             cfg,
-        })
+        };
+        // A restart goes on with a new episode after the one it was driving
+        // and sends the steps it had not batched yet.
+        agent.episode = agent.experience.resume_episode();
+        agent.reopened = agent.experience.take_open();
+        Ok(agent)
     }
 
     pub fn estop_engaged(&self) -> bool {
@@ -541,6 +549,13 @@ impl RobotAgent {
         self.step_index += 1;
         if self.steps.len() >= self.cfg.experience_every_steps {
             self.flush_experience(t, out);
+        } else {
+            self.experience.keep_open(&ExperienceBatch {
+                robot: self.cfg.robot.clone(),
+                episode: self.episode,
+                steps: self.steps.clone(),
+                commands: self.cmd_samples.clone(),
+            });
         }
     }
 
@@ -565,6 +580,7 @@ impl RobotAgent {
         }
         self.flush_experience(t, out);
         self.episode += 1;
+        self.experience.note_episode(self.episode);
         self.step_index = 0;
     }
 
@@ -579,6 +595,14 @@ impl RobotAgent {
             // First tick of this process: the body may be anywhere on the route
             // (the agent restarted mid-mission), so find where before steering.
             self.relocalise(hw.pose);
+            if let Some(b) = self.reopened.take() {
+                tracing::info!(
+                    episode = b.episode,
+                    steps = b.steps.len(),
+                    "experience: sending the steps a previous run had not batched"
+                );
+                self.experience.push(&self.k_experience, t, &b, out);
+            }
         }
         if self.cfg.controller == ControllerKind::Ddpg {
             self.experience.resend_due(&self.k_experience, t, out);

@@ -10,7 +10,11 @@
 //!
 //! Spool layout: one file `<seq, 20 digits>.cbor` per batch holding the
 //! encoded envelope as sent, written to `.tmp` and renamed (never torn),
-//! removed once durable at the learner.
+//! removed once durable at the learner; `next_seq`; `open.cbor`, the batch
+//! still being filled, rewritten at each RL step so a killed agent loses no
+//! step (a restart sends it as it was); `episode`, the episode being driven,
+//! so a restarted agent numbers its experience after it (the learner keys
+//! steps by episode and index and takes an old key for a duplicate).
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -135,6 +139,10 @@ impl ExperienceOutbox {
         self.next_seq += 1;
         let bytes = encode(&self.src, seq, t_s, batch);
         self.spool_write(seq, &bytes);
+        // Its steps are in the numbered file now.
+        if let Some(dir) = &self.spool {
+            let _ = std::fs::remove_file(dir.join("open.cbor"));
+        }
         out.forward(key.to_string(), bytes.clone());
         self.pending.push_back((seq, bytes));
         self.produced.inc();
@@ -229,6 +237,64 @@ impl ExperienceOutbox {
         self.resent.add(n);
         self.last_progress_s = Some(t_s);
         tracing::info!(from = received, batches = n, "experience resent");
+    }
+
+    /// Writes the batch still being filled (no-op without a spool).
+    pub fn keep_open(&self, batch: &ExperienceBatch) {
+        let Some(dir) = &self.spool else { return };
+        let write = || -> std::io::Result<()> {
+            let mut bytes = Vec::new();
+            ciborium::into_writer(batch, &mut bytes).map_err(std::io::Error::other)?;
+            let tmp = dir.join("open.tmp");
+            std::fs::write(&tmp, bytes)?;
+            std::fs::rename(&tmp, dir.join("open.cbor"))
+        };
+        if let Err(e) = write() {
+            tracing::warn!(dir = %dir.display(), "experience open batch not kept: {e}");
+        }
+    }
+
+    /// The open batch left by a killed run, taken off the spool (sent by the
+    /// caller as it was: numbered like any batch, so still never lost).
+    pub fn take_open(&mut self) -> Option<ExperienceBatch> {
+        let dir = self.spool.as_ref()?;
+        let path = dir.join("open.cbor");
+        let bytes = std::fs::read(&path).ok()?;
+        let _ = std::fs::remove_file(&path);
+        match ciborium::from_reader::<ExperienceBatch, _>(bytes.as_slice()) {
+            Ok(b) if !b.steps.is_empty() || !b.commands.is_empty() => Some(b),
+            Ok(_) => None,
+            Err(e) => {
+                tracing::warn!(path = %path.display(), "experience open batch unreadable: {e}");
+                None
+            }
+        }
+    }
+
+    /// The episode a (re)started agent drives: the one after the last it
+    /// recorded (0 without a spool or on a first start); recorded at once.
+    pub fn resume_episode(&mut self) -> u64 {
+        let Some(dir) = &self.spool else { return 0 };
+        let ep = std::fs::read_to_string(dir.join("episode"))
+            .ok()
+            .and_then(|t| t.trim().parse::<u64>().ok())
+            .map_or(0, |e| e + 1);
+        self.note_episode(ep);
+        ep
+    }
+
+    /// Records the episode being driven (no-op without a spool).
+    pub fn note_episode(&self, episode: u64) {
+        let Some(dir) = &self.spool else { return };
+        let write = || -> std::io::Result<()> {
+            std::fs::create_dir_all(dir)?;
+            let tmp = dir.join("episode.tmp");
+            std::fs::write(&tmp, episode.to_string())?;
+            std::fs::rename(&tmp, dir.join("episode"))
+        };
+        if let Err(e) = write() {
+            tracing::warn!(dir = %dir.display(), "experience episode not recorded: {e}");
+        }
     }
 
     pub fn pending(&self) -> usize {
@@ -354,6 +420,54 @@ mod tests {
         o.resend_due(KEY, 0.0, &mut out);
         o.resend_due(KEY, RESEND_AFTER_S + 1.0, &mut out);
         assert_eq!(sent(&mut out), vec![(1, 1), (2, 2)]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn open_batch_and_episode_survive_a_kill() {
+        let dir = std::env::temp_dir().join(format!("ward-open-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let mut out = outbox();
+        let mut open = batch(0);
+        open.steps.push(ward_proto::ExperienceStep {
+            index: 7,
+            t_s: 3.5,
+            state: vec![0.5; 3],
+            action: vec![0.1],
+            v_mps: 0.8,
+            done: false,
+        });
+        {
+            let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+            assert_eq!(o.resume_episode(), 0, "first start");
+            o.note_episode(2);
+            o.keep_open(&open);
+            // Killed here: nothing else written.
+        }
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+        assert_eq!(
+            o.resume_episode(),
+            3,
+            "a new episode after the one being driven"
+        );
+        let got = o.take_open().expect("the open batch is back");
+        assert_eq!(got, open);
+        assert!(o.take_open().is_none(), "taken once");
+        // Sent as a numbered batch, after which no open batch is left.
+        o.keep_open(&open);
+        o.push(KEY, 4.0, &got, &mut out);
+        assert_eq!(sent(&mut out), vec![(0, 0)]);
+        assert!(
+            o.take_open().is_none(),
+            "a pushed batch clears the open one"
+        );
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+        assert_eq!(o.resume_episode(), 4);
+        assert_eq!(o.pending(), 1, "the numbered batch waits for the learner");
+        // Without a spool: always episode 0, nothing kept.
+        let mut n = ExperienceOutbox::new("robot-agent/r1".into(), None);
+        n.keep_open(&open);
+        assert_eq!((n.resume_episode(), n.take_open()), (0, None));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -294,6 +294,105 @@ impl AuditReader {
     }
 }
 
+/// Sequence-number accounting of one numbered stream (one gateway run, one
+/// key): the gateway numbers what it publishes 0, 1, 2, … per key, so a
+/// complete trail holds each number exactly once from 0 up.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct StreamAccount {
+    pub run: String,
+    pub key: String,
+    pub rows: u64,
+    pub first_seq: u64,
+    pub last_seq: u64,
+    /// Numbers in `0..=last_seq` with no row (records lost).
+    pub missing: u64,
+    /// The first few of them.
+    pub missing_seqs: Vec<u64>,
+    /// Rows beyond the first for one number (records doubled).
+    pub duplicates: u64,
+    /// Rows the robot's ack has filled (`applied_at_s` known).
+    pub acked: u64,
+}
+
+impl StreamAccount {
+    pub fn complete(&self) -> bool {
+        self.missing == 0 && self.duplicates == 0
+    }
+}
+
+/// Accounts `(run, key, seq, acked)` rows, which must come sorted by run, key, seq.
+pub fn account<I>(rows: I) -> Vec<StreamAccount>
+where
+    I: IntoIterator<Item = (String, String, u64, bool)>,
+{
+    const SHOW: usize = 10;
+    let mut out: Vec<StreamAccount> = Vec::new();
+    // The next number each stream expects.
+    let mut next = 0u64;
+    for (run, key, seq, acked) in rows {
+        let same = out.last().is_some_and(|a| a.run == run && a.key == key);
+        if !same {
+            out.push(StreamAccount {
+                run,
+                key,
+                rows: 0,
+                first_seq: seq,
+                last_seq: seq,
+                missing: 0,
+                missing_seqs: Vec::new(),
+                duplicates: 0,
+                acked: 0,
+            });
+            next = 0;
+        }
+        let Some(a) = out.last_mut() else { continue };
+        a.rows += 1;
+        a.acked += acked as u64;
+        if a.rows > 1 && seq == a.last_seq {
+            a.duplicates += 1;
+            continue;
+        }
+        if seq > next {
+            a.missing += seq - next;
+            a.missing_seqs
+                .extend((next..seq).take(SHOW.saturating_sub(a.missing_seqs.len())));
+        }
+        a.last_seq = seq;
+        next = seq + 1;
+    }
+    out
+}
+
+impl AuditReader {
+    /// [`account`] over every numbered row (commands and E-stops) of every run. Blocking.
+    pub fn accounting(&self) -> Result<Vec<StreamAccount>, AuditError> {
+        let c = open(&self.path)?;
+        let db = |source| AuditError::Db {
+            path: self.path.clone(),
+            source,
+        };
+        let mut st = c
+            .prepare(
+                "SELECT run, key, seq, applied_at_s IS NOT NULL FROM audit
+                 WHERE seq IS NOT NULL AND key IS NOT NULL ORDER BY run, key, seq",
+            )
+            .map_err(db)?;
+        let rows = st
+            .query_map([], |r| {
+                Ok((
+                    r.get::<_, String>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, i64>(2)?.max(0) as u64,
+                    r.get::<_, bool>(3)?,
+                ))
+            })
+            .map_err(db)?
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(db)?;
+        Ok(account(rows))
+    }
+}
+
 fn apply(tx: &rusqlite::Transaction<'_>, run: &str, e: &AuditEvent) -> rusqlite::Result<usize> {
     match e {
         AuditEvent::Sent {
@@ -397,6 +496,39 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<AuditEvent>, run: &str, c: [C
 mod tests {
     use super::*;
 
+    fn row(run: &str, key: &str, seq: u64, acked: bool) -> (String, String, u64, bool) {
+        (run.into(), key.into(), seq, acked)
+    }
+
+    #[test]
+    fn accounting_finds_gaps_and_doubles_per_stream() {
+        let a = account(vec![
+            row("r1", "cmd", 0, true),
+            row("r1", "cmd", 1, false),
+            row("r1", "cmd", 2, true),
+            row("r1", "estop", 0, false),
+            row("r2", "cmd", 0, true),
+            row("r2", "cmd", 3, false),
+            row("r2", "cmd", 3, false),
+            row("r2", "cmd", 4, true),
+            row("r3", "cmd", 2, false),
+        ]);
+        assert_eq!(a.len(), 4);
+        assert!(a[0].complete() && a[1].complete());
+        assert_eq!(
+            (a[0].rows, a[0].first_seq, a[0].last_seq, a[0].acked),
+            (3, 0, 2, 2)
+        );
+        assert_eq!((a[1].key.as_str(), a[1].rows), ("estop", 1));
+        assert_eq!((a[2].missing, a[2].duplicates), (2, 1));
+        assert_eq!(a[2].missing_seqs, vec![1, 2]);
+        assert_eq!((a[2].rows, a[2].last_seq, a[2].acked), (4, 4, 2));
+        assert!(!a[2].complete());
+        // A stream must start at 0: a trail that begins at 2 lost 0 and 1.
+        assert_eq!((a[3].first_seq, a[3].missing), (2, 2));
+        assert!(account(Vec::new()).is_empty());
+    }
+
     #[test]
     fn sent_then_ack_gives_the_delay() {
         let dir = std::env::temp_dir().join(format!("ward-audit-{}", std::process::id()));
@@ -470,6 +602,14 @@ mod tests {
         );
         let found = reader.find_sent(3, 100.25).expect("q").expect("row");
         assert_eq!(found.id, cmd.id);
+        // Only seq 3 was written: the trail is missing 0, 1 and 2 of that stream.
+        let acc = reader.accounting().expect("accounting");
+        assert_eq!(acc.len(), 1);
+        assert_eq!(
+            (acc[0].run.as_str(), acc[0].rows, acc[0].acked),
+            ("run1", 1, 1)
+        );
+        assert_eq!(acc[0].missing_seqs, vec![0, 1, 2]);
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -432,6 +432,21 @@ pub struct StateDto {
     pub last_human_command: Option<HumanCmd>,
     pub lateness: Lateness,
     pub counts: Counts,
+    pub audit: AuditCounts,
+}
+
+/// The audit writer's counters for this gateway run (its rows carry `run`).
+#[derive(Debug, Clone, Serialize)]
+pub struct AuditCounts {
+    pub run: String,
+    /// Rows written (commands, E-stops, notes).
+    pub written: u64,
+    /// Robot acks that filled their command's row.
+    pub acks_matched: u64,
+    /// Robot acks with no row of this run to fill (should stay 0).
+    pub acks_unmatched: u64,
+    /// Events that could not be written (each is in the log in full; should stay 0).
+    pub failures: u64,
 }
 
 pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
@@ -468,6 +483,13 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
         last_human_command: v.last_human.clone(),
         lateness: late,
         counts: v.counts.clone(),
+        audit: AuditCounts {
+            run: shared.audit.run().to_string(),
+            written: shared.audit.written.get(),
+            acks_matched: shared.audit.acks_matched.get(),
+            acks_unmatched: shared.audit.acks_unmatched.get(),
+            failures: shared.audit.failures.get(),
+        },
     }
 }
 

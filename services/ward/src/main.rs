@@ -55,6 +55,8 @@ enum Cmd {
     Probe(ProbeArgs),
     /// Manage dashboard users (the users file with argon2 hashes and roles).
     User(UserArgs),
+    /// Check the audit trail: sequence-number accounting of every command stream.
+    Audit(AuditArgs),
     /// Benchmark: many dashboard clients on the WebSocket while the control loop runs.
     BenchDashboard(ward::bench_dash::BenchArgs),
 }
@@ -152,6 +154,51 @@ enum UserCmd {
     List,
 }
 
+#[derive(Args)]
+struct AuditArgs {
+    #[command(subcommand)]
+    cmd: AuditCmd,
+    /// Audit trail database (SQLite; may be in use by a running gateway).
+    #[arg(
+        long,
+        env = "WARD_AUDIT_DB",
+        default_value = "ward-data/audit.db",
+        global = true
+    )]
+    audit_db: std::path::PathBuf,
+}
+
+#[derive(Subcommand)]
+enum AuditCmd {
+    /// One JSON line: per gateway run and key, rows, first/last sequence number,
+    /// missing and doubled numbers, rows the robot's ack filled. Exit 1 if any
+    /// stream has a gap or a double.
+    Check,
+}
+
+fn audit_cmd(a: AuditArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        a.audit_db.exists(),
+        "no audit database at {}",
+        a.audit_db.display()
+    );
+    match a.cmd {
+        AuditCmd::Check => {
+            let r = ward_teleop_gateway::audit::AuditReader::open(&a.audit_db, "")?;
+            let streams = r.accounting()?;
+            let complete = streams.iter().all(|s| s.complete());
+            println!(
+                "{}",
+                serde_json::json!({"complete": complete, "streams": streams})
+            );
+            if !complete {
+                std::process::exit(1);
+            }
+        }
+    }
+    Ok(())
+}
+
 fn read_password(env: &Option<String>) -> anyhow::Result<String> {
     if let Some(var) = env {
         return std::env::var(var)
@@ -239,6 +286,10 @@ struct Common {
     /// Learner: publish the actor every this many gradient updates.
     #[arg(long, env = "WARD_PUBLISH_EVERY_UPDATES", default_value_t = 200)]
     publish_every_updates: u64,
+    /// Learner: transitions to collect before the first update (default: the paper's 1000,
+    /// 500 s of driving; the chaos test lowers it so faults hit a robot driving `ddpg`).
+    #[arg(long, env = "WARD_LEARNER_WARMUP_TRANSITIONS")]
+    learner_warmup_transitions: Option<u64>,
 }
 
 #[derive(Args)]
@@ -456,6 +507,9 @@ fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
     s.agent_state_dir = c.agent_state_dir.clone();
     let mut lc = ward::train::learner_config();
     lc.publish_every_updates = c.publish_every_updates;
+    if let Some(n) = c.learner_warmup_transitions {
+        lc.warmup_transitions = n;
+    }
     s.learner_cfg = Some(lc);
     Ok(s)
 }
@@ -575,6 +629,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Cmd::User(a) => user_cmd(a),
+        Cmd::Audit(a) => audit_cmd(a),
         Cmd::Train(a) => {
             let mission = Mission::embedded_ward();
             let mut cfg = ward::train::TrainConfig::paper(a.episodes, a.delay);
@@ -661,7 +716,11 @@ fn main() -> anyhow::Result<()> {
                         .await?;
                         std::process::exit(code)
                     }
-                    Cmd::Eval(_) | Cmd::TuneSpid(_) | Cmd::Train(_) | Cmd::User(_) => {
+                    Cmd::Eval(_)
+                    | Cmd::TuneSpid(_)
+                    | Cmd::Train(_)
+                    | Cmd::User(_)
+                    | Cmd::Audit(_) => {
                         unreachable!("handled above")
                     }
                 }

@@ -151,6 +151,9 @@ struct Seen {
     policy_version: Option<u64>,
     /// Command sources the robot acknowledged, with how many acks (applied or rejected).
     acked_cmd_srcs: BTreeMap<String, u64>,
+    /// The highest command sequence number the robot acknowledged, per source:
+    /// the audit trail of that source must hold every number up to it.
+    acked_cmd_max_seq: BTreeMap<String, u64>,
     /// Frames that did not decode (should stay 0).
     undecodable: u64,
 }
@@ -220,7 +223,12 @@ async fn subscribe_all(
                         .map(|e| s.tel_down = Some(TelView::from(&e.body)))
                         .is_ok(),
                     "ack" => decode::<CommandAck>(&key, &bytes)
-                        .map(|e| *s.acked_cmd_srcs.entry(e.body.cmd_src).or_insert(0) += 1)
+                        .map(|e| {
+                            let a = e.body;
+                            let m = s.acked_cmd_max_seq.entry(a.cmd_src.clone()).or_insert(0);
+                            *m = (*m).max(a.cmd_seq);
+                            *s.acked_cmd_srcs.entry(a.cmd_src).or_insert(0) += 1;
+                        })
                         .is_ok(),
                     "learner_ack" => decode::<ExperienceAck>(&key, &bytes)
                         .map(|e| {

@@ -1,7 +1,7 @@
 //! The hospital chaos test (deploy/chaos/chaos.sh) against the docker-compose
 //! deployment, with the `ward` binary cargo built for this test run. It needs a
 //! Docker engine with compose and fails, loudly, without one: it is the
-//! deployment's proof, not an optional extra. About 3 minutes; the timeline
+//! deployment's proof, not an optional extra. About 10 minutes; the timeline
 //! and the containers' logs are kept in `<target>/artifacts/chaos/`.
 
 use std::path::{Path, PathBuf};
@@ -70,9 +70,17 @@ fn hospital_deployment_survives_chaos() {
         "experience lost: {text}"
     );
     assert_eq!(num("experience_dropped"), 0.0);
+    assert_eq!(num("unexpected_restarts"), 0.0, "a service died on its own");
+    assert_eq!(s["audit_complete"], true, "audit records lost: {text}");
+    assert!(num("audit_rows") > 0.0 && num("audit_acks_matched") > 0.0);
+    assert!(
+        num("audit_human_accepted") >= 5.0,
+        "too few operator commands: {text}"
+    );
     let bound = num("recovery_bound_s");
     for (k, v) in s.as_object().expect("object") {
-        if k.starts_with("recovery_") && k.ends_with("_s") && k != "recovery_bound_s" {
+        let timed = k.starts_with("recovery_") || k.starts_with("dashboard_back_");
+        if timed && k.ends_with("_s") && k != "recovery_bound_s" {
             let v = v.as_f64().unwrap_or_else(|| panic!("{k} not measured"));
             assert!(v <= bound, "{k} = {v} s > {bound} s");
         }
