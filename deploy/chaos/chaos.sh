@@ -35,9 +35,11 @@ export WARD_IMAGE="${WARD_IMAGE:-ward:chaos}"
 export WARD_CONTROLLER="${WARD_CONTROLLER:-ddpg}"
 export WARD_DELAY="${CHAOS_DELAY:-ramp:0:30:240,jitter:0.5,spikes:0.01:10:5,loss:0.2}"
 export WARD_DASHBOARD_PORT="${WARD_DASHBOARD_PORT:-18080}"
-# The learner starts updating after 100 transitions (50 s of driving) rather
-# than the paper's 1000, so most faults hit a robot driving a learned policy.
-export WARD_LEARNER_WARMUP_TRANSITIONS="${WARD_LEARNER_WARMUP_TRANSITIONS:-100}"
+# The learner starts updating after 60 transitions (30 s of driving) rather
+# than the paper's 1000, so the faults after the learner's hit a robot driving
+# a learned policy (the script waits for the first one, up to POLICY_WAIT_S).
+export WARD_LEARNER_WARMUP_TRANSITIONS="${WARD_LEARNER_WARMUP_TRANSITIONS:-60}"
+POLICY_WAIT_S="${POLICY_WAIT_S:-120}"
 export DASH_URL="http://127.0.0.1:$WARD_DASHBOARD_PORT"
 RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-15}"
 PARTITION_S="${PARTITION_S:-60}"
@@ -274,6 +276,15 @@ if [[ -n "$resume" ]]; then say "learner: ${resume##*INFO }"; else fail "learner
 kv learner_resumed "$([[ -n "$resume" ]] && echo true || echo false)"
 kv learner_received_before_kill "${ack_before:-0}"
 
+# The next faults should strike a robot driving a learned policy (the spid
+# fallback is what it drives until the first arrives): wait for it, bounded.
+t_w=$SECONDS
+until [[ "$(driving)" == *"policy v"* ]]; do
+    (( SECONDS - t_w < POLICY_WAIT_S )) || { say "no policy after ${POLICY_WAIT_S} s: the next faults hit the spid fallback"; break; }
+    sleep 2
+done
+say "robot drives $(driving) (waited $((SECONDS - t_w)) s for a policy)"
+
 say "fault: partition of the ward node for ${PARTITION_S} s (router-ward off the backbone)"
 backbone="$(net backbone)"
 docker network disconnect "$backbone" "$(cname router-ward)"
@@ -287,8 +298,9 @@ sleep_until() { local left=$(( $1 - SECONDS )); (( left > 0 )) && sleep "$left";
 sleep_until $((t_cut + PARTITION_S))
 docker network connect --alias router-ward "$backbone" "$(cname router-ward)"
 say "heal: ward node reconnected to the backbone"
-recover "ward partition" monitor-ops down
+# The operator's view first (timed from the heal), then every service.
 dash_back "ward partition"
+recover "ward partition" monitor-ops down
 
 kill9 robot-agent
 fault_ctl
@@ -312,8 +324,8 @@ human "ops paused"
 sleep_until $((t_cut + PAUSE_S))
 docker unpause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
 say "heal: ops node unpaused"
-recover "ops pause" monitor-ops down
 dash_back "ops pause"
+recover "ops pause" monitor-ops down
 # The command sent into the pause took control when the gateway woke; give it back.
 dash release >/dev/null || true
 human "after faults 1"
@@ -350,6 +362,8 @@ say "robot: arrivals at B ${b:-0}; drove ${driven} m in the $((SECONDS - since))
 awk "BEGIN{exit !($driven >= 5.0)}" || fail "the robot is not driving (drove $driven m after the last fault)"
 kv collisions "${coll:-null}"; kv b_arrivals "${b:-0}"; kv driven_after_faults_m "$driven"
 kv controller "\"$ctrl\""; kv policy_version "${pol:-null}"
+# Weights reached the robot through the faults: it ends on a learned policy.
+[[ -n "$pol" && "$pol" != null ]] || fail "the robot never received a policy from the learner"
 
 # No experience batch lost: the learner takes the stream strictly in order, so
 # once it has accepted up to the robot's numbering, every batch got there once.

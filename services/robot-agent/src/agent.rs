@@ -140,6 +140,10 @@ pub struct RobotAgent {
     exploration: Option<Exploration>,
     /// Gain on the planned speed chosen at the last RL step (`ddpg`).
     rl_gain: f64,
+    /// Benches a policy that holds the robot still against the plan.
+    stall: rl::StallGuard,
+    /// The safety layer limited the last tick (so a standstill is not the policy's).
+    limited: bool,
     /// Person detector range at the previous RL step, m.
     person_range_prev_m: f64,
     episode: u64,
@@ -207,6 +211,8 @@ impl RobotAgent {
                 .explore
                 .map(|(s0, d, m, seed)| Exploration::new(s0, d, m, seed)),
             rl_gain: 1.0,
+            stall: rl::StallGuard::default(),
+            limited: false,
             person_range_prev_m: f64::INFINITY,
             episode: 0,
             step_index: 0,
@@ -460,10 +466,15 @@ impl RobotAgent {
             (_, ControllerKind::Oracle) => self.oracle_v_ref,
             // The learned controller arrives with the learner; until a policy
             // is loaded the robot falls back to SPID (SPEC §7).
-            (_, ControllerKind::Ddpg) if self.policy.actor().is_some() => self.rl_gain * v_plan,
+            (_, ControllerKind::Ddpg) if self.policy_active() => self.rl_gain * v_plan,
             (_, ControllerKind::Spid) | (_, ControllerKind::Ddpg) => v_plan,
         };
         (r, last)
+    }
+
+    /// A policy is loaded and not benched by the stall guard.
+    fn policy_active(&self) -> bool {
+        self.policy.actor().is_some() && !self.stall.benched(self.policy.version())
     }
 
     fn follows_operator(&self) -> bool {
@@ -527,8 +538,8 @@ impl RobotAgent {
         self.person_range_prev_m = hw.person_range_m;
         let mut a = [0f32; rl::ACTION_DIM];
         let acted = match self.policy.actor() {
-            Some(actor) => actor.forward_one(&obs, &mut a).is_ok(),
-            None => false,
+            Some(actor) if self.policy_active() => actor.forward_one(&obs, &mut a).is_ok(),
+            _ => false,
         };
         if !acted {
             // No policy yet: SPID drives, which is action 0 (gain 1), and
@@ -727,6 +738,25 @@ impl RobotAgent {
                 diff_duty: diff,
             },
         );
+        // Runtime check on the learned policy (ddpg::StallGuard): a standstill
+        // the safety layer, a turn or the operator's mode explains is not its.
+        if self.cfg.controller == ControllerKind::Ddpg
+            && self.mode == Mode::Assisted
+            && !dwelling
+            && self.policy_active()
+        {
+            if let Some(ver) = self.policy.version() {
+                let other = self.limited || rotate || self.estop;
+                if self.stall.observe(ver, dt, v_ref, v_plan, v, other) {
+                    tracing::warn!(
+                        version = ver,
+                        held_s = rl::STALL_FALLBACK_S,
+                        "policy held the robot still against the plan: benched, SPID drives until the learner's next version"
+                    );
+                }
+            }
+        }
+        self.limited = safe.limit != ward_proto::SafetyLimit::None;
 
         out.publish(
             &self.k_actuation,
@@ -774,7 +804,8 @@ impl RobotAgent {
                 last_cmd: last,
                 estop: self.estop,
                 safety: safe.limit,
-                policy_version: self.policy.version(),
+                // The version driving: none while SPID stands in (no policy yet, or benched).
+                policy_version: self.policy.version().filter(|_| self.policy_active()),
                 cmd_gaps: self.seq.gaps,
                 rejected: self.rejections.total(),
             },
