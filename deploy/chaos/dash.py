@@ -205,6 +205,8 @@ def account(check_file, watch_file):
         problems.append(f"{rows} rows, but the gateway published {published(before)} … {published(after)}")
     if a.get("failures", 0) or (before.get("audit") or {}).get("failures", 0):
         problems.append(f"{a.get('failures')} audit events not written")
+    if a.get("durable_timeouts", 0):
+        problems.append(f"{a['durable_timeouts']} commands sent before their row was committed")
     if a.get("acks_unmatched", 0):
         problems.append(f"{a['acks_unmatched']} robot acks found no row")
     # Acks keep arriving while the check runs: the filled rows lie between the two reads.

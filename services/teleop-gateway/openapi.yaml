@@ -97,7 +97,7 @@ components:
             acks: { type: integer }
         audit:
           type: object
-          required: [run, written, acks_matched, acks_unmatched, failures]
+          required: [run, written, acks_matched, acks_unmatched, failures, durable_timeouts]
           description: the audit writer's counters for this gateway run (rows carry `run`)
           properties:
             run: { type: string }
@@ -105,6 +105,7 @@ components:
             acks_matched: { type: integer, description: robot acks that filled their command's row }
             acks_unmatched: { type: integer, description: robot acks with no row to fill (should stay 0) }
             failures: { type: integer, description: events not written (logged in full; should stay 0) }
+            durable_timeouts: { type: integer, description: "commands sent before their row was committed (should stay 0)" }
     Map:
       type: object
       required: [image, resolution_m, width_px, height_px, origin_m, width_m, height_m, route_m, route_len_m, layout]

@@ -2,11 +2,26 @@
 //! sent it and when, updated with when the robot applied it once its ack
 //! comes back over Zenoh, so each row shows the command's real delay; plus
 //! logins, control changes and refused requests. SQLite (WAL), written by one
-//! thread in batched transactions so the control path never waits on a disk.
+//! thread in batched transactions. A command's row is committed before the
+//! command leaves the gateway ([`Audit::record_durable`]: the task publishes
+//! after its handler returns), so a crashed gateway never sent a command the
+//! trail does not hold; the wait is one small transaction (WAL, synchronous
+//! NORMAL: no fsync, durable against a process crash, not a power cut) and is
+//! bounded by [`DURABLE_WAIT`] so a stalled disk cannot hold an E-stop back.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::Duration;
+
+/// Longest a command waits for its row to be committed; past it the command
+/// goes anyway and the miss is counted (`Audit::durable_timeouts`).
+pub const DURABLE_WAIT: Duration = Duration::from_millis(250);
+
+/// One event for the writer, with whom to tell once it is committed.
+struct Job {
+    event: AuditEvent,
+    committed: Option<mpsc::SyncSender<bool>>,
+}
 
 use rusqlite::{params, Connection};
 use serde::Serialize;
@@ -126,13 +141,15 @@ fn open(path: &Path) -> Result<Connection, AuditError> {
 /// Handle on the writer: cheap to clone, sends never block.
 #[derive(Debug, Clone)]
 pub struct Audit {
-    tx: mpsc::Sender<AuditEvent>,
+    tx: mpsc::Sender<Job>,
     path: PathBuf,
     run: String,
     pub written: Counter,
     pub acks_matched: Counter,
     pub acks_unmatched: Counter,
     pub failures: Counter,
+    /// Commands sent before their row was committed (the writer was slower than [`DURABLE_WAIT`]).
+    pub durable_timeouts: Counter,
 }
 
 /// Owns the writer thread; dropping every [`Audit`] and calling
@@ -163,6 +180,7 @@ impl Audit {
             acks_matched: Counter::default(),
             acks_unmatched: Counter::default(),
             failures: Counter::default(),
+            durable_timeouts: Counter::default(),
         };
         let w = a.clone_counters();
         let run = run.to_string();
@@ -204,11 +222,37 @@ impl Audit {
     }
 
     pub fn record(&self, e: AuditEvent) {
-        if self.tx.send(e).is_err() {
+        self.send(e, None);
+    }
+
+    /// Records `e` and returns once it is committed (true), or after
+    /// [`DURABLE_WAIT`] or a write failure (false, counted).
+    pub fn record_durable(&self, e: AuditEvent) -> bool {
+        let (tx, rx) = mpsc::sync_channel(1);
+        if !self.send(e, Some(tx)) {
+            return false;
+        }
+        match rx.recv_timeout(DURABLE_WAIT) {
+            Ok(true) => true,
+            Ok(false) => false,
+            Err(_) => {
+                self.durable_timeouts.inc();
+                tracing::warn!(
+                    "audit row not committed within {DURABLE_WAIT:?}: command sent before its row"
+                );
+                false
+            }
+        }
+    }
+
+    fn send(&self, event: AuditEvent, committed: Option<mpsc::SyncSender<bool>>) -> bool {
+        if self.tx.send(Job { event, committed }).is_err() {
             // Only after shutdown; say so rather than lose it silently.
             self.failures.inc();
             tracing::error!("audit writer is gone; event not recorded");
+            return false;
         }
+        true
     }
 }
 
@@ -437,7 +481,7 @@ fn apply(tx: &rusqlite::Transaction<'_>, run: &str, e: &AuditEvent) -> rusqlite:
     }
 }
 
-fn writer(mut conn: Connection, rx: mpsc::Receiver<AuditEvent>, run: &str, c: [Counter; 4]) {
+fn writer(mut conn: Connection, rx: mpsc::Receiver<Job>, run: &str, c: [Counter; 4]) {
     let [written, matched, unmatched, failures] = c;
     let mut batch = Vec::with_capacity(256);
     // Blocks for the first event, then takes whatever else is queued: one
@@ -456,7 +500,7 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<AuditEvent>, run: &str, c: [C
             let res = (|| -> rusqlite::Result<(u64, u64, u64)> {
                 let tx = conn.transaction()?;
                 let (mut w, mut m, mut u) = (0, 0, 0);
-                for e in &batch {
+                for Job { event: e, .. } in &batch {
                     let n = apply(&tx, run, e)?;
                     match e {
                         AuditEvent::Ack { .. } if n > 0 => m += 1,
@@ -472,6 +516,7 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<AuditEvent>, run: &str, c: [C
                     written.add(w);
                     matched.add(m);
                     unmatched.add(u);
+                    tell(&batch, true);
                     break;
                 }
                 Err(e) if tries < 5 => {
@@ -481,14 +526,25 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<AuditEvent>, run: &str, c: [C
                 Err(e) => {
                     // Still not lost: every event goes to the log in full.
                     failures.add(batch.len() as u64);
-                    for ev in &batch {
+                    for Job { event: ev, .. } in &batch {
                         tracing::error!(event = ?ev, "audit write failed: {e}");
                     }
+                    tell(&batch, false);
                     break;
                 }
             }
         }
         batch.clear();
+    }
+}
+
+/// Tells the waiting senders of `batch` whether it was committed.
+fn tell(batch: &[Job], ok: bool) {
+    for j in batch {
+        if let Some(c) = &j.committed {
+            // The sender may have stopped waiting (timeout): nothing to tell.
+            let _ = c.try_send(ok);
+        }
     }
 }
 
@@ -544,7 +600,7 @@ mod tests {
             outcome: "ok".into(),
             wall_unix_s: 1.0,
         });
-        a.record(AuditEvent::Sent {
+        let committed = a.record_durable(AuditEvent::Sent {
             user: "ann".into(),
             role: Some("operator".into()),
             kind: "command",
@@ -555,6 +611,10 @@ mod tests {
             sent_at_s: 100.25,
             wall_unix_s: 2.0,
         });
+        // Durable means readable now, before the writer is even asked to stop.
+        assert!(committed);
+        assert!(a.reader().find_sent(3, 100.25).expect("q").is_some());
+        assert_eq!(a.durable_timeouts.get(), 0);
         a.record(AuditEvent::Ack {
             seq: 3,
             issued_at_s: 100.25,

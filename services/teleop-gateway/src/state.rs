@@ -447,6 +447,8 @@ pub struct AuditCounts {
     pub acks_unmatched: u64,
     /// Events that could not be written (each is in the log in full; should stay 0).
     pub failures: u64,
+    /// Commands sent before their row was committed (writer slower than 250 ms; should stay 0).
+    pub durable_timeouts: u64,
 }
 
 pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
@@ -489,6 +491,7 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
             acks_matched: shared.audit.acks_matched.get(),
             acks_unmatched: shared.audit.acks_unmatched.get(),
             failures: shared.audit.failures.get(),
+            durable_timeouts: shared.audit.durable_timeouts.get(),
         },
     }
 }

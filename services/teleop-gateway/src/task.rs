@@ -141,7 +141,7 @@ impl TeleopGateway {
         } else {
             let seq = self.submit(&c.operator, c.issued_at_s, c.action, out);
             if let Some(l) = &self.link {
-                l.shared.audit.record(AuditEvent::Sent {
+                l.shared.audit.record_durable(AuditEvent::Sent {
                     user: SCRIPT_USER.into(),
                     role: None,
                     kind: "command",
@@ -305,7 +305,7 @@ impl TeleopGateway {
         let wall = unix_now_s();
         match &result {
             Ok(s) => {
-                shared.audit.record(AuditEvent::Sent {
+                shared.audit.record_durable(AuditEvent::Sent {
                     user: user.clone(),
                     role: Some(role.as_str().into()),
                     kind,
