@@ -211,7 +211,7 @@ impl RobotAgent {
                 .explore
                 .map(|(s0, d, m, seed)| Exploration::new(s0, d, m, seed)),
             rl_gain: 1.0,
-            stall: rl::StallGuard::default(),
+            stall: rl::StallGuard::default(), // resumed below from the policy store
             limited: false,
             person_range_prev_m: f64::INFINITY,
             episode: 0,
@@ -278,6 +278,7 @@ impl RobotAgent {
         // and sends the steps it had not batched yet.
         agent.episode = agent.experience.resume_episode();
         agent.reopened = agent.experience.take_open();
+        agent.stall = rl::StallGuard::resume(agent.policy.benched());
         Ok(agent)
     }
 
@@ -748,6 +749,7 @@ impl RobotAgent {
             if let Some(ver) = self.policy.version() {
                 let other = self.limited || rotate || self.estop;
                 if self.stall.observe(ver, dt, v_ref, v_plan, v, other) {
+                    self.policy.remember_benched(ver);
                     tracing::warn!(
                         version = ver,
                         held_s = rl::STALL_FALLBACK_S,

@@ -201,6 +201,30 @@ impl PolicySlot {
         self.active.as_ref().map(|(v, _)| *v)
     }
 
+    fn benched_file(&self) -> Option<PathBuf> {
+        self.store.as_ref().map(|p| p.with_extension("benched"))
+    }
+
+    /// Remembers beside the stored policy that `version` was benched (a
+    /// restarted agent must not drive it again).
+    pub fn remember_benched(&self, version: u64) {
+        let Some(path) = self.benched_file() else {
+            return;
+        };
+        let tmp = path.with_extension("benched.tmp");
+        let res =
+            std::fs::write(&tmp, version.to_string()).and_then(|()| std::fs::rename(&tmp, &path));
+        if let Err(e) = res {
+            tracing::warn!(path = %path.display(), "benched policy version not kept: {e}");
+        }
+    }
+
+    /// The version a previous run benched, if any.
+    pub fn benched(&self) -> Option<u64> {
+        let text = std::fs::read_to_string(self.benched_file()?).ok()?;
+        text.trim().parse().ok()
+    }
+
     /// Version validated and waiting for the next tick's swap, if any.
     pub fn pending_version(&self) -> Option<u64> {
         self.pending.as_ref().map(|p| p.0)
@@ -295,6 +319,14 @@ pub struct StallGuard {
 }
 
 impl StallGuard {
+    /// A guard that already benches `version` (from a previous run).
+    pub fn resume(version: Option<u64>) -> Self {
+        StallGuard {
+            benched: version,
+            ..StallGuard::default()
+        }
+    }
+
     /// One tick of `dt_s` under policy `version`: the speed the policy asks for,
     /// the plan's, the measured one, and whether a safety limit (or anything
     /// else but the policy) holds the robot. Returns true when it benches now.
@@ -434,6 +466,16 @@ mod tests {
         }
         assert_eq!((tripped, g.trips), (1, 1));
         assert!(g.benched(Some(1)) && !g.benched(Some(2)) && !g.benched(None));
+        // A restarted agent remembers it.
+        let dir = std::env::temp_dir().join(format!("ward-bench-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let slot = PolicySlot::new(Some(dir.join("policy.json")));
+        assert_eq!(slot.benched(), None);
+        slot.remember_benched(1);
+        let again = StallGuard::resume(PolicySlot::new(Some(dir.join("policy.json"))).benched());
+        assert!(again.benched(Some(1)) && !again.benched(Some(2)));
+        let _ = std::fs::remove_dir_all(&dir);
         // The plan says stop (dwell, end of route): a standstill is right.
         let mut h = StallGuard::default();
         for _ in 0..400 {
