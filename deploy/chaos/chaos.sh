@@ -307,6 +307,18 @@ fault_ctl
 human "robot agent restarting"
 recover "robot agent kill" monitor-ward direct
 
+# The audit trail's owner: its rows are committed before each command leaves,
+# so a kill must not leave an applied command without its row (checked at the end).
+kill9 teleop-gateway
+fault_ctl
+human "teleop gateway restarting"
+recover "teleop gateway kill" monitor-ops down
+# Sessions live in the gateway's memory: log in again, as an operator would.
+if out="$(dash login chaos CHAOS_DASH_PW)"; then say "dashboard: logged in again after the gateway restart"
+else fail "dashboard login after the gateway restart failed: $out"; fi
+dash_back "teleop gateway kill"
+human "teleop gateway restarted"
+
 kill9 router-ward
 fault_ctl
 human "router-ward restarting"
@@ -392,16 +404,19 @@ kv experience_dropped "${agent_dropped:-null}"; kv experience_resent "${agent_re
 # reads of its counters, then the operators' commands one by one (dash.py).
 audit_ok=0
 for try in 1 2 3 4 5 6 7 8 9 10; do
+    # Every ack of a gateway command the robot sent (all gateway runs), as
+    # monitor-ward saw them; each was published, so its row was committed before.
+    docker logs "$(cname monitor-ward)" 2>/dev/null | g '^{' >"$ARTIFACTS/watch-ward.jsonl"
     dash state >"$ARTIFACTS/audit-check.json.before" || true
-    docker exec "$(cname teleop-gateway)" ward audit check >"$ARTIFACTS/audit-check.json" 2>"$ARTIFACTS/audit-check.err" || true
+    docker exec -i "$(cname teleop-gateway)" ward audit check --acks /dev/stdin \
+        <"$ARTIFACTS/watch-ward.jsonl" >"$ARTIFACTS/audit-check.json" 2>"$ARTIFACTS/audit-check.err" || true
     dash state >"$ARTIFACTS/audit-check.json.after" || true
-    last_watch monitor-ward >"$ARTIFACTS/watch-ward-last.json"
-    if acct="$(dash account "$ARTIFACTS/audit-check.json" "$ARTIFACTS/watch-ward-last.json" 2>&1)"; then audit_ok=1; break; fi
+    if acct="$(dash account "$ARTIFACTS/audit-check.json" 2>&1)"; then audit_ok=1; break; fi
     sleep 1   # the writer commits in bursts: a read can fall between two
 done
 echo "$acct" >"$ARTIFACTS/audit-account.json"
 a1="${acct// /}"
-say "audit: run $(g -o '"run":"[^"]*"' <<<"$a1" | head -1 | cut -d'"' -f4): $(json_num "$a1" rows) command rows numbered without gap or double (gateway published $(json_num "$a1" published_before)…$(json_num "$a1" published_after)); robot acks matched $(json_num "$a1" acks_matched), unmatched $(json_num "$a1" acks_unmatched), write failures $(json_num "$a1" failures); robot's highest acked command $(g -o '"robot_max_acked_seq":{[^}]*}' <<<"$a1" | g -o '[0-9]*}' | tr -d '}') (of $(g -o '"robot_acked":{[^}]*}' <<<"$a1" | g -o '[0-9]*}' | tr -d '}') it acked, seen on the ward node)"
+say "audit: $(json_num "$a1" runs) gateway runs, every stream numbered without gap or double; this run $(json_num "$a1" rows) command rows (gateway published $(json_num "$a1" published_before)…$(json_num "$a1" published_after)), robot acks matched $(json_num "$a1" acks_matched), unmatched $(json_num "$a1" acks_unmatched), write failures $(json_num "$a1" failures); commands the robot acknowledged (seen on the ward node, all runs): $(json_num "$a1" acks_checked), without an audit row: $(json_num "$a1" acks_without_row)"
 (( audit_ok )) || fail "audit trail incomplete: $(g -o '"problems": \[.*\]' <<<"$acct")"
 if hv="$(dash verify "$SENT")"; then hv_ok=true; else hv_ok=false; fi
 echo "$hv" >"$ARTIFACTS/audit-humans.json"
@@ -419,7 +434,7 @@ kv audit_human_accepted "$(json_num "$h1" accepted)"; kv audit_human_applied "$(
 unexpected=0 restarts=""
 for svc in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner; do
     n="$(docker inspect -f '{{.RestartCount}}' "$(cname "$svc")" 2>/dev/null || echo '?')"
-    case "$svc" in learner|robot-agent|router-ward) want=1 ;; *) want=0 ;; esac
+    case "$svc" in learner|robot-agent|router-ward|teleop-gateway) want=1 ;; *) want=0 ;; esac
     restarts+="$svc=$n "
     if [[ "$n" != "$want" ]]; then
         unexpected=$((unexpected + 1))

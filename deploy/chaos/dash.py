@@ -11,8 +11,9 @@ header), so the test sees what an operator sees. Standard library only.
   dash.py release                      give control back (after a fault cut a command short)
   dash.py verify SENT_FILE             every command the gateway accepted (202)
                                        has exactly one audit row; exit 1 if not
-  dash.py account CHECK_JSON WATCH_JSON  the whole trail: `ward audit check`'s
-                                       streams of this gateway run against its
+  dash.py account CHECK_JSON           the whole trail: `ward audit check --acks`
+                                       (CHECK_JSON, with .before/.after: the
+                                       gateway's state around it) against the
                                        published count and the robot's acks
 
 Environment: DASH_URL (http://127.0.0.1:18080), DASH_JAR (cookie file).
@@ -159,7 +160,7 @@ def main(argv):
         print(json.dumps(res))
         return 0 if res["ok"] else 1
     if cmd == "account":
-        return account(argv[2], argv[3])
+        return account(argv[2])
     print(__doc__, file=sys.stderr)
     return 2
 
@@ -169,29 +170,26 @@ def published(s):
     return c.get("script_sent", 0) + c.get("human_sent", 0)
 
 
-def account(check_file, watch_file):
+def account(check_file):
     """Sequence-number accounting of the audit trail, end to end.
 
     The gateway numbers each key's commands 0, 1, 2, ...; `ward audit check`
     (run against the database between two reads of the gateway's counters)
-    says which numbers have rows. Complete means: each stream of this run
-    starts at 0 with no gap and no double, its rows lie between the published
-    counts read before and after, every ack that reached the gateway filled a
-    row, none found no row, nothing failed to be written, and the highest
-    command number the robot acknowledged (seen on the ward node) has a row.
+    says which numbers have rows, in every gateway run (the gateway is killed
+    once), and which of the commands the robot acknowledged (seen by the ward
+    node's monitor) have none. Complete means: every stream starts at 0 with
+    no gap and no double; this run's rows lie between the published counts
+    read before and after; every ack that reached the gateway filled a row,
+    none found no row, nothing failed to be written or waited too long; and
+    every command the robot acknowledged, in any run, has its row.
     """
     before, after = json.load(open(check_file + ".before")), json.load(open(check_file + ".after"))
     chk = json.load(open(check_file))
-    watch = json.load(open(watch_file)) if os.path.getsize(watch_file) else {}
     run = (after.get("audit") or {}).get("run")
     mine = [s for s in chk["streams"] if s["run"] == run]
     rows = sum(s["rows"] for s in mine)
     acked = sum(s["acked"] for s in mine)
     a = after.get("audit") or {}
-    robot_max = {k: v for k, v in (watch.get("acked_cmd_max_seq") or {}).items()
-                 if k.startswith("teleop-gateway/")}
-    cmd = [s for s in mine if s["key"].endswith("/cmd")]
-    last_cmd = cmd[0]["last_seq"] if cmd else None
     problems = []
     if not run:
         problems.append("the gateway did not say its run")
@@ -213,18 +211,24 @@ def account(check_file, watch_file):
     if not (before.get("audit") or {}).get("acks_matched", 0) <= acked <= a.get("acks_matched", 0):
         problems.append(f"{acked} rows filled by acks, gateway matched "
                         f"{(before.get('audit') or {}).get('acks_matched')} … {a.get('acks_matched')}")
-    for src, m in robot_max.items():
-        if last_cmd is None or m > last_cmd:
-            problems.append(f"the robot acknowledged {src} command {m}, the trail ends at {last_cmd}")
-    if not robot_max:
+    for s in chk["streams"]:
+        if not (s["missing"] == 0 and s["duplicates"] == 0):
+            problems.append(f"run {s['run']} {s['key']}: {s['missing']} missing (first "
+                            f"{s['missing_seqs']}), {s['duplicates']} doubled")
+    lost = chk.get("acks_without_row")
+    if lost is None:
+        problems.append("the robot's acks were not matched against the trail")
+    elif lost:
+        problems.append(f"{len(lost)} commands the robot acknowledged have no audit row: {lost[:10]}")
+    if not chk.get("acks_checked"):
         problems.append("the robot acknowledged no command of the teleop gateway (cannot account end to end)")
     res = {"ok": not problems, "run": run, "streams": mine, "rows": rows,
            "published_before": published(before), "published_after": published(after),
            "rows_acked": acked, "acks_matched": a.get("acks_matched"),
            "acks_unmatched": a.get("acks_unmatched"), "failures": a.get("failures"),
-           "robot_acked": {k: v for k, v in (watch.get("acked_cmd_srcs") or {}).items()
-                           if k.startswith("teleop-gateway/")},
-           "robot_max_acked_seq": robot_max, "problems": problems}
+           "runs": len({s["run"] for s in chk["streams"]}),
+           "acks_checked": chk.get("acks_checked"), "acks_without_row": len(lost or []),
+           "problems": problems}
     print(json.dumps(res))
     return 0 if res["ok"] else 1
 

@@ -117,6 +117,7 @@ CREATE TABLE IF NOT EXISTS audit (
     outcome TEXT NOT NULL
 );
 CREATE INDEX IF NOT EXISTS audit_ack ON audit(run, seq, sent_at_s);
+CREATE INDEX IF NOT EXISTS audit_seq ON audit(seq, sent_at_s);
 ";
 
 fn open(path: &Path) -> Result<Connection, AuditError> {
@@ -408,6 +409,31 @@ where
 }
 
 impl AuditReader {
+    /// The commands among `acks` — (seq, issued_at_s) the robot acknowledged —
+    /// that have no row in any run (records lost). Blocking. Stamps match
+    /// within 1 µs: `acks` usually come through JSON, whose float parsing
+    /// (serde_json's default) may be one ulp off, and the gateway never issues
+    /// two commands that close together.
+    pub fn acks_without_row(&self, acks: &[(u64, f64)]) -> Result<Vec<(u64, f64)>, AuditError> {
+        let c = open(&self.path)?;
+        let db = |source| AuditError::Db {
+            path: self.path.clone(),
+            source,
+        };
+        let mut st = c
+            .prepare(
+                "SELECT 1 FROM audit WHERE seq = ?1 AND sent_at_s BETWEEN ?2 - 1e-6 AND ?2 + 1e-6 LIMIT 1",
+            )
+            .map_err(db)?;
+        let mut lost = Vec::new();
+        for &(seq, at) in acks {
+            if !st.exists(params![seq as i64, at]).map_err(db)? {
+                lost.push((seq, at));
+            }
+        }
+        Ok(lost)
+    }
+
     /// [`account`] over every numbered row (commands and E-stops) of every run. Blocking.
     pub fn accounting(&self) -> Result<Vec<StreamAccount>, AuditError> {
         let c = open(&self.path)?;
@@ -461,9 +487,13 @@ fn apply(tx: &rusqlite::Transaction<'_>, run: &str, e: &AuditEvent) -> rusqlite:
             acked_at_s,
             outcome,
         } => tx.execute(
+            // Any run's row: after a restart of the gateway the robot still
+            // acknowledges the previous run's commands that were on their way
+            // (seq restarts per run; with the stamp it names one command).
             "UPDATE audit SET applied_at_s = ?1, acked_at_s = ?2, outcome = ?3
-             WHERE run = ?4 AND seq = ?5 AND sent_at_s = ?6 AND applied_at_s IS NULL",
-            params![applied_at_s, acked_at_s, outcome, run, *seq as i64, issued_at_s],
+             WHERE id = (SELECT id FROM audit WHERE seq = ?4 AND sent_at_s = ?5
+                         AND applied_at_s IS NULL ORDER BY id DESC LIMIT 1)",
+            params![applied_at_s, acked_at_s, outcome, *seq as i64, issued_at_s],
         ),
         AuditEvent::Note {
             user,
@@ -551,6 +581,54 @@ fn tell(batch: &[Job], ok: bool) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_ack_fills_the_row_of_the_run_that_sent_it() {
+        let dir = std::env::temp_dir().join(format!("ward-audit-runs-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("a.db");
+        let sent = |seq, at| AuditEvent::Sent {
+            user: "script".into(),
+            role: None,
+            kind: "command",
+            action: "speed".into(),
+            detail: "{}".into(),
+            key: "k".into(),
+            seq,
+            sent_at_s: at,
+            wall_unix_s: 0.0,
+        };
+        let ack = |seq, at| AuditEvent::Ack {
+            seq,
+            issued_at_s: at,
+            applied_at_s: at + 20.0,
+            acked_at_s: at + 40.0,
+            outcome: "applied".into(),
+        };
+        let (a, w) = Audit::start(&path, "run1").expect("start");
+        assert!(a.record_durable(sent(7, 50.0)));
+        drop(a);
+        w.join();
+        // The gateway restarted; the robot's ack of run 1's command arrives now.
+        let (b, w) = Audit::start(&path, "run2").expect("restart");
+        assert!(b.record_durable(sent(7, 90.0)));
+        b.record(ack(7, 50.0));
+        b.record(ack(7, 90.0));
+        b.record(ack(7, 60.0));
+        let (matched, unmatched, reader) =
+            (b.acks_matched.clone(), b.acks_unmatched.clone(), b.reader());
+        drop(b);
+        w.join();
+        assert_eq!((matched.get(), unmatched.get()), (2, 1));
+        let acc = reader.accounting().expect("accounting");
+        assert_eq!(
+            acc.iter()
+                .map(|s| (s.run.as_str(), s.acked))
+                .collect::<Vec<_>>(),
+            vec![("run1", 1), ("run2", 1)]
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     fn row(run: &str, key: &str, seq: u64, acked: bool) -> (String, String, u64, bool) {
         (run.into(), key.into(), seq, acked)
@@ -662,6 +740,13 @@ mod tests {
         );
         let found = reader.find_sent(3, 100.25).expect("q").expect("row");
         assert_eq!(found.id, cmd.id);
+        // The robot's ack of seq 3 has its row; one of a command never sent has none.
+        assert_eq!(
+            reader
+                .acks_without_row(&[(3, 100.25), (3, 100.25 + 1e-12), (5, 7.0), (3, 100.3)])
+                .expect("q"),
+            vec![(5, 7.0), (3, 100.3)]
+        );
         // Only seq 3 was written: the trail is missing 0, 1 and 2 of that stream.
         let acc = reader.accounting().expect("accounting");
         assert_eq!(acc.len(), 1);

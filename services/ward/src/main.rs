@@ -172,8 +172,13 @@ struct AuditArgs {
 enum AuditCmd {
     /// One JSON line: per gateway run and key, rows, first/last sequence number,
     /// missing and doubled numbers, rows the robot's ack filled. Exit 1 if any
-    /// stream has a gap or a double.
-    Check,
+    /// stream has a gap or a double, or an ack in `--acks` has no row.
+    Check {
+        /// `ward probe watch` output (JSON lines): each robot ack of a command
+        /// whose source starts with `teleop-gateway/` must have a row.
+        #[arg(long)]
+        acks: Option<std::path::PathBuf>,
+    },
 }
 
 fn audit_cmd(a: AuditArgs) -> anyhow::Result<()> {
@@ -183,20 +188,51 @@ fn audit_cmd(a: AuditArgs) -> anyhow::Result<()> {
         a.audit_db.display()
     );
     match a.cmd {
-        AuditCmd::Check => {
+        AuditCmd::Check { acks } => {
             let r = ward_teleop_gateway::audit::AuditReader::open(&a.audit_db, "")?;
             let streams = r.accounting()?;
-            let complete = streams.iter().all(|s| s.complete());
-            println!(
-                "{}",
-                serde_json::json!({"complete": complete, "streams": streams})
-            );
+            let mut complete = streams.iter().all(|s| s.complete());
+            let mut out = serde_json::json!({"streams": streams});
+            if let Some(path) = acks {
+                let acked = gateway_acks(&path)?;
+                let lost = r.acks_without_row(&acked)?;
+                complete &= lost.is_empty();
+                out["acks_checked"] = acked.len().into();
+                out["acks_without_row"] = serde_json::to_value(&lost)?;
+            }
+            out["complete"] = complete.into();
+            println!("{out}");
             if !complete {
                 std::process::exit(1);
             }
         }
     }
     Ok(())
+}
+
+/// The distinct (seq, issued_at_s) of the teleop gateway's commands the robot
+/// acknowledged, from `ward probe watch` lines (`new_acks`); other lines are skipped.
+fn gateway_acks(path: &std::path::Path) -> anyhow::Result<Vec<(u64, f64)>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
+    let mut seen = std::collections::BTreeSet::new();
+    for line in text.lines().filter(|l| l.starts_with('{')) {
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+            continue;
+        };
+        for a in v["new_acks"].as_array().into_iter().flatten() {
+            let (Some(src), Some(seq), Some(at)) = (a[0].as_str(), a[1].as_u64(), a[2].as_f64())
+            else {
+                continue;
+            };
+            if src.starts_with("teleop-gateway/") {
+                seen.insert((seq, at.to_bits()));
+            }
+        }
+    }
+    Ok(seen
+        .into_iter()
+        .map(|(s, b)| (s, f64::from_bits(b)))
+        .collect())
 }
 
 fn read_password(env: &Option<String>) -> anyhow::Result<String> {

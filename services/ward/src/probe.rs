@@ -154,6 +154,9 @@ struct Seen {
     /// The highest command sequence number the robot acknowledged, per source:
     /// the audit trail of that source must hold every number up to it.
     acked_cmd_max_seq: BTreeMap<String, u64>,
+    /// The robot's acks since the previous line: (source, seq, issued_at_s),
+    /// so a reader of all lines has every ack seen, to match against the audit trail.
+    new_acks: Vec<(String, u64, f64)>,
     /// Frames that did not decode (should stay 0).
     undecodable: u64,
 }
@@ -225,6 +228,8 @@ async fn subscribe_all(
                     "ack" => decode::<CommandAck>(&key, &bytes)
                         .map(|e| {
                             let a = e.body;
+                            s.new_acks
+                                .push((a.cmd_src.clone(), a.cmd_seq, a.issued_at_s));
                             let m = s.acked_cmd_max_seq.entry(a.cmd_src.clone()).or_insert(0);
                             *m = (*m).max(a.cmd_seq);
                             *s.acked_cmd_srcs.entry(a.cmd_src).or_insert(0) += 1;
@@ -364,7 +369,9 @@ pub async fn run(
                     for t in [&mut s.tel, &mut s.tel_down].into_iter().flatten() {
                         t.age_s = t.at.map_or(f64::INFINITY, |a| a.elapsed().as_secs_f64());
                     }
-                    serde_json::to_string(s)?
+                    let line = serde_json::to_string(s)?;
+                    s.new_acks.clear();
+                    line
                 };
                 println!("{line}");
             }
