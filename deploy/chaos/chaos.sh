@@ -359,7 +359,9 @@ while true; do
     driven="$(awk -v d="$driven" -v p="$prev" -v c="$cur" 'BEGIN{split(p,a," "); split(c,b," "); if (a[1]!="" && b[1]!="") d+=sqrt((b[1]-a[1])^2+(b[2]-a[2])^2); printf "%.2f", d}')"
     prev="$cur"
     b="$(json_num "$w" b_arrivals)"
-    [[ "${b:-0}" -ge 1 ]] && (( SECONDS - since >= 30 )) && break
+    # Reached B, 30 s past the heal, and 5 m driven since (arriving at B just
+    # then means a 20 s dwell and a turn before it moves again: wait for it).
+    [[ "${b:-0}" -ge 1 ]] && (( SECONDS - since >= 30 )) && awk "BEGIN{exit !($driven >= 5.0)}" && break
     (( SECONDS < deadline )) || break
 done
 tel2="$(g -o '"tel":{[^}]*}' <<<"$w")"
