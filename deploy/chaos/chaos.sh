@@ -9,8 +9,9 @@
 # $CHAOS_DELAY: 0 → 30 s ramp with jitter and spikes, 20 % loss. On top, in
 # order, each followed by a measured recovery:
 #   kill -9 learner (docker restarts it), 60 s partition of the ward node
-#   (docker network disconnect), kill -9 robot-agent, kill -9 router-ward,
-#   docker pause of the ops node (router-ops + teleop-gateway) for 30 s.
+#   (docker network disconnect), kill -9 robot-agent, kill -9 teleop-gateway
+#   (the audit trail's owner), kill -9 router-ward, docker pause of the ops
+#   node (router-ops + teleop-gateway) for 30 s.
 # Asserts (exit 1 with the reason): 0 collisions; the robot reaches B and
 # keeps driving (ddpg, or the spid fallback before a policy arrives); every
 # service reconnects within RECOVERY_BOUND_S after each fault heals; the

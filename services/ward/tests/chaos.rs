@@ -1,7 +1,7 @@
 //! The hospital chaos test (deploy/chaos/chaos.sh) against the docker-compose
 //! deployment, with the `ward` binary cargo built for this test run. It needs a
 //! Docker engine with compose and fails, loudly, without one: it is the
-//! deployment's proof, not an optional extra. About 10 minutes; the timeline
+//! deployment's proof, not an optional extra. About 4 minutes; the timeline
 //! and the containers' logs are kept in `<target>/artifacts/chaos/`.
 
 use std::path::{Path, PathBuf};
