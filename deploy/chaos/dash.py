@@ -195,10 +195,6 @@ def account(check_file):
         problems.append("the gateway did not say its run")
     if not mine:
         problems.append(f"no audit rows of run {run}")
-    for s in mine:
-        if s["first_seq"] != 0 or not (s["missing"] == 0 and s["duplicates"] == 0):
-            problems.append(f"{s['key']}: starts at {s['first_seq']}, {s['missing']} missing "
-                            f"(first {s['missing_seqs']}), {s['duplicates']} doubled")
     if not published(before) <= rows <= published(after):
         problems.append(f"{rows} rows, but the gateway published {published(before)} … {published(after)}")
     if a.get("failures", 0) or (before.get("audit") or {}).get("failures", 0):
@@ -211,6 +207,7 @@ def account(check_file):
     if not (before.get("audit") or {}).get("acks_matched", 0) <= acked <= a.get("acks_matched", 0):
         problems.append(f"{acked} rows filled by acks, gateway matched "
                         f"{(before.get('audit') or {}).get('acks_matched')} … {a.get('acks_matched')}")
+    # `missing` counts from 0, so a stream that does not start at 0 shows here too.
     for s in chk["streams"]:
         if not (s["missing"] == 0 and s["duplicates"] == 0):
             problems.append(f"run {s['run']} {s['key']}: {s['missing']} missing (first "

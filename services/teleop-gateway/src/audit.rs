@@ -131,11 +131,12 @@ fn open(path: &Path) -> Result<Connection, AuditError> {
             source,
         })?;
     }
-    let c = Connection::open(path).map_err(db)?;
-    c.busy_timeout(Duration::from_secs(5)).map_err(db)?;
-    c.pragma_update(None, "journal_mode", "WAL").map_err(db)?;
-    c.pragma_update(None, "synchronous", "NORMAL").map_err(db)?;
-    c.execute_batch(SCHEMA).map_err(db)?;
+    let c = Connection::open(path).map_err(&db)?;
+    c.busy_timeout(Duration::from_secs(5)).map_err(&db)?;
+    c.pragma_update(None, "journal_mode", "WAL").map_err(&db)?;
+    c.pragma_update(None, "synchronous", "NORMAL")
+        .map_err(&db)?;
+    c.execute_batch(SCHEMA).map_err(&db)?;
     Ok(c)
 }
 
@@ -300,18 +301,23 @@ impl AuditReader {
             .next())
     }
 
-    fn select(&self, tail: &str, p: impl rusqlite::Params) -> Result<Vec<AuditRow>, AuditError> {
-        let c = open(&self.path)?;
-        let db = |source| AuditError::Db {
+    /// Maps a query's error to this database's [`AuditError`].
+    fn db_err(&self) -> impl Fn(rusqlite::Error) -> AuditError + '_ {
+        |source| AuditError::Db {
             path: self.path.clone(),
             source,
-        };
+        }
+    }
+
+    fn select(&self, tail: &str, p: impl rusqlite::Params) -> Result<Vec<AuditRow>, AuditError> {
+        let c = open(&self.path)?;
+        let db = self.db_err();
         let mut st = c
             .prepare(&format!(
                 "SELECT id, run, wall_unix_s, user, role, kind, action, detail, key, seq, sent_at_s,
                         applied_at_s, acked_at_s, outcome FROM audit {tail}"
             ))
-            .map_err(db)?;
+            .map_err(&db)?;
         let rows = st
             .query_map(p, |r| {
                 let sent: Option<f64> = r.get(10)?;
@@ -334,8 +340,8 @@ impl AuditReader {
                     outcome: r.get(13)?,
                 })
             })
-            .map_err(db)?;
-        rows.collect::<Result<Vec<_>, _>>().map_err(db)
+            .map_err(&db)?;
+        rows.collect::<Result<Vec<_>, _>>().map_err(&db)
     }
 }
 
@@ -416,18 +422,15 @@ impl AuditReader {
     /// two commands that close together.
     pub fn acks_without_row(&self, acks: &[(u64, f64)]) -> Result<Vec<(u64, f64)>, AuditError> {
         let c = open(&self.path)?;
-        let db = |source| AuditError::Db {
-            path: self.path.clone(),
-            source,
-        };
+        let db = self.db_err();
         let mut st = c
             .prepare(
                 "SELECT 1 FROM audit WHERE seq = ?1 AND sent_at_s BETWEEN ?2 - 1e-6 AND ?2 + 1e-6 LIMIT 1",
             )
-            .map_err(db)?;
+            .map_err(&db)?;
         let mut lost = Vec::new();
         for &(seq, at) in acks {
-            if !st.exists(params![seq as i64, at]).map_err(db)? {
+            if !st.exists(params![seq as i64, at]).map_err(&db)? {
                 lost.push((seq, at));
             }
         }
@@ -437,16 +440,13 @@ impl AuditReader {
     /// [`account`] over every numbered row (commands and E-stops) of every run. Blocking.
     pub fn accounting(&self) -> Result<Vec<StreamAccount>, AuditError> {
         let c = open(&self.path)?;
-        let db = |source| AuditError::Db {
-            path: self.path.clone(),
-            source,
-        };
+        let db = self.db_err();
         let mut st = c
             .prepare(
                 "SELECT run, key, seq, applied_at_s IS NOT NULL FROM audit
                  WHERE seq IS NOT NULL AND key IS NOT NULL ORDER BY run, key, seq",
             )
-            .map_err(db)?;
+            .map_err(&db)?;
         let rows = st
             .query_map([], |r| {
                 Ok((
@@ -456,9 +456,9 @@ impl AuditReader {
                     r.get::<_, bool>(3)?,
                 ))
             })
-            .map_err(db)?
+            .map_err(&db)?
             .collect::<Result<Vec<_>, _>>()
-            .map_err(db)?;
+            .map_err(&db)?;
         Ok(account(rows))
     }
 }

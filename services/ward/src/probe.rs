@@ -151,9 +151,6 @@ struct Seen {
     policy_version: Option<u64>,
     /// Command sources the robot acknowledged, with how many acks (applied or rejected).
     acked_cmd_srcs: BTreeMap<String, u64>,
-    /// The highest command sequence number the robot acknowledged, per source:
-    /// the audit trail of that source must hold every number up to it.
-    acked_cmd_max_seq: BTreeMap<String, u64>,
     /// The robot's acks since the previous line: (source, seq, issued_at_s),
     /// so a reader of all lines has every ack seen, to match against the audit trail.
     new_acks: Vec<(String, u64, f64)>,
@@ -230,8 +227,6 @@ async fn subscribe_all(
                             let a = e.body;
                             s.new_acks
                                 .push((a.cmd_src.clone(), a.cmd_seq, a.issued_at_s));
-                            let m = s.acked_cmd_max_seq.entry(a.cmd_src.clone()).or_insert(0);
-                            *m = (*m).max(a.cmd_seq);
                             *s.acked_cmd_srcs.entry(a.cmd_src).or_insert(0) += 1;
                         })
                         .is_ok(),
