@@ -19,6 +19,26 @@ pub const OCCUPANCY_PERIOD_S: f64 = 1.0;
 pub const DOOR_PERIOD_S: f64 = 0.5;
 pub const RANGE_PERIOD_S: f64 = 0.2;
 pub const VITALS_PERIOD_S: f64 = 1.0;
+/// How often each kind of sensor reports, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorPeriods {
+    pub occupancy_s: f64,
+    pub door_s: f64,
+    pub range_s: f64,
+    pub vitals_s: f64,
+}
+
+impl Default for SensorPeriods {
+    fn default() -> Self {
+        SensorPeriods {
+            occupancy_s: OCCUPANCY_PERIOD_S,
+            door_s: DOOR_PERIOD_S,
+            range_s: RANGE_PERIOD_S,
+            vitals_s: VITALS_PERIOD_S,
+        }
+    }
+}
+
 /// Body radius used for range returns off people and the robot, m.
 const BODY_RADIUS_M: f64 = 0.25;
 
@@ -66,6 +86,11 @@ fn sensor_id(name: &str) -> Id {
 
 impl EmulatedSensors {
     pub fn new(layout: Arc<Layout>, seed: u64) -> Self {
+        Self::with_periods(layout, seed, SensorPeriods::default())
+    }
+
+    /// Every sensor of the layout, reporting at `periods`.
+    pub fn with_periods(layout: Arc<Layout>, seed: u64, periods: SensorPeriods) -> Self {
         let mut rng = stream(seed, "iot");
         let mut sensors = Vec::new();
         let mut add = |id: String, kind: Kind, period_s: f64, rng: &mut ChaCha8Rng| {
@@ -83,26 +108,26 @@ impl EmulatedSensors {
                 add(
                     format!("occ-{name}"),
                     Kind::Occupancy { zone },
-                    OCCUPANCY_PERIOD_S,
+                    periods.occupancy_s,
                     &mut rng,
                 );
             }
         }
         for (door, d) in layout.doors.iter().enumerate() {
-            add(d.id.clone(), Kind::Door { door }, DOOR_PERIOD_S, &mut rng);
+            add(d.id.clone(), Kind::Door { door }, periods.door_s, &mut rng);
         }
         for b in &layout.beacons {
             add(
                 b.id.clone(),
                 Kind::Range { beacon: b.clone() },
-                RANGE_PERIOD_S,
+                periods.range_s,
                 &mut rng,
             );
         }
         add(
             layout.vitals_bed.id.clone(),
             Kind::Vitals,
-            VITALS_PERIOD_S,
+            periods.vitals_s,
             &mut rng,
         );
         EmulatedSensors {

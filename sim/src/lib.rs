@@ -12,9 +12,11 @@ pub mod iot;
 pub mod netem;
 pub mod operator;
 pub mod rng;
+pub mod scenario;
 pub mod world;
 
-pub use iot::EmulatedSensors;
+pub use iot::{EmulatedSensors, SensorPeriods};
 pub use netem::{DelayLine, DelayProfile};
 pub use operator::{Intent, OperatorParams, Phase, ScriptedOperator};
+pub use scenario::{ScenarioError, ScenarioId};
 pub use world::{World, WorldConfig, WorldError, TICK_S};

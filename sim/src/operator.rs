@@ -24,12 +24,17 @@ use crate::rng::stream;
 /// target speed, m: at rest at the start the plan is 0, the intent is not.
 pub const PLAN_LOOKAHEAD_M: f64 = 0.25;
 
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OperatorParams {
     /// Perception-to-hand delay of a human operator (simple reaction ~0.25 s,
     /// choice reaction with a video feed ~0.5–1 s).
     pub reaction_s: f64,
+    /// How far ahead in time the operator reads the target speed curve, s: a
+    /// driver who knows the route starts to slow or speed up before the
+    /// change reaches the robot (preview control). 0: only the curve under
+    /// the robot (plus [`PLAN_LOOKAHEAD_M`]).
+    pub preview_s: f64,
     /// How fast the operator moves the speed setpoint up / down, m/s².
     pub ramp_up_mps2: f64,
     pub ramp_down_mps2: f64,
@@ -62,6 +67,7 @@ impl Default for OperatorParams {
     fn default() -> Self {
         OperatorParams {
             reaction_s: 0.6,
+            preview_s: 0.0,
             ramp_up_mps2: 0.4,
             ramp_down_mps2: 0.6,
             preference: [0.95, 1.02],
@@ -279,7 +285,13 @@ impl ScriptedOperator {
         // The operator looks a little ahead: standing at the start, the plan
         // there is zero but the intent is to get going.
         let ahead = self.s_m + PLAN_LOOKAHEAD_M;
-        let mut v = leg.profile.at(ahead) * self.preference;
+        let mut v = if self.p.preview_s > 0.0 {
+            // Where the robot will be in `preview_s` at the speed planned here.
+            let reach = leg.profile.at(ahead).max(0.3) * self.p.preview_s;
+            leg.profile.at(ahead + reach)
+        } else {
+            leg.profile.at(ahead)
+        } * self.preference;
         // The preference may not push past the zone's limit.
         v = v.min(leg.profile.limit_at(self.s_m));
         let (c, s) = (heading.cos(), heading.sin());

@@ -12,7 +12,7 @@ use ward_nav::Mission;
 use ward_proto::{DoorTruth, HwState, Id, PersonTruth, Pose2, RobotTruth, Truth};
 
 use crate::crowd::{Crowd, CrowdError, CrowdParams};
-use crate::doors::Doors;
+use crate::doors::{DoorParams, Doors};
 use crate::dynamics::{
     self, DiffDrive, DriveInput, DriveParams, EncoderParams, Encoders, Gyro, GyroParams,
 };
@@ -39,6 +39,7 @@ pub struct WorldConfig {
     pub front_max_range_m: f64,
     pub drive: DriveParams,
     pub crowd: CrowdParams,
+    pub doors: DoorParams,
 }
 
 impl WorldConfig {
@@ -52,6 +53,7 @@ impl WorldConfig {
             front_max_range_m: 8.0,
             drive: DriveParams::default(),
             crowd: CrowdParams::default(),
+            doors: DoorParams::default(),
         }
     }
 }
@@ -97,7 +99,7 @@ impl World {
             Some((layout.start_a_m, 2.0)),
             &mut rng_crowd,
         )?;
-        let doors = Doors::new(&layout.doors, &mut rng_doors);
+        let doors = Doors::with_params(&layout.doors, cfg.doors.clone(), &mut rng_doors);
         let gyro = Gyro::new(GyroParams::default(), &mut rng_body);
         let door_ids = layout
             .doors

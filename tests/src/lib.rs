@@ -13,8 +13,8 @@ pub fn scenario(
     controller: ControllerKind,
     delay_s: f64,
     duration_s: f64,
-) -> ward::scenario::Scenario {
-    let mut s = ward::scenario::Scenario::new(seed, controller, DelayProfile::constant(delay_s));
+) -> ward::trial::Trial {
+    let mut s = ward::trial::Trial::new(seed, controller, DelayProfile::constant(delay_s));
     s.duration_s = Some(duration_s);
     s.spid = ward_robot_agent::tuned_spid_gains();
     s

@@ -2,20 +2,16 @@
 //! and robot agent as deployed, the paper's exploration and replay weighting)
 //! for 30 episodes, then evaluated beside `spid` on the same unseen seeds.
 
-use std::sync::Arc;
-
 use ward::eval::{self, EvalConfig};
 use ward::train::{self, TrainConfig};
-use ward_nav::Mission;
 use ward_proto::ControllerKind;
 use ward_sim::DelayProfile;
 
 #[test]
 fn trained_ddpg_tracks_the_operator_better_than_spid() {
-    let mission = Mission::embedded_ward();
     let delay = DelayProfile::constant(30.0);
     let cfg = TrainConfig::paper(30, delay.clone());
-    let (rep, policy) = train::train(&cfg, Arc::clone(&mission)).expect("training runs");
+    let (rep, policy) = train::train(&cfg).expect("training runs");
     assert_eq!(
         rep.training_episodes, 30,
         "stopped after the asked episodes"
@@ -32,6 +28,7 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
     let policy = policy.expect("a policy was published");
 
     let r = eval::run(&EvalConfig {
+        world: cfg.world.clone(),
         trials: 2,
         first_seed: 1,
         delay,
@@ -42,6 +39,7 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
         spid: ward_robot_agent::tuned_spid_gains(),
         trace_dir: None,
         train: None,
+        train_seeds: Vec::new(),
         replay_study: false,
         noise_study: Vec::new(),
         plots_dir: None,

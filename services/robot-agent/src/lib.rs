@@ -16,19 +16,50 @@ pub mod spid;
 
 pub use agent::{AgentConfig, RobotAgent, SERVICE};
 
-/// The SPID gains chosen by `ward tune-spid` (see `spid_gains.toml`), or the
-/// hand-set defaults if the file does not parse.
+/// The SPID gains `ward tune-spid --scenario NAME` chose for each shipped
+/// scenario, as the files it wrote (see [`spid_gains_file`]).
+pub const TUNED_SPID_GAINS: [(&str, &str); 2] = [
+    ("busy", include_str!("../spid_gains.toml")),
+    ("paper", include_str!("../spid_gains_paper.toml")),
+];
+
+/// Where `ward tune-spid` writes a scenario's gains in the source tree.
+pub fn spid_gains_file(scenario: &str) -> String {
+    if scenario == "busy" {
+        "services/robot-agent/spid_gains.toml".into()
+    } else {
+        format!("services/robot-agent/spid_gains_{scenario}.toml")
+    }
+}
+
+/// The gains tuned for a shipped scenario (none: not tuned for it). The
+/// shipped files are parsed by a test, so a parse error here is a build defect.
+pub fn tuned_spid_gains_for(scenario: &str) -> Option<spid::SpidGains> {
+    TUNED_SPID_GAINS
+        .iter()
+        .find(|(n, _)| *n == scenario)
+        .map(|(_, text)| toml::from_str(text).expect("shipped SPID gains parse (checked by tests)"))
+}
+
+/// The gains tuned for the busy ward, the default world.
 pub fn tuned_spid_gains() -> spid::SpidGains {
-    toml::from_str(include_str!("../spid_gains.toml")).unwrap_or_default()
+    tuned_spid_gains_for("busy").unwrap_or_default()
 }
 
 #[cfg(test)]
 mod tests {
     #[test]
     fn shipped_spid_gains_parse() {
-        let parsed: Result<crate::spid::SpidGains, _> =
-            toml::from_str(include_str!("../spid_gains.toml"));
-        let g = parsed.expect("spid_gains.toml is valid SpidGains TOML");
-        assert_eq!(g, crate::tuned_spid_gains());
+        for (name, text) in crate::TUNED_SPID_GAINS {
+            let parsed: Result<crate::spid::SpidGains, _> = toml::from_str(text);
+            let g = parsed.unwrap_or_else(|e| panic!("{name}: not SpidGains TOML: {e}"));
+            assert_ne!(
+                g,
+                crate::spid::SpidGains::default(),
+                "{name}: the tuned gains are the untuned defaults"
+            );
+            assert_eq!(Some(g), crate::tuned_spid_gains_for(name));
+        }
+        assert_eq!(crate::tuned_spid_gains_for("no-such-scenario"), None);
     }
 }

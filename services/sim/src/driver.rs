@@ -7,7 +7,7 @@ use std::sync::Arc;
 use ward_nav::Layout;
 use ward_proto::{decode, DecodeError, IotReading, Keys, Truth};
 use ward_sensor_gateway::SensorDriver;
-use ward_sim::EmulatedSensors;
+use ward_sim::{EmulatedSensors, SensorPeriods};
 
 pub struct SimSensorDriver {
     sensors: EmulatedSensors,
@@ -15,9 +15,9 @@ pub struct SimSensorDriver {
 }
 
 impl SimSensorDriver {
-    pub fn new(keys: &Keys, layout: Arc<Layout>, seed: u64) -> Self {
+    pub fn new(keys: &Keys, layout: Arc<Layout>, seed: u64, periods: SensorPeriods) -> Self {
         SimSensorDriver {
-            sensors: EmulatedSensors::new(layout, seed),
+            sensors: EmulatedSensors::with_periods(layout, seed, periods),
             truth_key: keys.sim_truth(),
         }
     }

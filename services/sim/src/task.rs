@@ -5,6 +5,8 @@ use std::sync::{Arc, Mutex};
 use ward_nav::Mission;
 use ward_proto::{decode, Action, Actuation, Id, KeyKind, Keys, OperatorCommand, Watermark};
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
+use ward_sim::crowd::CrowdParams;
+use ward_sim::doors::DoorParams;
 use ward_sim::dynamics::DriveInput;
 use ward_sim::{
     DelayLine, DelayProfile, OperatorParams, Phase, ScriptedOperator, World, WorldConfig,
@@ -25,6 +27,8 @@ pub struct SimConfig {
     pub uplink: DelayProfile,
     pub downlink: DelayProfile,
     pub operator: OperatorParams,
+    pub crowd: CrowdParams,
+    pub doors: DoorParams,
     /// Step as soon as everyone has answered, not on a timer.
     pub lockstep: bool,
     /// Stop after this much simulated time.
@@ -87,10 +91,10 @@ pub struct SimTask {
 impl SimTask {
     pub fn new(cfg: SimConfig, mission: Arc<Mission>) -> anyhow::Result<Self> {
         let keys = Keys::new(cfg.site.clone());
-        let world = World::new(
-            WorldConfig::new(cfg.seed, cfg.robot.clone()),
-            mission.clone(),
-        )?;
+        let mut wc = WorldConfig::new(cfg.seed, cfg.robot.clone());
+        wc.crowd = cfg.crowd.clone();
+        wc.doors = cfg.doors.clone();
+        let world = World::new(wc, mission.clone())?;
         let operator = ScriptedOperator::new(cfg.operator.clone(), mission, cfg.seed);
         let up = DelayLine::with_rng(
             cfg.uplink.clone(),

@@ -24,7 +24,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
-use ward::scenario::Scenario;
+use ward::trial::Trial;
 use ward_nav::Mission;
 use ward_proto::{encode, ControllerKind, Keys, TrainingStats};
 use ward_robot_agent::RobotAgent;
@@ -110,7 +110,7 @@ async fn main() -> anyhow::Result<()> {
         std::process::id()
     ));
 
-    let mut sc = Scenario::new(1, ControllerKind::Ddpg, DelayProfile::constant(30.0));
+    let mut sc = Trial::new(1, ControllerKind::Ddpg, DelayProfile::constant(30.0));
     sc.lockstep = false;
     sc.duration_s = None;
     sc.policy_store = Some(store.clone());

@@ -24,7 +24,7 @@ use ward_runtime::{open_session, ZenohConfig};
 use ward_sim::DelayProfile;
 
 use crate::embedded;
-use crate::scenario::Scenario;
+use crate::trial::Trial;
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct BenchArgs {
@@ -298,7 +298,7 @@ pub async fn run(a: BenchArgs) -> anyhow::Result<()> {
         dir.join("audit.db"),
     );
     let bound = Arc::clone(&dash.bound);
-    let mut sc = Scenario::new(1, ControllerKind::Spid, a.delay.clone());
+    let mut sc = Trial::new(1, ControllerKind::Spid, a.delay.clone());
     sc.lockstep = false;
     sc.duration_s = None;
     sc.dashboard = Some(dash);

@@ -6,14 +6,13 @@
 use std::time::Duration;
 
 use tokio::sync::watch;
-use ward_nav::Mission;
 use ward_proto::{decode, Id, Keys, Telemetry};
 use ward_runtime::{
     open_session, run_task, Outbox, Rejections, RunOptions, Task, TaskId, ZenohConfig,
 };
 use ward_sim_service::TickRecord;
 
-use crate::scenario::Scenario;
+use crate::trial::Trial;
 
 /// Handles on what the services count, readable while they run.
 #[derive(Debug, Clone)]
@@ -71,7 +70,7 @@ impl Task for Monitor {
 /// Runs the scenario's five services (plus a status monitor) on their own
 /// Zenoh sessions until `shutdown` or, with a duration, the end of the trial.
 pub async fn run(
-    scenario: &Scenario,
+    scenario: &Trial,
     shutdown: watch::Receiver<bool>,
     log_status: bool,
 ) -> anyhow::Result<Outcome> {
@@ -85,7 +84,7 @@ pub const PEERS: usize = 6;
 /// Like [`run`] on the first [`PEERS`] configs of `mesh` (a test may keep more
 /// configs of the same mesh for sessions of its own).
 pub async fn run_on(
-    scenario: &Scenario,
+    scenario: &Trial,
     mesh: &[ZenohConfig],
     mut shutdown: watch::Receiver<bool>,
     log_status: bool,
@@ -95,7 +94,7 @@ pub async fn run_on(
         "need {PEERS} zenoh configs, got {}",
         mesh.len()
     );
-    let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
+    let mission = scenario.world.mission();
     let tasks = scenario.build(mission.clone())?;
     let learner_task = scenario.learner()?;
     let handles = Handles {

@@ -8,16 +8,18 @@ use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use serde::Serialize;
-use ward_nav::Mission;
 use ward_proto::ControllerKind;
-use ward_sim::DelayProfile;
+use ward_sim::scenario::Scenario as WorldScenario;
+use ward_sim::{DelayProfile, ScenarioId};
 
 use crate::metrics::{trial_metrics, Stats, TrialMetrics};
-use crate::scenario::Scenario;
 use crate::train::{TrainConfig, TrainReport};
+use crate::trial::Trial;
 
 #[derive(Debug, Clone)]
 pub struct EvalConfig {
+    /// The world every trial (and the training) runs in.
+    pub world: Arc<WorldScenario>,
     pub trials: usize,
     pub first_seed: u64,
     pub delay: DelayProfile,
@@ -29,8 +31,11 @@ pub struct EvalConfig {
     /// Write every trial's trace as CSV into this folder.
     pub trace_dir: Option<std::path::PathBuf>,
     /// Before evaluating `ddpg`, train it online in the loop (learner + robot
-    /// on the bus, exploring) for this many episodes on the training seed.
+    /// on the bus, exploring), once per training seed.
     pub train: Option<TrainConfig>,
+    /// Training worlds: one policy is trained per seed and evaluated on every
+    /// trial; `ddpg` is reported as the mean over them.
+    pub train_seeds: Vec<u64>,
     /// Table 2: also train with plain (unweighted) replay and evaluate that
     /// policy as `ddpg-plain`.
     pub replay_study: bool,
@@ -100,10 +105,40 @@ pub struct ControllerReport {
     pub min_clearance_m: f64,
     pub best: Best,
     pub per_trial: Vec<TrialMetrics>,
+    /// The training world of the evaluated policy (one arm of a learned controller).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub train_seed: Option<u64>,
+    /// A learned controller trained on several worlds: each policy's report
+    /// (same keys); this report is then their mean.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_train_seed: Vec<ControllerReport>,
+}
+
+/// Mean, smallest and largest over training seeds.
+#[derive(Debug, Clone, Copy, Serialize, PartialEq)]
+pub struct MinMeanMax {
+    pub mean: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl MinMeanMax {
+    /// None when there are none, or when one of them is none.
+    pub fn of(xs: &[Option<u32>]) -> Option<Self> {
+        let v: Option<Vec<f64>> = xs.iter().map(|x| x.map(f64::from)).collect();
+        let v = v.filter(|v| !v.is_empty())?;
+        Some(MinMeanMax {
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+            min: v.iter().copied().fold(f64::INFINITY, f64::min),
+            max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        })
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct EvalReport {
+    /// The world scenario: its name and the SHA-256 of its file.
+    pub scenario: ScenarioId,
     pub route_length_m: f64,
     pub delay_s: f64,
     pub delay_profile: String,
@@ -115,18 +150,21 @@ pub struct EvalReport {
     /// Simulated seconds per wall-clock second, all threads together.
     pub real_time_factor: f64,
     pub threads: usize,
-    /// Simulated seconds of online training before the `ddpg` trials (0: none).
+    /// Simulated seconds of online training before the `ddpg` trials, all seeds (0: none).
     pub training_s: f64,
-    /// Version of the policy the `ddpg` trials ran (none: they fell back to SPID).
+    /// The training worlds of the evaluated `ddpg` policies (empty: no training here).
+    pub train_seeds: Vec<u64>,
+    /// Version of the policy file the `ddpg` trials ran (`--policy`).
     pub policy_version: Option<u64>,
     /// Episodes `ddpg` was trained for before evaluation (none: no training here).
     pub training_episodes: Option<u32>,
-    /// See [`crate::train::episodes_to_converge`].
-    pub episodes_to_converge: Option<u32>,
-    /// The training curve of the evaluated `ddpg` policy.
-    pub training: Option<TrainReport>,
-    /// Table 2's plain-replay training (`ddpg-plain`).
-    pub training_plain: Option<TrainReport>,
+    /// See [`crate::train::episodes_to_converge`], over the training seeds
+    /// (none: no training, or a seed whose curve never settled).
+    pub episodes_to_converge: Option<MinMeanMax>,
+    /// The training curve of each evaluated `ddpg` policy, one per training seed.
+    pub training: Vec<TrainReport>,
+    /// Table 2's plain-replay training (`ddpg-plain`), one per training seed.
+    pub training_plain: Vec<TrainReport>,
     /// One training run per ξ of the noise-decay study.
     pub noise_study: Vec<TrainReport>,
     /// Figures written (SVG and PNG paths).
@@ -150,7 +188,7 @@ fn class(per: &[TrialMetrics], f: impl Fn(&TrialMetrics) -> Stats) -> SpeedClass
     }
 }
 
-fn summarise(per: Vec<TrialMetrics>) -> ControllerReport {
+fn summarise(per: Vec<TrialMetrics>, train_seed: Option<u64>) -> ControllerReport {
     let minf = |f: &dyn Fn(&TrialMetrics) -> f64| per.iter().map(f).fold(f64::INFINITY, f64::min);
     ControllerReport {
         n_error: mean(per.iter().map(|t| t.n_error)),
@@ -167,70 +205,158 @@ fn summarise(per: Vec<TrialMetrics>) -> ControllerReport {
             std_diff: minf(&|t| t.std_diff),
         },
         per_trial: per,
+        train_seed,
+        per_train_seed: Vec::new(),
     }
+}
+
+/// One trained policy and the training run that made it.
+struct Trained {
+    train_seed: u64,
+    report: TrainReport,
+    policy: Option<ward_proto::PolicyUpdate>,
+}
+
+/// An evaluated arm: a label, a controller, the policy it drives (`ddpg`)
+/// and the training world that policy came from.
+struct Arm {
+    label: String,
+    controller: ControllerKind,
+    policy: Option<ward_proto::PolicyUpdate>,
+    train_seed: Option<u64>,
+}
+
+/// Trains `tc` once per training seed.
+fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Result<Vec<Trained>> {
+    let mut out = Vec::new();
+    for &seed in &cfg.train_seeds {
+        let mut t = tc.clone();
+        t.seed = seed;
+        if cfg.progress {
+            eprintln!(
+                "training ddpg ({what}, training seed {seed}) online for {} episodes, weighting {:?}, xi {} ...",
+                t.episodes, t.weighting, t.noise_decay
+            );
+        }
+        let (report, policy) = crate::train::train(&t)?;
+        if cfg.progress {
+            eprintln!(
+                "trained ({what}, training seed {seed}): {} episodes in {:.1} s wall, policy {:?}, converged after {:?}",
+                report.training_episodes, report.wall_s, report.policy_version, report.episodes_to_converge
+            );
+        }
+        out.push(Trained {
+            train_seed: seed,
+            report,
+            policy,
+        });
+    }
+    Ok(out)
+}
+
+/// The mean over training seeds of arms evaluated once per seed: per trial
+/// (evaluation seed) the mean of each index over the policies; collisions and
+/// goals summed over every run, the best and the clearance over every run.
+fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> ControllerReport {
+    let n = per_seed.len().max(1) as f64;
+    let trials = per_seed.first().map_or(0, |r| r.per_trial.len());
+    let avg = |f: &dyn Fn(&TrialMetrics) -> f64, i: usize| {
+        per_seed.iter().map(|r| f(&r.per_trial[i])).sum::<f64>() / n
+    };
+    let avg_stats = |f: &dyn Fn(&TrialMetrics) -> Stats, i: usize| Stats {
+        n_error: avg(&|t| f(t).n_error, i),
+        mean_abs_diff: avg(&|t| f(t).mean_abs_diff, i),
+        std_diff: avg(&|t| f(t).std_diff, i),
+        samples: per_seed.first().map_or(0, |r| f(&r.per_trial[i]).samples),
+    };
+    let per_trial: Vec<TrialMetrics> = (0..trials)
+        .map(|i| {
+            let all = per_seed.iter().map(|r| &r.per_trial[i]);
+            TrialMetrics {
+                seed: per_seed[0].per_trial[i].seed,
+                n_error: avg(&|t| t.n_error, i),
+                mean_abs_diff: avg(&|t| t.mean_abs_diff, i),
+                std_diff: avg(&|t| t.std_diff, i),
+                low_speed: avg_stats(&|t| t.low_speed, i),
+                high_speed: avg_stats(&|t| t.high_speed, i),
+                collisions: all.clone().map(|t| t.collisions).sum(),
+                goals_reached: all.clone().map(|t| t.goals_reached).sum(),
+                min_clearance_m: all
+                    .clone()
+                    .map(|t| t.min_clearance_m)
+                    .fold(f64::INFINITY, f64::min),
+                samples: per_seed[0].per_trial[i].samples,
+                distance_m: avg(&|t| t.distance_m, i),
+            }
+        })
+        .collect();
+    let mut mean = summarise(per_trial, None);
+    let minf =
+        |f: &dyn Fn(&ControllerReport) -> f64| per_seed.iter().map(f).fold(f64::INFINITY, f64::min);
+    mean.best = Best {
+        n_error: minf(&|r| r.best.n_error),
+        mean_abs_diff: minf(&|r| r.best.mean_abs_diff),
+        std_diff: minf(&|r| r.best.std_diff),
+    };
+    mean.min_clearance_m = minf(&|r| r.min_clearance_m);
+    mean.per_train_seed = per_seed;
+    mean
 }
 
 /// Runs every (controller, seed) trial and summarises them.
 pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
-    let mission = Mission::embedded_ward();
+    let mission = cfg.world.mission();
     let wants_ddpg = cfg.controllers.contains(&ControllerKind::Ddpg);
-    let mut policy = cfg.policy.clone();
-    let mut training = None;
-    let mut training_plain = None;
-    let mut plain_policy = None;
+    let mut trained = Vec::new();
+    let mut trained_plain = Vec::new();
     let mut noise_study = Vec::new();
     if let (Some(tc), true) = (&cfg.train, wants_ddpg) {
-        let run_one = |tc: &TrainConfig,
-                       what: &str|
-         -> anyhow::Result<(TrainReport, Option<ward_proto::PolicyUpdate>)> {
-            if cfg.progress {
-                eprintln!(
-                    "training ddpg ({what}) online for {} episodes, weighting {:?}, xi {} ...",
-                    tc.episodes, tc.weighting, tc.noise_decay
-                );
-            }
-            let (rep, pol) = crate::train::train(tc, Arc::clone(&mission))?;
-            if cfg.progress {
-                eprintln!(
-                    "trained ({what}): {} episodes in {:.1} s wall, policy {:?}, converged after {:?}",
-                    rep.training_episodes, rep.wall_s, rep.policy_version, rep.episodes_to_converge
-                );
-            }
-            Ok((rep, pol))
-        };
-        let (rep, pol) = run_one(tc, "weighted replay")?;
-        policy = pol;
-        training = Some(rep);
+        trained = train_per_seed(cfg, tc, "weighted replay")?;
         if cfg.replay_study {
             let mut plain = tc.clone();
             plain.weighting = ward_rl::Weighting::None;
-            let (rep, pol) = run_one(&plain, "plain replay")?;
-            plain_policy = pol;
-            training_plain = Some(rep);
+            trained_plain = train_per_seed(cfg, &plain, "plain replay")?;
         }
         for &xi in &cfg.noise_study {
             let mut t = tc.clone();
             t.noise_decay = xi;
             t.progress = false;
-            noise_study.push(run_one(&t, &format!("noise study xi {xi}"))?.0);
+            let runs = train_per_seed(cfg, &t, &format!("noise study xi {xi}"))?;
+            noise_study.extend(runs.into_iter().map(|r| r.report));
         }
     }
-    // (label, controller, policy) × seeds.
-    let mut arms: Vec<(String, ControllerKind, Option<ward_proto::PolicyUpdate>)> = cfg
-        .controllers
-        .iter()
-        .map(|c| (c.as_str().to_string(), *c, policy.clone()))
-        .collect();
-    if plain_policy.is_some() {
-        arms.push(("ddpg-plain".into(), ControllerKind::Ddpg, plain_policy));
+    let mut arms: Vec<Arm> = Vec::new();
+    for &c in &cfg.controllers {
+        if c == ControllerKind::Ddpg && !trained.is_empty() {
+            arms.extend(trained.iter().map(|t| Arm {
+                label: c.as_str().to_string(),
+                controller: c,
+                policy: t.policy.clone(),
+                train_seed: Some(t.train_seed),
+            }));
+        } else {
+            arms.push(Arm {
+                label: c.as_str().to_string(),
+                controller: c,
+                policy: cfg.policy.clone(),
+                train_seed: None,
+            });
+        }
     }
+    arms.extend(trained_plain.iter().map(|t| Arm {
+        label: "ddpg-plain".into(),
+        controller: ControllerKind::Ddpg,
+        policy: t.policy.clone(),
+        train_seed: Some(t.train_seed),
+    }));
     let jobs: Vec<(usize, u64)> = (0..arms.len())
         .flat_map(|a| (0..cfg.trials as u64).map(move |i| (a, cfg.first_seed + i)))
         .collect();
     let fig7: Mutex<Option<Vec<ward_sim_service::TickRecord>>> = Mutex::new(None);
+    let fig7_arm = arms.iter().position(|a| a.label == "ddpg");
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<(String, TrialMetrics)>> = Mutex::new(Vec::new());
+    let results: Mutex<Vec<(usize, TrialMetrics)>> = Mutex::new(Vec::new());
     let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     let started = Instant::now();
     let threads = cfg.threads.max(1).min(jobs.len().max(1));
@@ -238,13 +364,17 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         for _ in 0..threads {
             s.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(arm, seed)) = jobs.get(i) else { break };
-                let (label, controller, pol) = &arms[arm];
-                let controller = *controller;
-                let mut sc = Scenario::new(seed, controller, cfg.delay.clone());
+                let Some(&(arm_i, seed)) = jobs.get(i) else { break };
+                let arm = &arms[arm_i];
+                let label = match arm.train_seed {
+                    Some(ts) => format!("{}@{ts}", arm.label),
+                    None => arm.label.clone(),
+                };
+                let mut sc = Trial::new(seed, arm.controller, cfg.delay.clone());
+                sc.world = cfg.world.clone();
                 sc.duration_s = Some(cfg.duration_s);
                 sc.spid = cfg.spid.clone();
-                sc.policy = pol.clone();
+                sc.policy = arm.policy.clone();
                 match sc.run_inproc(Arc::clone(&mission)) {
                     Ok(trace) => {
                         if let Some(dir) = &cfg.trace_dir {
@@ -254,7 +384,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
                             }
                         }
                         let m = trial_metrics(seed, &trace);
-                        if label == "ddpg" && seed == cfg.first_seed {
+                        if Some(arm_i) == fig7_arm && seed == cfg.first_seed {
                             if let Ok(mut f) = fig7.lock() {
                                 *f = Some(trace.clone());
                             }
@@ -262,7 +392,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
                         let n = done.fetch_add(1, Ordering::Relaxed) + 1;
                         if cfg.progress {
                             eprintln!(
-                                "[{n:>3}/{}] {:<10} seed {seed:<4} n_error {:>3} mean {:>5.2} cm/s collisions {} goals {} ({:.1} s)",
+                                "[{n:>3}/{}] {:<15} seed {seed:<4} n_error {:>3} mean {:>5.2} cm/s collisions {} goals {} ({:.1} s)",
                                 jobs.len(),
                                 label,
                                 m.n_error,
@@ -273,7 +403,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
                             );
                         }
                         if let Ok(mut r) = results.lock() {
-                            r.push((label.clone(), m));
+                            r.push((arm_i, m));
                         }
                     }
                     Err(e) => {
@@ -290,26 +420,40 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         anyhow::bail!("trials failed: {}", errors.join("; "));
     }
     let wall_s = started.elapsed().as_secs_f64();
-    let mut by: BTreeMap<String, Vec<TrialMetrics>> = BTreeMap::new();
-    for (c, m) in results.into_inner().unwrap_or_default() {
-        by.entry(c).or_default().push(m);
+    let mut by_arm: Vec<Vec<TrialMetrics>> = vec![Vec::new(); arms.len()];
+    for (a, m) in results.into_inner().unwrap_or_default() {
+        by_arm[a].push(m);
     }
-    let controllers = by
+    let mut grouped: BTreeMap<String, Vec<ControllerReport>> = BTreeMap::new();
+    for (arm, mut per) in arms.iter().zip(by_arm) {
+        per.sort_by_key(|t| t.seed);
+        grouped
+            .entry(arm.label.clone())
+            .or_default()
+            .push(summarise(per, arm.train_seed));
+    }
+    let controllers = grouped
         .into_iter()
         .map(|(k, mut v)| {
-            v.sort_by_key(|t| t.seed);
-            (k, summarise(v))
+            let r = if v.len() == 1 && v[0].train_seed.is_none() {
+                v.remove(0)
+            } else {
+                mean_over_train_seeds(v)
+            };
+            (k, r)
         })
         .collect();
     let simulated_s = jobs.len() as f64 * cfg.duration_s;
     let fig7 = fig7.into_inner().unwrap_or_default();
+    let training: Vec<TrainReport> = trained.into_iter().map(|t| t.report).collect();
+    let training_plain: Vec<TrainReport> = trained_plain.into_iter().map(|t| t.report).collect();
     let plots = match &cfg.plots_dir {
-        Some(dir) => {
-            crate::figures::write_all(dir, training.as_ref(), &noise_study, fig7.as_deref())?
-        }
+        Some(dir) => crate::figures::write_all(dir, &training, &noise_study, fig7.as_deref())?,
         None => Vec::new(),
     };
+    let converge: Vec<Option<u32>> = training.iter().map(|t| t.episodes_to_converge).collect();
     Ok(EvalReport {
+        scenario: cfg.world.id(),
         route_length_m: mission.legs[0].path.length_m(),
         delay_s: cfg.delay.base.at(0.0),
         delay_profile: cfg.delay.to_string(),
@@ -320,10 +464,15 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         simulated_s,
         real_time_factor: simulated_s / wall_s.max(1e-9),
         threads,
-        training_s: training.as_ref().map_or(0.0, |t| t.simulated_s),
-        policy_version: policy.as_ref().map(|p| p.version),
-        training_episodes: training.as_ref().map(|t| t.training_episodes),
-        episodes_to_converge: training.as_ref().and_then(|t| t.episodes_to_converge),
+        training_s: training.iter().map(|t| t.simulated_s).sum(),
+        train_seeds: if training.is_empty() {
+            Vec::new()
+        } else {
+            cfg.train_seeds.clone()
+        },
+        policy_version: cfg.policy.as_ref().map(|p| p.version),
+        training_episodes: training.first().map(|t| t.training_episodes),
+        episodes_to_converge: MinMeanMax::of(&converge),
         training,
         training_plain,
         noise_study,
@@ -337,8 +486,8 @@ pub fn table(r: &EvalReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "Ward eval: route {:.1} m, delay {} ({:.0} s), {} trials x {:.0} s, {} threads, {:.1} s wall, real-time factor {:.0}",
-        r.route_length_m, r.delay_profile, r.delay_s, r.trials, r.trial_duration_s, r.threads, r.wall_s, r.real_time_factor
+        "Ward eval: scenario {} ({}), route {:.1} m, delay {} ({:.0} s), {} trials x {:.0} s, {} threads, {:.1} s wall, real-time factor {:.0}",
+        r.scenario.name, &r.scenario.sha256[..12.min(r.scenario.sha256.len())], r.route_length_m, r.delay_profile, r.delay_s, r.trials, r.trial_duration_s, r.threads, r.wall_s, r.real_time_factor
     );
     let _ = writeln!(
         s,
@@ -361,7 +510,7 @@ pub fn table(r: &EvalReport) -> String {
         "best_ne",
         "best_mn"
     );
-    for (name, c) in &r.controllers {
+    let row = |s: &mut String, name: &str, c: &ControllerReport| {
         let _ = writeln!(
             s,
             "{:<8} {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} | {:>8.3} {:>8.3} | {:>5} {:>5} {:>7.2} | {:>8.0} {:>8.3}",
@@ -379,9 +528,41 @@ pub fn table(r: &EvalReport) -> String {
             c.best.n_error,
             c.best.mean_abs_diff
         );
+    };
+    for (name, c) in &r.controllers {
+        row(&mut s, name, c);
+        for p in &c.per_train_seed {
+            row(
+                &mut s,
+                &format!(" @{}", p.train_seed.unwrap_or_default()),
+                p,
+            );
+        }
+        if !c.per_train_seed.is_empty() {
+            let _ = writeln!(
+                s,
+                "{:<8} {:>8} {:>8} {:>8}   (mean over {} training seeds above; min-max: n_error {}, mean {}, std {})",
+                "", "", "", "",
+                c.per_train_seed.len(),
+                spread(c, |x| x.n_error),
+                spread(c, |x| x.mean_abs_diff),
+                spread(c, |x| x.std_diff)
+            );
+        }
     }
     s.push_str(&paper_tables(r));
     s
+}
+
+/// `min-max` of an index over a learned controller's training seeds (empty: one policy).
+fn spread(c: &ControllerReport, f: impl Fn(&ControllerReport) -> f64) -> String {
+    if c.per_train_seed.is_empty() {
+        return String::new();
+    }
+    let v: Vec<f64> = c.per_train_seed.iter().map(f).collect();
+    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    format!("{lo:.3}-{hi:.3}")
 }
 
 /// Tables 2, 3 and 4 of the paper, in its layout, for whichever arms ran.
@@ -420,8 +601,13 @@ pub fn paper_tables(r: &EvalReport) -> String {
         );
         let _ = writeln!(
             s,
-            "{:<12} {:>10} {:>10} {:>10} {:>10}",
-            "Parameters", "SPID Mean", "DDPG Mean", "SPID Best", "DDPG Best"
+            "{:<12} {:>10} {:>10} {:>10} {:>10}   {}",
+            "Parameters",
+            "SPID Mean",
+            "DDPG Mean",
+            "SPID Best",
+            "DDPG Best",
+            "DDPG min-max over training seeds"
         );
         let _ = writeln!(
             s,
@@ -434,22 +620,33 @@ pub fn paper_tables(r: &EvalReport) -> String {
         );
         let _ = writeln!(
             s,
-            "{:<12} {:>10.3} {:>10.3} {:>10.0} {:>10.0}",
-            "N_error", spid.n_error, ddpg.n_error, spid.best.n_error, ddpg.best.n_error
+            "{:<12} {:>10.3} {:>10.3} {:>10.0} {:>10.0}   {}",
+            "N_error",
+            spid.n_error,
+            ddpg.n_error,
+            spid.best.n_error,
+            ddpg.best.n_error,
+            spread(ddpg, |x| x.n_error)
         );
         let _ = writeln!(
             s,
-            "{:<12} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
+            "{:<12} {:>10.3} {:>10.3} {:>10.3} {:>10.3}   {}",
             "Mean_diff",
             spid.mean_abs_diff,
             ddpg.mean_abs_diff,
             spid.best.mean_abs_diff,
-            ddpg.best.mean_abs_diff
+            ddpg.best.mean_abs_diff,
+            spread(ddpg, |x| x.mean_abs_diff)
         );
         let _ = writeln!(
             s,
-            "{:<12} {:>10.3} {:>10.3} {:>10.3} {:>10.3}",
-            "Std_diff", spid.std_diff, ddpg.std_diff, spid.best.std_diff, ddpg.best.std_diff
+            "{:<12} {:>10.3} {:>10.3} {:>10.3} {:>10.3}   {}",
+            "Std_diff",
+            spid.std_diff,
+            ddpg.std_diff,
+            spid.best.std_diff,
+            ddpg.best.std_diff,
+            spread(ddpg, |x| x.std_diff)
         );
         let _ = writeln!(s, "\nTable 4. Comparison of DDPG error, mean, and standard deviation with other algorithms.");
         let _ = writeln!(
@@ -491,14 +688,31 @@ pub fn paper_tables(r: &EvalReport) -> String {
         } else {
             f64::INFINITY
         };
-        let _ = writeln!(s, "n_error(spid) / n_error(ddpg) = {ratio:.2}");
+        let _ = writeln!(
+            s,
+            "n_error(spid) / n_error(ddpg) = {ratio:.2}; mean ratio ddpg/spid = {:.3}; std ratio ddpg/spid = {:.3}",
+            ddpg.mean_abs_diff / spid.mean_abs_diff.max(1e-12),
+            ddpg.std_diff / spid.std_diff.max(1e-12)
+        );
     }
     if let Some(e) = r.training_episodes {
         let _ = writeln!(
             s,
-            "training: {e} episodes, converged after {}",
-            r.episodes_to_converge
-                .map_or_else(|| "-".to_string(), |x| x.to_string())
+            "training: {e} episodes per training seed ({}), converged after {} (per seed: {})",
+            r.train_seeds
+                .iter()
+                .map(|x| x.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+            r.episodes_to_converge.map_or_else(
+                || "- (a seed never settled)".to_string(),
+                |x| format!("{:.1} mean, {:.0}-{:.0}", x.mean, x.min, x.max)
+            ),
+            r.training
+                .iter()
+                .map(|t| t.episodes_to_converge.map_or("-".into(), |e| e.to_string()))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     for p in &r.plots {

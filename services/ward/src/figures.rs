@@ -24,7 +24,7 @@ fn per_episode(t: &TrainReport, f: impl Fn(&crate::train::EpisodeRow) -> f64) ->
 /// Writes every figure there is data for; returns the files written.
 pub fn write_all(
     dir: &Path,
-    training: Option<&TrainReport>,
+    training: &[TrainReport],
     noise_study: &[TrainReport],
     ddpg_trace: Option<&[TickRecord]>,
 ) -> anyhow::Result<Vec<String>> {
@@ -34,17 +34,28 @@ pub fn write_all(
         out.extend(files.iter().map(|p| p.display().to_string()));
         Ok(())
     };
-    if let Some(t) = training {
+    if !training.is_empty() {
+        let names: Vec<String> = training
+            .iter()
+            .map(|t| format!("training seed {}", t.train_seed))
+            .collect();
+        let curves = |f: fn(&crate::train::EpisodeRow) -> f64| -> Vec<Series> {
+            training
+                .iter()
+                .zip(&names)
+                .map(|(t, n)| Series {
+                    name: n,
+                    points: per_episode(t, f),
+                })
+                .collect()
+        };
         put(
             "fig5_avg_reward_per_episode",
             Chart {
                 title: "Fig. 5: average reward per episode",
                 x_label: "episode",
                 y_label: "average reward",
-                series: vec![Series {
-                    name: "ddpg",
-                    points: per_episode(t, |e| e.avg_reward),
-                }],
+                series: curves(|e| e.avg_reward),
             },
         )?;
         put(
@@ -53,10 +64,7 @@ pub fn write_all(
                 title: "Fig. 6: average Q per episode",
                 x_label: "episode",
                 y_label: "average Q(s, a)",
-                series: vec![Series {
-                    name: "ddpg",
-                    points: per_episode(t, |e| e.avg_q),
-                }],
+                series: curves(|e| e.avg_q),
             },
         )?;
         put(
@@ -65,50 +73,51 @@ pub fn write_all(
                 title: "Mean |v - v_ref| per training episode",
                 x_label: "episode",
                 y_label: "mean |v - v_ref| (cm/s)",
-                series: vec![Series {
-                    name: "ddpg",
-                    points: per_episode(t, |e| e.mean_abs_diff),
-                }],
+                series: curves(|e| e.mean_abs_diff),
             },
         )?;
     }
     if !noise_study.is_empty() {
-        let names: Vec<String> = noise_study
-            .iter()
-            .map(|t| format!("xi = {}", t.noise_decay))
-            .collect();
-        let reward = noise_study
-            .iter()
-            .zip(&names)
-            .map(|(t, n)| Series {
-                name: n,
-                points: per_episode(t, |e| e.avg_reward),
-            })
-            .collect();
+        // One curve per ξ: the mean over its training seeds, episode by episode.
+        let mut xis: Vec<f64> = noise_study.iter().map(|t| t.noise_decay).collect();
+        xis.dedup();
+        let names: Vec<String> = xis.iter().map(|xi| format!("xi = {xi}")).collect();
+        let mean_curve = |xi: f64, f: fn(&crate::train::EpisodeRow) -> f64| -> Vec<(f64, f64)> {
+            let runs: Vec<&TrainReport> =
+                noise_study.iter().filter(|t| t.noise_decay == xi).collect();
+            let n = runs.iter().map(|t| t.episodes.len()).min().unwrap_or(0);
+            (0..n)
+                .map(|i| {
+                    let y = runs.iter().map(|t| f(&t.episodes[i])).sum::<f64>() / runs.len() as f64;
+                    (f64::from(runs[0].episodes[i].episode), y)
+                })
+                .collect()
+        };
+        let series = |f: fn(&crate::train::EpisodeRow) -> f64| -> Vec<Series> {
+            xis.iter()
+                .zip(&names)
+                .map(|(xi, n)| Series {
+                    name: n,
+                    points: mean_curve(*xi, f),
+                })
+                .collect()
+        };
         put(
             "noise_decay_study_reward",
             Chart {
-                title: "Noise-decay study: average reward per episode",
+                title: "Noise-decay study: average reward per episode (mean over training seeds)",
                 x_label: "episode",
                 y_label: "average reward",
-                series: reward,
+                series: series(|e| e.avg_reward),
             },
         )?;
-        let diff = noise_study
-            .iter()
-            .zip(&names)
-            .map(|(t, n)| Series {
-                name: n,
-                points: per_episode(t, |e| e.mean_abs_diff),
-            })
-            .collect();
         put(
             "noise_decay_study_mean_abs_diff",
             Chart {
-                title: "Noise-decay study: mean |v - v_ref| per episode",
+                title: "Noise-decay study: mean |v - v_ref| per episode (mean over training seeds)",
                 x_label: "episode",
                 y_label: "mean |v - v_ref| (cm/s)",
-                series: diff,
+                series: series(|e| e.mean_abs_diff),
             },
         )?;
     }

@@ -1,6 +1,6 @@
 //! The `ward` binary's library: how the services are put together.
 //!
-//! - [`scenario`]: one trial's configuration and the tasks it needs;
+//! - [`trial`]: one trial's configuration (world scenario, seed, controller, delay) and its tasks;
 //! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
 //! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics, the paper's tables;
 //! - [`figures`]: the paper's figures from an evaluation;
@@ -20,6 +20,6 @@ pub mod metrics;
 pub mod plots;
 pub mod probe;
 pub mod router;
-pub mod scenario;
 pub mod train;
+pub mod trial;
 pub mod tune;

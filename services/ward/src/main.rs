@@ -12,10 +12,11 @@ use tokio::sync::watch;
 use ward::embedded;
 use ward::eval::{self, EvalConfig};
 use ward::probe::{self, ProbeCmd};
-use ward::scenario::Scenario;
-use ward_nav::Mission;
+use ward::trial::Trial;
+
 use ward_proto::{ControllerKind, Id};
 use ward_runtime::{open_session, run_task, RunOptions, ZenohConfig};
+use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::DelayProfile;
 
 #[derive(Parser)]
@@ -292,6 +293,9 @@ fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
 
 #[derive(Args, Clone)]
 struct Common {
+    /// World scenario: a shipped one (busy, paper) or a TOML file (sim/scenarios/README.md).
+    #[arg(long, env = "WARD_SCENARIO", default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    scenario: String,
     /// Site id (first key chunk after `ward/`).
     #[arg(long, env = "WARD_SITE", default_value = "gh1")]
     site: Id,
@@ -402,17 +406,21 @@ impl ZenohArgs {
 
 #[derive(Args)]
 struct EvalArgs {
-    #[arg(long, default_value_t = 15)]
-    trials: usize,
+    /// World scenario: a shipped one (busy, paper) or a TOML file (sim/scenarios/README.md).
+    #[arg(long, default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    scenario: String,
+    /// Trials (default: the scenario's `trial.trials`).
+    #[arg(long)]
+    trials: Option<usize>,
     /// Delay profile of uplink and downlink (see `ward up --help`).
     #[arg(long, default_value = "30")]
     delay: DelayProfile,
     /// Comma-separated controllers.
     #[arg(long, value_delimiter = ',', default_value = "naive,spid,oracle")]
     controllers: Vec<ControllerKind>,
-    /// Simulated length of each trial (the paper: 30 minutes, 3600 samples).
-    #[arg(long, default_value_t = 1800.0)]
-    duration_s: f64,
+    /// Simulated length of each trial (default: the scenario's `trial.duration_s`).
+    #[arg(long)]
+    duration_s: Option<f64>,
     /// First seed; trial i uses seed + i.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -431,6 +439,10 @@ struct EvalArgs {
     /// before evaluating it (learner and robot agent as deployed, exploring).
     #[arg(long)]
     train_episodes: Option<u32>,
+    /// Training worlds: `ddpg` is trained once per seed, each policy evaluated
+    /// on every trial, and reported as the mean (and min-max) over them.
+    #[arg(long, value_delimiter = ',', default_values_t = ward::train::TRAIN_SEEDS)]
+    train_seeds: Vec<u64>,
     /// Gradient updates per transition while training.
     #[arg(long, default_value_t = ward::train::UPDATES_PER_TRANSITION)]
     updates_per_transition: f32,
@@ -450,6 +462,9 @@ struct EvalArgs {
 
 #[derive(Args)]
 struct TrainArgs {
+    /// World scenario: a shipped one (busy, paper) or a TOML file.
+    #[arg(long, default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    scenario: String,
     /// Training episodes (mission legs, ~2 min simulated each).
     #[arg(long, default_value_t = 60)]
     episodes: u32,
@@ -503,6 +518,9 @@ fn parse_weighting(s: &str) -> Result<ward_rl::Weighting, String> {
 
 #[derive(Args)]
 struct TuneArgs {
+    /// World scenario to tune on (its training seeds 1001..).
+    #[arg(long, default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    scenario: String,
     /// Training seeds (1001, 1002, ...).
     #[arg(long, default_value_t = 6)]
     seeds: usize,
@@ -510,17 +528,20 @@ struct TuneArgs {
     duration_s: f64,
     #[arg(long)]
     threads: Option<usize>,
-    /// Where to write the winning gains.
-    #[arg(long, default_value = "services/robot-agent/spid_gains.toml")]
-    out: std::path::PathBuf,
+    /// Where to write the winning gains (default: the shipped file of that
+    /// scenario, `services/robot-agent/spid_gains[_NAME].toml`).
+    #[arg(long)]
+    out: Option<std::path::PathBuf>,
 }
 
 fn threads(n: Option<usize>) -> usize {
     n.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
 }
 
+/// SPID's gains: from `path`, else those tuned for the scenario, else the busy ward's.
 fn spid_gains(
     path: &Option<std::path::PathBuf>,
+    world: &WorldScenario,
 ) -> anyhow::Result<ward_robot_agent::spid::SpidGains> {
     match path {
         Some(p) => {
@@ -528,17 +549,31 @@ fn spid_gains(
                 std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?;
             toml::from_str(&text).with_context(|| format!("parse SPID gains {}", p.display()))
         }
-        None => Ok(ward_robot_agent::tuned_spid_gains()),
+        None => Ok(match ward_robot_agent::tuned_spid_gains_for(&world.name) {
+            Some(g) => g,
+            None => {
+                tracing::info!(
+                    scenario = world.name,
+                    "no SPID gains tuned for this scenario: the busy ward's (`ward tune-spid --scenario ...` tunes them)"
+                );
+                ward_robot_agent::tuned_spid_gains()
+            }
+        }),
     }
 }
 
-fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Scenario> {
-    let mut s = Scenario::new(c.seed, c.controller, c.delay.clone());
+fn load_world(name_or_path: &str) -> anyhow::Result<Arc<WorldScenario>> {
+    Ok(WorldScenario::load(name_or_path)?)
+}
+
+fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
+    let mut s = Trial::new(c.seed, c.controller, c.delay.clone());
+    s.world = load_world(&c.scenario)?;
     s.site = c.site.clone();
     s.robot = c.robot.clone();
     s.lockstep = lockstep;
     s.duration_s = c.duration_s;
-    s.spid = spid_gains(&c.spid_gains)?;
+    s.spid = spid_gains(&c.spid_gains, &s.world)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
     s.agent_state_dir = c.agent_state_dir.clone();
     let mut lc = ward::train::learner_config();
@@ -582,7 +617,7 @@ async fn run_service(
     dash: Option<ward_teleop_gateway::DashboardConfig>,
 ) -> anyhow::Result<()> {
     let sc = scenario(&a.common, false)?;
-    let mission = tokio::task::spawn_blocking(Mission::embedded_ward).await?;
+    let mission = sc.world.mission();
     let tasks = sc.build(Arc::clone(&mission))?;
     let zc = a.zenoh.config(None);
     let session = open_session(&zc).await?;
@@ -633,22 +668,31 @@ fn main() -> anyhow::Result<()> {
     }
     match cli.cmd {
         Cmd::Eval(a) => {
+            let world = load_world(&a.scenario)?;
+            let mut train = a.train_episodes.map(|n| {
+                let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
+                t.world = world.clone();
+                t.updates_per_transition = a.updates_per_transition;
+                t.progress = true;
+                t
+            });
+            let spid = spid_gains(&a.spid_gains, &world)?;
+            if let Some(t) = train.as_mut() {
+                t.spid = spid.clone();
+            }
             let report = eval::run(&EvalConfig {
-                trials: a.trials,
+                trials: a.trials.unwrap_or(world.trial.trials),
+                world: world.clone(),
                 first_seed: a.seed,
                 delay: a.delay.clone(),
                 controllers: a.controllers,
-                duration_s: a.duration_s,
+                duration_s: a.duration_s.unwrap_or(world.trial.duration_s),
                 threads: threads(a.threads),
                 progress: true,
-                spid: spid_gains(&a.spid_gains)?,
+                spid,
                 trace_dir: a.trace_dir,
-                train: a.train_episodes.map(|n| {
-                    let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
-                    t.updates_per_transition = a.updates_per_transition;
-                    t.progress = true;
-                    t
-                }),
+                train,
+                train_seeds: a.train_seeds,
                 replay_study: a.replay_study,
                 noise_study: a.noise_study,
                 plots_dir: a.plots_dir,
@@ -667,10 +711,10 @@ fn main() -> anyhow::Result<()> {
         Cmd::User(a) => user_cmd(a),
         Cmd::Audit(a) => audit_cmd(a),
         Cmd::Train(a) => {
-            let mission = Mission::embedded_ward();
             let mut cfg = ward::train::TrainConfig::paper(a.episodes, a.delay);
+            cfg.world = load_world(&a.scenario)?;
             cfg.seed = a.seed;
-            cfg.spid = spid_gains(&a.spid_gains)?;
+            cfg.spid = spid_gains(&a.spid_gains, &cfg.world)?;
             cfg.noise_decay = a.noise_decay;
             if let Some(s0) = a.sigma0 {
                 cfg.sigma0 = s0;
@@ -679,7 +723,7 @@ fn main() -> anyhow::Result<()> {
             cfg.updates_per_transition = a.updates_per_transition;
             cfg.td3 = a.td3;
             cfg.progress = true;
-            let (report, policy) = ward::train::train(&cfg, mission)?;
+            let (report, policy) = ward::train::train(&cfg)?;
             if let (Some(path), Some(p)) = (&a.policy_out, &policy) {
                 let w = ward_rl::PolicyWeights::from_update(p)?;
                 std::fs::write(path, serde_json::to_vec(&w)?)
@@ -693,18 +737,25 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Cmd::TuneSpid(a) => {
+            let world = load_world(&a.scenario)?;
             let base = ward_robot_agent::spid::SpidGains::default();
-            let (cands, best) = ward::tune::tune(a.seeds, a.duration_s, threads(a.threads), &base)?;
+            let (cands, best) =
+                ward::tune::tune(&world, a.seeds, a.duration_s, threads(a.threads), &base)?;
             let text = toml::to_string_pretty(&best)?;
+            let out = a.out.unwrap_or_else(|| {
+                std::path::PathBuf::from(ward_robot_agent::spid_gains_file(&world.name))
+            });
             let header = format!(
-                "# SPID gains chosen by `ward tune-spid --seeds {} --duration-s {}` (grid search on training seeds 1001..; see services/ward/src/tune.rs).\n# Best: {}\n",
+                "# SPID gains chosen by `ward tune-spid --scenario {} --seeds {} --duration-s {}` (grid search on training seeds 1001..; see services/ward/src/tune.rs).\n# Scenario sha256 {}\n# Best: {}\n",
+                world.name,
                 a.seeds,
                 a.duration_s,
+                world.sha256,
                 cands.first().map(|c| serde_json::to_string(c).unwrap_or_default()).unwrap_or_default()
             );
-            std::fs::write(&a.out, header + &text)
-                .with_context(|| format!("write {}", a.out.display()))?;
-            println!("wrote {}", a.out.display());
+            std::fs::write(&out, header + &text)
+                .with_context(|| format!("write {}", out.display()))?;
+            println!("wrote {}", out.display());
             Ok(())
         }
         cmd => {

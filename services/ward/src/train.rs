@@ -13,13 +13,13 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use serde::Serialize;
-use ward_nav::Mission;
 use ward_proto::{ControllerKind, PolicyUpdate};
 use ward_rl::Weighting;
-use ward_sim::DelayProfile;
+use ward_sim::scenario::Scenario as WorldScenario;
+use ward_sim::{DelayProfile, ScenarioId};
 
 use crate::metrics::episode_metrics;
-use crate::scenario::Scenario;
+use crate::trial::Trial;
 
 /// Gradient updates per received transition. The paper gives none. On our ward
 /// (`ward train --episodes 60` then `ward eval --trials 3 --policy`, training
@@ -39,11 +39,16 @@ pub fn learner_config() -> ward_learner::LearnerConfig {
     lc
 }
 
-/// The world seed of training runs (evaluation seeds are 1–15, tuning 1001–1006).
+/// The world seed of a single training run (evaluation seeds are 1–15, tuning 1001–1006).
 pub const TRAIN_SEED: u64 = 2001;
+/// The training worlds a learned controller is reported over: a single world
+/// is not a result (training outcomes move with the world trained in).
+pub const TRAIN_SEEDS: [u64; 3] = [2001, 2002, 2003];
 
 #[derive(Debug, Clone)]
 pub struct TrainConfig {
+    /// The world trained in.
+    pub world: Arc<WorldScenario>,
     /// Training episodes (mission legs).
     pub episodes: u32,
     pub seed: u64,
@@ -68,6 +73,7 @@ impl TrainConfig {
     /// The paper's exploration (σ₀ = √40/100, ξ = 0.9996) and Algorithm 1 weighting.
     pub fn paper(episodes: u32, delay: DelayProfile) -> Self {
         TrainConfig {
+            world: WorldScenario::busy(),
             episodes,
             seed: TRAIN_SEED,
             delay,
@@ -101,6 +107,10 @@ pub struct EpisodeRow {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainReport {
+    /// The world trained in.
+    pub scenario: ScenarioId,
+    /// Its seed (the training world).
+    pub train_seed: u64,
     pub training_episodes: u32,
     /// First episode after which the smoothed mean |diff| stays within 10 % of its
     /// final value (see [`episodes_to_converge`]); `None`: it never settled.
@@ -150,12 +160,10 @@ pub fn episodes_to_converge(curve: &[f64]) -> Option<u32> {
 }
 
 /// Trains for `cfg.episodes` legs and reports the curve and the last policy.
-pub fn train(
-    cfg: &TrainConfig,
-    mission: Arc<Mission>,
-) -> anyhow::Result<(TrainReport, Option<PolicyUpdate>)> {
+pub fn train(cfg: &TrainConfig) -> anyhow::Result<(TrainReport, Option<PolicyUpdate>)> {
     let started = Instant::now();
-    let mut sc = Scenario::new(cfg.seed, ControllerKind::Ddpg, cfg.delay.clone());
+    let mut sc = Trial::new(cfg.seed, ControllerKind::Ddpg, cfg.delay.clone());
+    sc.world = cfg.world.clone();
     // Generous cap: a leg with its dwell takes ~2–3 min.
     sc.duration_s = Some(f64::from(cfg.episodes) * 600.0);
     sc.stop_after_goals = Some(cfg.episodes);
@@ -172,7 +180,7 @@ pub fn train(
     }
     sc.learner_cfg = Some(lc);
     sc.progress = cfg.progress;
-    let trained = sc.train_inproc(mission)?;
+    let trained = sc.train_inproc(cfg.world.mission())?;
     let stats = trained.learner.trainer.episode_stats();
     let driving = episode_metrics(&trained.trace);
     let episodes: Vec<EpisodeRow> = driving
@@ -193,6 +201,8 @@ pub fn train(
         .collect();
     let curve: Vec<f64> = episodes.iter().map(|e| e.mean_abs_diff).collect();
     let report = TrainReport {
+        scenario: cfg.world.id(),
+        train_seed: cfg.seed,
         training_episodes: episodes.len() as u32,
         episodes_to_converge: episodes_to_converge(&curve),
         updates: trained.learner.trainer.total_updates(),

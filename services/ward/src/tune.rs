@@ -1,7 +1,7 @@
 //! The reproducible SPID tuning procedure (SPEC §3: "tuned by a documented,
 //! reproducible procedure, never hand-weakened").
 //!
-//! Grid search on the *training* scenario — seeds 1001..=1000+N, disjoint
+//! Grid search on the scenario's *training* seeds — 1001..=1000+N, disjoint
 //! from the evaluation seeds 1..=15 — at the evaluation's 30 s delay, over a
 //! common scale of the proportional and integral gains of every segment and
 //! the feed-forward gain. The objective is the evaluation's own metric
@@ -13,7 +13,10 @@
 //! leads and n_error only tips close calls. `ward tune-spid` reruns the
 //! search and writes the winning gains as TOML.
 
+use std::sync::Arc;
 use ward_robot_agent::spid::{PidGains, SpidGains};
+
+use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::DelayProfile;
 
 use crate::eval::{self, EvalConfig};
@@ -50,6 +53,7 @@ fn scaled(base: &SpidGains, kp: f64, ki: f64, ff: f64) -> SpidGains {
 
 /// Runs the grid; returns every candidate (best first) and the best gains.
 pub fn tune(
+    world: &Arc<WorldScenario>,
     seeds: usize,
     duration_s: f64,
     threads: usize,
@@ -61,6 +65,7 @@ pub fn tune(
             for &ff in &FF_GAINS {
                 let gains = scaled(base, kp, ki, ff);
                 let r = eval::run(&EvalConfig {
+                    world: world.clone(),
                     trials: seeds,
                     first_seed: 1001,
                     delay: DelayProfile::constant(30.0),
@@ -71,6 +76,7 @@ pub fn tune(
                     spid: gains,
                     trace_dir: None,
                     train: None,
+                    train_seeds: Vec::new(),
                     replay_study: false,
                     noise_study: Vec::new(),
                     plots_dir: None,

@@ -1,5 +1,6 @@
-//! One trial's configuration and the four tasks that make it: sim (world,
-//! scripted operator, network), sensor gateway, teleop gateway, robot agent.
+//! One trial's configuration (its world scenario, seed, controller, delay)
+//! and the four tasks that make it: sim (world, scripted operator, network),
+//! sensor gateway, teleop gateway, robot agent.
 //! The same tasks run over Zenoh (`ward up`, tests) or in-process (`ward eval`).
 
 use std::sync::Arc;
@@ -9,12 +10,15 @@ use ward_proto::{ControllerKind, Id};
 use ward_robot_agent::{AgentConfig, RobotAgent};
 use ward_runtime::Task as _;
 use ward_sensor_gateway::{GatewayConfig, SensorGateway};
-use ward_sim::{DelayProfile, OperatorParams};
+use ward_sim::scenario::Scenario as WorldScenario;
+use ward_sim::DelayProfile;
 use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
 use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
 #[derive(Debug, Clone)]
-pub struct Scenario {
+pub struct Trial {
+    /// The world: map and route, people, doors, the scripted operator, sensors.
+    pub world: Arc<WorldScenario>,
     pub site: Id,
     pub robot: Id,
     pub seed: u64,
@@ -25,7 +29,6 @@ pub struct Scenario {
     pub duration_s: Option<f64>,
     /// Stop once this many goals are reached (training episodes).
     pub stop_after_goals: Option<u32>,
-    pub operator: OperatorParams,
     pub spid: ward_robot_agent::spid::SpidGains,
     /// The learner's checkpoint file (resumed from when present).
     pub learner_checkpoint: Option<std::path::PathBuf>,
@@ -46,9 +49,10 @@ pub struct Scenario {
     pub agent_state_dir: Option<std::path::PathBuf>,
 }
 
-impl Scenario {
+impl Trial {
     pub fn new(seed: u64, controller: ControllerKind, delay: DelayProfile) -> Self {
-        Scenario {
+        Trial {
+            world: WorldScenario::busy(),
             site: Id::new("gh1").expect("literal id"),
             robot: Id::new("r1").expect("literal id"),
             seed,
@@ -58,7 +62,6 @@ impl Scenario {
             lockstep: true,
             duration_s: Some(1800.0),
             stop_after_goals: None,
-            operator: OperatorParams::default(),
             spid: ward_robot_agent::spid::SpidGains::default(),
             learner_checkpoint: None,
             policy: None,
@@ -113,7 +116,7 @@ fn main_id() -> Id {
     Id::new("main").expect("literal id")
 }
 
-impl Scenario {
+impl Trial {
     pub fn build(&self, mission: Arc<Mission>) -> anyhow::Result<Tasks> {
         // The oracle is the zero-delay operator: it reads the undelayed intent,
         // so the uplink it would have used does not matter.
@@ -125,7 +128,9 @@ impl Scenario {
                 seed: self.seed,
                 uplink: self.uplink.clone(),
                 downlink: self.downlink.clone(),
-                operator: self.operator.clone(),
+                operator: self.world.operator.clone(),
+                crowd: self.world.people.crowd(),
+                doors: self.world.doors.params(),
                 lockstep: self.lockstep,
                 duration_s: self.duration_s,
                 stop_after_goals: self.stop_after_goals,
@@ -141,7 +146,12 @@ impl Scenario {
                 min_interval_s: 0.1,
                 lockstep: self.lockstep,
             },
-            SimSensorDriver::new(&keys, mission.layout.clone(), self.seed),
+            SimSensorDriver::new(
+                &keys,
+                mission.layout.clone(),
+                self.seed,
+                self.world.sensors.periods(),
+            ),
         )?;
         let teleop = TeleopGateway::new(TeleopConfig {
             site: self.site.clone(),
@@ -267,7 +277,7 @@ pub struct Trained {
     pub trace: Vec<ward_sim_service::TickRecord>,
 }
 
-impl Scenario {
+impl Trial {
     /// Trains `ddpg` online (learner and robot agent on the in-process bus,
     /// exactly as deployed), exploring, until `duration_s` or
     /// `stop_after_goals`; returns the last policy the learner published.

@@ -1,0 +1,81 @@
+//! The busy ward as a scenario file drives exactly the trajectories the ward
+//! drove when its world was hard-coded: every tick of ground truth (pose,
+//! speed, operator intent, plan, contacts, clearance) is hashed bit for bit
+//! and compared with the hashes recorded on the code before the move.
+
+use std::hash::Hasher;
+
+use ward::trial::Trial;
+use ward_proto::ControllerKind;
+use ward_sim::scenario::Scenario as WorldScenario;
+use ward_sim::DelayProfile;
+
+/// FNV-1a over the bits of every field of every tick.
+fn trace_hash(trace: &[ward_sim_service::TickRecord]) -> u64 {
+    struct Fnv(u64);
+    impl Hasher for Fnv {
+        fn finish(&self) -> u64 {
+            self.0
+        }
+        fn write(&mut self, bytes: &[u8]) {
+            for b in bytes {
+                self.0 ^= u64::from(*b);
+                self.0 = self.0.wrapping_mul(0x100_0000_01b3);
+            }
+        }
+    }
+    let mut h = Fnv(0xcbf2_9ce4_8422_2325);
+    for r in trace {
+        h.write_u64(r.tick);
+        for v in [
+            r.t_s,
+            r.x_m,
+            r.y_m,
+            r.theta_rad,
+            r.v_mps,
+            r.v_ref_mps,
+            r.v_plan_mps,
+            r.clearance_m,
+        ] {
+            h.write_u64(v.to_bits());
+        }
+        h.write_u32(r.collisions);
+        h.write_u32(r.goals_reached);
+    }
+    h.finish()
+}
+
+fn run(seed: u64, controller: ControllerKind) -> (usize, u64) {
+    let mut sc = Trial::new(seed, controller, DelayProfile::constant(30.0));
+    sc.world = WorldScenario::load("busy").expect("the busy scenario file loads");
+    sc.duration_s = Some(900.0);
+    let trace = sc.run_inproc(sc.world.mission()).expect("trial runs");
+    (trace.len(), trace_hash(&trace))
+}
+
+#[test]
+fn busy_scenario_drives_the_trajectories_of_the_hard_coded_ward() {
+    let got: Vec<(u64, &str, usize, u64)> = [
+        (1, ControllerKind::Spid),
+        (2, ControllerKind::Spid),
+        (3, ControllerKind::Naive),
+        (4, ControllerKind::Oracle),
+    ]
+    .into_iter()
+    .map(|(seed, c)| {
+        let (n, h) = run(seed, c);
+        (seed, c.as_str(), n, h)
+    })
+    .collect();
+    for g in &got {
+        eprintln!("{g:?}");
+    }
+    // Recorded on 2a301a0, the last commit with the world hard-coded.
+    let want: [(u64, &str, usize, u64); 4] = [
+        (1, "spid", 9000, 3486651178382935104),
+        (2, "spid", 9000, 7783840246339226457),
+        (3, "naive", 9000, 7024629450355581970),
+        (4, "oracle", 9000, 13146997627113459575),
+    ];
+    assert_eq!(got, want);
+}

@@ -1,0 +1,542 @@
+//! A world as a file (SPEC §3 "Scenarios"): the map and route, the people,
+//! the doors, the scripted operator, the IoT sensors and the trial length,
+//! read from one TOML file and checked before anything starts. `busy` (the
+//! hospital ward, our hard benchmark) and `paper` (the paper's own regime)
+//! ship in `sim/scenarios/` and are compiled in; users point `--scenario`
+//! at a file of their own, which may start from a shipped one with
+//! `base = "busy"` and change only what differs.
+//!
+//! Every number is range-checked here ([`Scenario::ranges`] is the one list
+//! of ranges; `sim/scenarios/README.md` documents each key): an unknown key,
+//! a missing key or a value out of range is an error naming the key.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, OnceLock};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use ward_nav::{Layout, Mission, OccupancyGrid};
+
+use crate::crowd::CrowdParams;
+use crate::doors::DoorParams;
+use crate::iot::SensorPeriods;
+use crate::operator::OperatorParams;
+
+/// The scenarios shipped with Ward, by name.
+pub const BUILTIN: [(&str, &str); 2] = [
+    ("busy", include_str!("../scenarios/busy.toml")),
+    ("paper", include_str!("../scenarios/paper.toml")),
+];
+
+/// The scenario used when none is named.
+pub const DEFAULT_SCENARIO: &str = "busy";
+
+/// The name of the map and layout compiled into the binary.
+pub const EMBEDDED_WARD: &str = "ward";
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("scenario {0:?} is neither a shipped scenario (busy, paper) nor a readable file: {1}")]
+    NotFound(String, std::io::Error),
+    #[error("scenario {source_name}: {message}")]
+    Parse {
+        source_name: String,
+        message: String,
+    },
+    #[error("scenario {source_name}: `{key}` = {value} is out of range {range}")]
+    OutOfRange {
+        source_name: String,
+        key: String,
+        value: String,
+        range: String,
+    },
+    #[error("scenario {source_name}: {message}")]
+    Invalid {
+        source_name: String,
+        message: String,
+    },
+    #[error("scenario {source_name}: map: {message}")]
+    Map {
+        source_name: String,
+        message: String,
+    },
+}
+
+/// `[route]`: where the robot drives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RouteSpec {
+    /// `"ward"` (compiled in) or a map_server YAML, relative to the scenario file.
+    pub map: String,
+    /// `"ward"` (compiled in) or a layout YAML, relative to the scenario file.
+    pub layout: String,
+    /// Planned dwell at each end of the route before the next leg, s.
+    pub dwell_s: f64,
+}
+
+/// `[trial]`: one evaluation trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrialSpec {
+    /// Simulated length of a trial, s (paper: 30 min = 3600 samples at 0.5 s).
+    pub duration_s: f64,
+    /// Trials of an evaluation (paper: 15).
+    pub trials: usize,
+}
+
+/// One lane's people, overriding the layout's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaneOverride {
+    pub people: u32,
+    pub speed_mps: f64,
+}
+
+/// `[people]`: pedestrians on the layout's lanes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PeopleSpec {
+    /// False: nobody walks (the layout's lanes are dropped).
+    pub enabled: bool,
+    pub person_radius_m: f64,
+    pub speed_spread: f64,
+    pub mean_walk_between_pauses_s: f64,
+    pub pause_s: [f64; 2],
+    pub courtesy_range_m: f64,
+    pub turn_back_after_s: f64,
+    /// Per-lane people count and speed, by lane id.
+    #[serde(default)]
+    pub lanes: BTreeMap<String, LaneOverride>,
+}
+
+impl PeopleSpec {
+    pub fn crowd(&self) -> CrowdParams {
+        CrowdParams {
+            person_radius_m: self.person_radius_m,
+            speed_spread: self.speed_spread,
+            mean_walk_between_pauses_s: self.mean_walk_between_pauses_s,
+            pause_s: self.pause_s,
+            courtesy_range_m: self.courtesy_range_m,
+            turn_back_after_s: self.turn_back_after_s,
+        }
+    }
+}
+
+/// `[doors]`: the doors across the route.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DoorsSpec {
+    /// False: no doors (the passages are open; no door sensors).
+    pub enabled: bool,
+    pub speed_frac_per_s: f64,
+    pub open_s: [f64; 2],
+    pub closed_s: [f64; 2],
+    pub auto_open_dwell_s: f64,
+    pub block_below_frac: f64,
+    pub hold_open_while_near: bool,
+}
+
+impl DoorsSpec {
+    pub fn params(&self) -> DoorParams {
+        DoorParams {
+            speed_frac_per_s: self.speed_frac_per_s,
+            open_s: self.open_s,
+            closed_s: self.closed_s,
+            auto_open_dwell_s: self.auto_open_dwell_s,
+            block_below_frac: self.block_below_frac,
+            hold_open_while_near: self.hold_open_while_near,
+        }
+    }
+}
+
+/// `[sensors]`: the ward's IoT sensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorsSpec {
+    /// People counters in the layout's occupancy zones.
+    pub occupancy: bool,
+    /// Corridor range beacons of the layout.
+    pub beacons: bool,
+    pub occupancy_period_s: f64,
+    pub door_period_s: f64,
+    pub range_period_s: f64,
+    pub vitals_period_s: f64,
+}
+
+impl SensorsSpec {
+    pub fn periods(&self) -> SensorPeriods {
+        SensorPeriods {
+            occupancy_s: self.occupancy_period_s,
+            door_s: self.door_period_s,
+            range_s: self.range_period_s,
+            vitals_s: self.vitals_period_s,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct File {
+    name: String,
+    #[serde(default)]
+    description: String,
+    route: RouteSpec,
+    trial: TrialSpec,
+    people: PeopleSpec,
+    doors: DoorsSpec,
+    operator: OperatorParams,
+    sensors: SensorsSpec,
+}
+
+/// A checked scenario.
+#[derive(Debug)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    /// SHA-256 of the file's bytes (of the base file too, when it has one).
+    pub sha256: String,
+    pub route: RouteSpec,
+    pub trial: TrialSpec,
+    pub people: PeopleSpec,
+    pub doors: DoorsSpec,
+    pub operator: OperatorParams,
+    pub sensors: SensorsSpec,
+    /// Folder that relative map paths are read from (none: a shipped scenario).
+    dir: Option<PathBuf>,
+    mission: OnceLock<Arc<Mission>>,
+}
+
+/// One range check: `key`, the value, and the closed range it must lie in.
+pub struct Range {
+    pub key: &'static str,
+    pub value: f64,
+    pub lo: f64,
+    pub hi: f64,
+}
+
+fn r(key: &'static str, value: f64, lo: f64, hi: f64) -> Range {
+    Range { key, value, lo, hi }
+}
+
+fn parse_value(source_name: &str, text: &str) -> Result<toml::Table, ScenarioError> {
+    text.parse::<toml::Table>()
+        .map_err(|e| ScenarioError::Parse {
+            source_name: source_name.to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// `over` onto `base`, table by table; any other value replaces.
+fn merge(base: &mut toml::Table, over: toml::Table) {
+    for (k, v) in over {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
+impl Scenario {
+    /// A shipped scenario by name, or a file by path.
+    pub fn load(name_or_path: &str) -> Result<Arc<Scenario>, ScenarioError> {
+        if let Some((_, text)) = BUILTIN.iter().find(|(n, _)| *n == name_or_path) {
+            return Self::from_str(name_or_path, text, None).map(Arc::new);
+        }
+        let path = Path::new(name_or_path);
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ScenarioError::NotFound(name_or_path.to_string(), e))?;
+        let dir = path.parent().map(Path::to_path_buf);
+        Self::from_str(&path.display().to_string(), &text, dir).map(Arc::new)
+    }
+
+    /// The shipped `busy` ward.
+    pub fn busy() -> Arc<Scenario> {
+        static BUSY: OnceLock<Arc<Scenario>> = OnceLock::new();
+        BUSY.get_or_init(|| {
+            Self::load(DEFAULT_SCENARIO)
+                .expect("the shipped busy scenario is valid (checked by tests)")
+        })
+        .clone()
+    }
+
+    /// Parses and checks a scenario's text; `dir` resolves relative map paths.
+    pub fn from_str(
+        source_name: &str,
+        text: &str,
+        dir: Option<PathBuf>,
+    ) -> Result<Scenario, ScenarioError> {
+        let mut hasher = Sha256::new();
+        hasher.update(text.as_bytes());
+        let mut table = parse_value(source_name, text)?;
+        if let Some(base) = table.remove("base") {
+            let base_name = base.as_str().ok_or_else(|| ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                message: "`base` must be the name of a shipped scenario (busy, paper)".into(),
+            })?;
+            let (_, base_text) =
+                BUILTIN
+                    .iter()
+                    .find(|(n, _)| *n == base_name)
+                    .ok_or_else(|| ScenarioError::Invalid {
+                        source_name: source_name.to_string(),
+                        message: format!(
+                            "`base` = {base_name:?} is not a shipped scenario (busy, paper)"
+                        ),
+                    })?;
+            hasher.update(base_text.as_bytes());
+            let mut merged = parse_value(base_name, base_text)?;
+            merge(&mut merged, table);
+            table = merged;
+        }
+        let file: File = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ScenarioError::Parse {
+                source_name: source_name.to_string(),
+                message: e.to_string(),
+            })?;
+        let sc = Scenario {
+            name: file.name,
+            description: file.description,
+            sha256: format!("{:x}", hasher.finalize()),
+            route: file.route,
+            trial: file.trial,
+            people: file.people,
+            doors: file.doors,
+            operator: file.operator,
+            sensors: file.sensors,
+            dir,
+            mission: OnceLock::new(),
+        };
+        sc.check(source_name)?;
+        // Plan now: a route that cannot be planned must stop the start, not a trial.
+        sc.mission_for(source_name)?;
+        Ok(sc)
+    }
+
+    /// Every numeric key with its range (the README's table documents the same).
+    pub fn ranges(&self) -> Vec<Range> {
+        let o = &self.operator;
+        let p = &self.people;
+        let d = &self.doors;
+        let s = &self.sensors;
+        vec![
+            r("route.dwell_s", self.route.dwell_s, 0.0, 600.0),
+            r("trial.duration_s", self.trial.duration_s, 1.0, 86_400.0),
+            r("trial.trials", self.trial.trials as f64, 1.0, 1000.0),
+            r("people.person_radius_m", p.person_radius_m, 0.05, 1.0),
+            r("people.speed_spread", p.speed_spread, 0.0, 0.9),
+            r(
+                "people.mean_walk_between_pauses_s",
+                p.mean_walk_between_pauses_s,
+                0.0,
+                3600.0,
+            ),
+            r("people.pause_s[0]", p.pause_s[0], 0.0, 600.0),
+            r("people.pause_s[1]", p.pause_s[1], p.pause_s[0], 600.0),
+            r("people.courtesy_range_m", p.courtesy_range_m, 0.0, 10.0),
+            r("people.turn_back_after_s", p.turn_back_after_s, 0.1, 600.0),
+            r("doors.speed_frac_per_s", d.speed_frac_per_s, 0.01, 10.0),
+            r("doors.open_s[0]", d.open_s[0], 0.1, 3600.0),
+            r("doors.open_s[1]", d.open_s[1], d.open_s[0], 3600.0),
+            r("doors.closed_s[0]", d.closed_s[0], 0.0, 3600.0),
+            r("doors.closed_s[1]", d.closed_s[1], d.closed_s[0], 3600.0),
+            r("doors.auto_open_dwell_s", d.auto_open_dwell_s, 0.0, 60.0),
+            r("doors.block_below_frac", d.block_below_frac, 0.0, 1.0),
+            r("operator.reaction_s", o.reaction_s, 0.0, 5.0),
+            r("operator.preview_s", o.preview_s, 0.0, 10.0),
+            r("operator.ramp_up_mps2", o.ramp_up_mps2, 0.01, 5.0),
+            r("operator.ramp_down_mps2", o.ramp_down_mps2, 0.01, 5.0),
+            r("operator.preference[0]", o.preference[0], 0.1, 1.5),
+            r(
+                "operator.preference[1]",
+                o.preference[1],
+                o.preference[0],
+                1.5,
+            ),
+            r("operator.jitter_mps", o.jitter_mps, 0.0, 0.5),
+            r("operator.jitter_tau_s", o.jitter_tau_s, 0.0, 60.0),
+            r("operator.people_ahead_m", o.people_ahead_m, 0.0, 20.0),
+            r("operator.people_lateral_m", o.people_lateral_m, 0.0, 5.0),
+            r("operator.people_slow_mps", o.people_slow_mps, 0.0, 2.0),
+            r("operator.door_gap_m", o.door_gap_m, 0.0, 5.0),
+            r("operator.door_look_m", o.door_look_m, 0.0, 30.0),
+            r("operator.door_slow_m", o.door_slow_m, 0.0, 10.0),
+            r("operator.stop_decel_mps2", o.stop_decel_mps2, 0.01, 5.0),
+            r(
+                "operator.dwell_jitter_s",
+                o.dwell_jitter_s,
+                0.0,
+                self.route.dwell_s,
+            ),
+            r("operator.nurse_pause_prob", o.nurse_pause_prob, 0.0, 1.0),
+            r("operator.nurse_pause_s[0]", o.nurse_pause_s[0], 0.0, 600.0),
+            r(
+                "operator.nurse_pause_s[1]",
+                o.nurse_pause_s[1],
+                o.nurse_pause_s[0],
+                600.0,
+            ),
+            r("operator.arrive_tol_m", o.arrive_tol_m, 0.05, 5.0),
+            r(
+                "sensors.occupancy_period_s",
+                s.occupancy_period_s,
+                0.05,
+                60.0,
+            ),
+            r("sensors.door_period_s", s.door_period_s, 0.05, 60.0),
+            r("sensors.range_period_s", s.range_period_s, 0.05, 60.0),
+            r("sensors.vitals_period_s", s.vitals_period_s, 0.05, 60.0),
+        ]
+    }
+
+    fn check(&self, source_name: &str) -> Result<(), ScenarioError> {
+        for c in self.ranges() {
+            if !(c.value.is_finite() && c.value >= c.lo && c.value <= c.hi) {
+                return Err(ScenarioError::OutOfRange {
+                    source_name: source_name.to_string(),
+                    key: c.key.to_string(),
+                    value: c.value.to_string(),
+                    range: format!("[{}, {}]", c.lo, c.hi),
+                });
+            }
+        }
+        for (id, l) in &self.people.lanes {
+            if !(l.speed_mps.is_finite() && (0.0..=3.0).contains(&l.speed_mps)) {
+                return Err(ScenarioError::OutOfRange {
+                    source_name: source_name.to_string(),
+                    key: format!("people.lanes.{id}.speed_mps"),
+                    value: l.speed_mps.to_string(),
+                    range: "[0, 3]".into(),
+                });
+            }
+            if l.people > 50 {
+                return Err(ScenarioError::OutOfRange {
+                    source_name: source_name.to_string(),
+                    key: format!("people.lanes.{id}.people"),
+                    value: l.people.to_string(),
+                    range: "[0, 50]".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn read_map_file(&self, rel: &str) -> PathBuf {
+        match &self.dir {
+            Some(d) => d.join(rel),
+            None => PathBuf::from(rel),
+        }
+    }
+
+    /// The layout as this scenario changes it: lanes overridden or dropped,
+    /// doors and sensors left out where disabled.
+    fn layout(&self, source_name: &str) -> Result<Layout, ScenarioError> {
+        let map_err = |message: String| ScenarioError::Map {
+            source_name: source_name.to_string(),
+            message,
+        };
+        let mut layout = if self.route.layout == EMBEDDED_WARD {
+            Layout::embedded_ward()
+        } else {
+            let path = self.read_map_file(&self.route.layout);
+            let text = std::fs::read_to_string(&path)
+                .map_err(|e| map_err(format!("layout {}: {e}", path.display())))?;
+            Layout::from_yaml_str(&text)
+                .map_err(|e| map_err(format!("layout {}: {e}", path.display())))?
+        };
+        for id in self.people.lanes.keys() {
+            if !layout.people_lanes.iter().any(|l| &l.id == id) {
+                return Err(ScenarioError::Invalid {
+                    source_name: source_name.to_string(),
+                    message: format!(
+                        "`people.lanes.{id}`: the layout has no lane {id:?} (it has: {})",
+                        layout
+                            .people_lanes
+                            .iter()
+                            .map(|l| l.id.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    ),
+                });
+            }
+        }
+        if self.people.enabled {
+            for lane in &mut layout.people_lanes {
+                if let Some(o) = self.people.lanes.get(&lane.id) {
+                    lane.people = o.people;
+                    lane.speed_mps = o.speed_mps;
+                }
+            }
+        } else {
+            layout.people_lanes.clear();
+        }
+        if !self.doors.enabled {
+            layout.doors.clear();
+        }
+        if !self.sensors.beacons {
+            layout.beacons.clear();
+        }
+        if !self.sensors.occupancy {
+            layout.occupancy_zones.clear();
+        }
+        Ok(layout)
+    }
+
+    fn mission_for(&self, source_name: &str) -> Result<Arc<Mission>, ScenarioError> {
+        if let Some(m) = self.mission.get() {
+            return Ok(m.clone());
+        }
+        let layout = self.layout(source_name)?;
+        let embedded = self.route.map == EMBEDDED_WARD && self.route.layout == EMBEDDED_WARD;
+        let mission = if embedded
+            && layout == Layout::embedded_ward()
+            && self.route.dwell_s == ward_nav::DEFAULT_DWELL_S
+        {
+            // The compiled-in ward, unchanged: share the process's one plan.
+            Mission::embedded_ward()
+        } else {
+            let grid = if self.route.map == EMBEDDED_WARD {
+                OccupancyGrid::embedded_ward()
+            } else {
+                let path = self.read_map_file(&self.route.map);
+                OccupancyGrid::load_yaml(&path).map_err(|e| ScenarioError::Map {
+                    source_name: source_name.to_string(),
+                    message: format!("{}: {e}", path.display()),
+                })?
+            };
+            let mut m = Mission::plan(Arc::new(grid), Arc::new(layout)).map_err(|e| {
+                ScenarioError::Map {
+                    source_name: source_name.to_string(),
+                    message: format!("no route from A to B: {e}"),
+                }
+            })?;
+            m.dwell_s = self.route.dwell_s;
+            Arc::new(m)
+        };
+        Ok(self.mission.get_or_init(|| mission).clone())
+    }
+
+    /// The planned mission of this scenario's world (planned when loaded).
+    pub fn mission(&self) -> Arc<Mission> {
+        self.mission_for(&self.name)
+            .expect("planned when the scenario was loaded")
+    }
+
+    /// `{name, sha256}` for reports.
+    pub fn id(&self) -> ScenarioId {
+        ScenarioId {
+            name: self.name.clone(),
+            sha256: self.sha256.clone(),
+        }
+    }
+}
+
+/// Which world a report was measured in.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScenarioId {
+    pub name: String,
+    pub sha256: String,
+}
