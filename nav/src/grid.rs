@@ -562,3 +562,43 @@ fn disc_offsets(radius_cells: f64) -> Vec<(i64, i64)> {
     }
     offsets
 }
+
+/// How far the front protective strip reaches beyond the robot's width on each side, m.
+pub const FRONT_FIELD_MARGIN_M: f64 = 0.05;
+
+/// The five parallel beams of a robot's front protective strip (a rectangle as
+/// wide as the robot plus [`FRONT_FIELD_MARGIN_M`] each side, like a safety
+/// lidar's field): each beam's origin `(x_m, y_m)` and the distance from the
+/// robot's centre line to its front outline at that offset, m. A range along
+/// the strip is the smallest `raycast(origin) − front` over the beams.
+pub fn front_strip_beams(
+    x_m: f64,
+    y_m: f64,
+    theta_rad: f64,
+    radius_m: f64,
+) -> impl Iterator<Item = (f64, f64, f64)> {
+    let (c, s) = (theta_rad.cos(), theta_rad.sin());
+    (-2..=2).map(move |i| {
+        let off = f64::from(i) * 0.5 * (radius_m + FRONT_FIELD_MARGIN_M);
+        let (x, y) = (x_m - s * off, y_m + c * off);
+        let front = (radius_m * radius_m - off * off).max(0.0).sqrt();
+        (x, y, front)
+    })
+}
+
+impl OccupancyGrid {
+    /// Static range along the front strip of a robot at this pose, capped at `max_m`.
+    pub fn strip_range_m(
+        &self,
+        x_m: f64,
+        y_m: f64,
+        theta_rad: f64,
+        radius_m: f64,
+        max_m: f64,
+    ) -> f64 {
+        front_strip_beams(x_m, y_m, theta_rad, radius_m)
+            .map(|(x, y, front)| self.raycast(x, y, theta_rad, max_m + radius_m) - front)
+            .fold(max_m, f64::min)
+            .clamp(0.0, max_m)
+    }
+}

@@ -14,7 +14,7 @@ pub use grid::{MapError, OccupancyGrid};
 pub use layout::{BeaconSpec, BedSpec, DoorSpec, Lane, Layout, LayoutError, Rect, Zone, ZoneKind};
 pub use mission::{End, Leg, Mission, DEFAULT_DWELL_S};
 pub use path::Path;
-pub use profile::SpeedProfile;
+pub use profile::{RangeSlowZone, SpeedProfile, ROBOT_RANGE_SLOW_ZONE};
 
 /// Radius of the robot's footprint circle.
 pub const DEFAULT_ROBOT_RADIUS_M: f64 = 0.30;

@@ -10,7 +10,7 @@ use crate::astar::{plan, PlanError};
 use crate::grid::OccupancyGrid;
 use crate::layout::Layout;
 use crate::path::Path;
-use crate::profile::SpeedProfile;
+use crate::profile::{SpeedProfile, ROBOT_RANGE_SLOW_ZONE};
 
 /// Extra clearance the planner keeps beyond the robot's radius, m: path
 /// following cuts corners by a few centimetres and localisation is noisy.
@@ -47,10 +47,10 @@ impl Mission {
         let inflated = grid.inflate(layout.robot_radius_m + PLANNING_MARGIN_M);
         let ab = plan(&inflated, layout.start_a_m, layout.goal_b_m)?;
         let ba = ab.reversed();
-        let leg = |to, path: Path| Leg {
-            to,
-            profile: SpeedProfile::plan(&path, &layout),
-            path,
+        let leg = |to, path: Path| {
+            let mut profile = SpeedProfile::plan(&path, &layout);
+            profile.cap_by_clearance(&path, &grid, layout.robot_radius_m, &ROBOT_RANGE_SLOW_ZONE);
+            Leg { to, profile, path }
         };
         Ok(Mission {
             legs: [leg(End::B, ab), leg(End::A, ba)],

@@ -2,6 +2,7 @@
 //! by the lateral acceleration allowed at corners, zero at both ends, then made reachable by
 //! forward/backward passes under each zone's acceleration limit.
 
+use crate::grid::OccupancyGrid;
 use crate::layout::Layout;
 use crate::path::Path;
 
@@ -12,6 +13,81 @@ pub const LATERAL_ACCEL_MAX_MPS2: f64 = 0.4;
 /// Used where a point lies in no zone: creep rather than guess.
 const FALLBACK_SPEED_MPS: f64 = 0.3;
 const FALLBACK_ACCEL_MPS2: f64 = 0.3;
+
+/// The robot's range slow zone: how fast it may go with an obstacle at a given
+/// range straight ahead. The robot agent's safety layer enforces it on the
+/// measured range; the planner caps the target speed curve with it on the map's
+/// static obstacles, so the curve never asks for a speed the robot's own safety
+/// layer refuses (a path rounding a pillar sees it ahead before it turns).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RangeSlowZone {
+    /// Closer than this: stop, m.
+    pub stop_range_m: f64,
+    /// Closer than this: at most `slow_speed_mps`, m.
+    pub slow_range_m: f64,
+    pub slow_speed_mps: f64,
+    /// Deceleration and latency of the stopping-distance cap, m/s² and s.
+    pub brake_decel_mps2: f64,
+    pub reaction_time_s: f64,
+}
+
+/// The robot's defaults (the robot agent's `SafetyConfig::default()`; a test there keeps them equal).
+pub const ROBOT_RANGE_SLOW_ZONE: RangeSlowZone = RangeSlowZone {
+    stop_range_m: 0.6,
+    slow_range_m: 1.2,
+    slow_speed_mps: 0.3,
+    brake_decel_mps2: 1.2,
+    reaction_time_s: 0.2,
+};
+
+/// The planned speed never falls below this where the strip sees an obstacle
+/// inside the stop range: the route is still driven (slowly), and the safety
+/// layer, which sees the real range, has the last word.
+const CLEARANCE_CREEP_MPS: f64 = 0.1;
+
+impl RangeSlowZone {
+    /// Speed cap for an obstacle at `range_m`, m/s (`INFINITY` when far).
+    pub fn cap_mps(&self, range_m: f64) -> f64 {
+        let r = if range_m.is_finite() {
+            range_m.max(0.0)
+        } else {
+            0.0
+        };
+        if r < self.stop_range_m {
+            return 0.0;
+        }
+        // Inside the slow field: a flat walking-pace cap; the stopping-distance
+        // term below brings it down smoothly to zero at the stop range. (A cap
+        // falling linearly across the whole field made the robot crawl past
+        // every corner it could see from afar.)
+        let linear = if r < self.slow_range_m {
+            self.slow_speed_mps
+        } else {
+            f64::INFINITY
+        };
+        // v·t_r + v²/(2a) ≤ d  ⇒  v ≤ −a·t_r + sqrt((a·t_r)² + 2·a·d)
+        let a = self.brake_decel_mps2.max(0.0);
+        let at = a * self.reaction_time_s.max(0.0);
+        let stopping = -at + (at * at + 2.0 * a * (r - self.stop_range_m)).sqrt();
+        linear.min(stopping)
+    }
+}
+
+/// Forward and backward passes: a step between two samples obeys the stricter
+/// of the two zones' accel limits.
+fn reachable(v: &mut [f64], s_m: &[f64], accel: &[f64]) {
+    let n = v.len();
+    for i in 1..n {
+        let a = accel[i].min(accel[i - 1]);
+        let ds = s_m[i] - s_m[i - 1];
+        v[i] = v[i].min((v[i - 1] * v[i - 1] + 2.0 * a * ds).sqrt());
+    }
+    for i in (0..n - 1).rev() {
+        let a = accel[i].min(accel[i + 1]);
+        let ds = s_m[i + 1] - s_m[i];
+        v[i] = v[i].min((v[i + 1] * v[i + 1] + 2.0 * a * ds).sqrt());
+    }
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpeedProfile {
@@ -60,17 +136,7 @@ impl SpeedProfile {
         }
         v[0] = 0.0;
         v[n - 1] = 0.0;
-        // A step between two samples obeys the stricter of the two zones' accel limits.
-        for i in 1..n {
-            let a = accel[i].min(accel[i - 1]);
-            let ds = s_m[i] - s_m[i - 1];
-            v[i] = v[i].min((v[i - 1] * v[i - 1] + 2.0 * a * ds).sqrt());
-        }
-        for i in (0..n - 1).rev() {
-            let a = accel[i].min(accel[i + 1]);
-            let ds = s_m[i + 1] - s_m[i];
-            v[i] = v[i].min((v[i + 1] * v[i + 1] + 2.0 * a * ds).sqrt());
-        }
+        reachable(&mut v, &s_m, &accel);
         Self {
             ds_m: PROFILE_DS_M,
             s_m,
@@ -78,6 +144,35 @@ impl SpeedProfile {
             limit_mps: limit,
             accel_limit_mps2: accel,
         }
+    }
+
+    /// Caps the curve where the robot's front strip, following the path, sees
+    /// a static obstacle of `grid` inside `zone`'s slow field, then makes it
+    /// reachable again under the zones' acceleration limits.
+    pub fn cap_by_clearance(
+        &mut self,
+        path: &Path,
+        grid: &OccupancyGrid,
+        radius_m: f64,
+        zone: &RangeSlowZone,
+    ) {
+        let n = self.v_mps.len();
+        for i in 1..n.saturating_sub(1) {
+            let s = self.s_m[i];
+            let p = path.point_at(s);
+            let range = grid.strip_range_m(
+                p[0],
+                p[1],
+                path.heading_at(s),
+                radius_m,
+                zone.slow_range_m + 1.0,
+            );
+            let cap = zone.cap_mps(range);
+            if cap.is_finite() {
+                self.v_mps[i] = self.v_mps[i].min(cap.max(CLEARANCE_CREEP_MPS));
+            }
+        }
+        reachable(&mut self.v_mps, &self.s_m, &self.accel_limit_mps2);
     }
 
     pub fn len(&self) -> usize {

@@ -38,6 +38,11 @@ pub struct OperatorParams {
     /// How fast the operator moves the speed setpoint up / down, m/s².
     pub ramp_up_mps2: f64,
     pub ramp_down_mps2: f64,
+    /// Leaving an end of the route, the hand ramps up at this rate instead
+    /// until the setpoint first reaches what the operator wants (a soft start,
+    /// gentler than the planner's), m/s²; none: `ramp_up_mps2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_ramp_mps2: Option<f64>,
     /// Per-trial preference: fraction of the zone's preferred speed.
     pub preference: [f64; 2],
     /// Hand unsteadiness: Ornstein–Uhlenbeck noise, std dev and time constant.
@@ -70,6 +75,7 @@ impl Default for OperatorParams {
             preview_s: 0.0,
             ramp_up_mps2: 0.4,
             ramp_down_mps2: 0.6,
+            start_ramp_mps2: None,
             preference: [0.95, 1.02],
             jitter_mps: 0.015,
             jitter_tau_s: 3.0,
@@ -123,6 +129,8 @@ pub struct ScriptedOperator {
     door_s: [Vec<(usize, f64)>; 2],
     nurse_s: [f64; 2],
     nurse_decided: bool,
+    /// Since the last departure, until the setpoint first reaches the intent.
+    starting: bool,
 }
 
 impl ScriptedOperator {
@@ -165,6 +173,7 @@ impl ScriptedOperator {
             door_s,
             nurse_s,
             nurse_decided: false,
+            starting: true,
         }
     }
 
@@ -202,6 +211,7 @@ impl ScriptedOperator {
                 self.leg = Mission::next_leg(self.leg);
                 self.s_m = 0.0;
                 self.nurse_decided = false;
+                self.starting = true;
                 self.phase = Phase::Driving;
             }
             Phase::Pausing { until_s } if t >= until_s => self.phase = Phase::Driving,
@@ -242,12 +252,23 @@ impl ScriptedOperator {
         let err = self.perceived_mps - self.setpoint_mps;
         // A trained operator ramps no faster than the zone allows the robot to accelerate.
         let zone_accel = self.mission.legs[self.leg].profile.accel_limit_at(self.s_m);
+        let ramp_up = match self.p.start_ramp_mps2 {
+            Some(r) if self.starting => r,
+            _ => self.p.ramp_up_mps2,
+        };
         let step = if err >= 0.0 {
-            err.min(self.p.ramp_up_mps2.min(zone_accel) * dt)
+            err.min(ramp_up.min(zone_accel) * dt)
         } else {
             err.max(-self.p.ramp_down_mps2 * dt)
         };
         self.setpoint_mps += step;
+        if self.starting
+            && self.phase == Phase::Driving
+            && self.setpoint_mps >= self.perceived_mps
+            && self.perceived_mps > 0.0
+        {
+            self.starting = false;
+        }
         // Unsteadiness, only while moving: a stopped operator holds zero.
         if dt > 0.0 && self.p.jitter_tau_s > 0.0 {
             let a = (-dt / self.p.jitter_tau_s).exp();

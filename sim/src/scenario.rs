@@ -349,6 +349,12 @@ impl Scenario {
             r("operator.preview_s", o.preview_s, 0.0, 10.0),
             r("operator.ramp_up_mps2", o.ramp_up_mps2, 0.01, 5.0),
             r("operator.ramp_down_mps2", o.ramp_down_mps2, 0.01, 5.0),
+            r(
+                "operator.start_ramp_mps2",
+                o.start_ramp_mps2.unwrap_or(o.ramp_up_mps2),
+                0.01,
+                5.0,
+            ),
             r("operator.preference[0]", o.preference[0], 0.1, 1.5),
             r(
                 "operator.preference[1]",

@@ -8,6 +8,7 @@ use std::sync::Arc;
 
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use ward_nav::grid::front_strip_beams;
 use ward_nav::Mission;
 use ward_proto::{DoorTruth, HwState, Id, PersonTruth, Pose2, RobotTruth, Truth};
 
@@ -21,8 +22,7 @@ use crate::rng::stream;
 /// Control tick of the simulated robot, s (10 Hz, a common rate for a
 /// mobile base's velocity loop over a field bus).
 pub const TICK_S: f64 = 0.1;
-/// How far the protective strip reaches beyond the robot's width on each side, m.
-pub const FRONT_FIELD_MARGIN_M: f64 = 0.05;
+pub use ward_nav::grid::FRONT_FIELD_MARGIN_M;
 /// How far beside the robot's outline the people detector's warning field reaches, m.
 pub const PERSON_FIELD_LATERAL_M: f64 = 0.6;
 /// `person_range_m` when nobody is in view.
@@ -168,14 +168,8 @@ impl World {
         let p = self.drive.pose();
         let r = self.mission.layout.robot_radius_m;
         let max = self.cfg.front_max_range_m + r;
-        let (c, s) = (p.theta_rad.cos(), p.theta_rad.sin());
         let mut best = max;
-        for i in -2..=2 {
-            // Parallel beams across the robot's width plus a 5 cm margin each side.
-            let off = f64::from(i) * 0.5 * (r + FRONT_FIELD_MARGIN_M);
-            let (x, y) = (p.x_m - s * off, p.y_m + c * off);
-            // Measured from the robot's front outline at this offset.
-            let front = (r * r - off * off).max(0.0).sqrt();
+        for (x, y, front) in front_strip_beams(p.x_m, p.y_m, p.theta_rad, r) {
             let d = self
                 .mission
                 .grid

@@ -91,6 +91,19 @@ impl Default for SafetyConfig {
     }
 }
 
+impl SafetyConfig {
+    /// The range rule's slow zone (the planner caps the target speed curve with the same).
+    pub fn range_slow_zone(&self) -> ward_nav::RangeSlowZone {
+        ward_nav::RangeSlowZone {
+            stop_range_m: self.stop_range_m,
+            slow_range_m: self.slow_range_m,
+            slow_speed_mps: self.slow_speed_mps,
+            brake_decel_mps2: self.brake_decel_mps2,
+            reaction_time_s: self.reaction_time_s,
+        }
+    }
+}
+
 /// What the robot knows now, for the safety rules.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SafetyInput {
@@ -194,29 +207,7 @@ impl SafetyLayer {
 
     /// Range speed cap for an obstacle at `range_m`, m/s (`INFINITY` when far).
     pub fn range_cap_mps(&self, range_m: f64) -> f64 {
-        let c = &self.config;
-        let r = if range_m.is_finite() {
-            range_m.max(0.0)
-        } else {
-            0.0
-        };
-        if r < c.stop_range_m {
-            return 0.0;
-        }
-        // Inside the slow field: a flat walking-pace cap; the stopping-distance
-        // term below brings it down smoothly to zero at the stop range. (A cap
-        // falling linearly across the whole field made the robot crawl past
-        // every corner it could see from afar.)
-        let linear = if r < c.slow_range_m {
-            c.slow_speed_mps
-        } else {
-            f64::INFINITY
-        };
-        // v·t_r + v²/(2a) ≤ d  ⇒  v ≤ −a·t_r + sqrt((a·t_r)² + 2·a·d)
-        let a = c.brake_decel_mps2.max(0.0);
-        let at = a * c.reaction_time_s.max(0.0);
-        let stopping = -at + (at * at + 2.0 * a * (r - c.stop_range_m)).sqrt();
-        linear.min(stopping)
+        self.config.range_slow_zone().cap_mps(range_m)
     }
 
     /// Speed allowed with a person `gap_m` ahead in the warning field: people
@@ -385,5 +376,17 @@ impl SafetyLayer {
             limit,
             v_cap_mps: cap,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_planner_caps_the_target_speed_with_the_safety_layers_slow_zone() {
+        assert_eq!(
+            super::SafetyConfig::default().range_slow_zone(),
+            ward_nav::ROBOT_RANGE_SLOW_ZONE,
+            "the target speed curve must not ask for what the range rule refuses"
+        );
     }
 }
