@@ -1,15 +1,16 @@
 //! DDPG (Lillicrap et al. 2016) exactly as the paper uses it (SPEC §4; paper §3, eq. 4–9,
 //! Algorithm 1, Table 1), with TD3 refinements (Fujimoto et al. 2018) behind flags.
 //!
+//! [`DdpgConfig`] is the one place for the hyperparameters: the learner, the robot's
+//! exploration and `ward train` all read it, and each field names its source.
+//!
 //! Actions are **normalised to [−1, 1]** (the actor's tanh range); the robot agent scales
 //! them to physical units. The paper's exploration variance σ²₀ = 40 is "in the paper's
 //! units" (cm/s of commanded speed); [`DdpgConfig::action_scale`] says how many paper units
 //! one normalised action unit is, so σ₀(normalised) = √40 / action_scale.
 //!
-//! Noise decay (eq. 9): the paper's text says the *variance* σ² is decayed but eq. 9 writes
-//! σ_{t+1} = ξ σ_t. We follow the equation: the **standard deviation** σ is multiplied by ξ
-//! once per environment step (each [`Ddpg::explore`] call), so the variance decays by ξ²
-//! per step; σ never goes below `noise_sigma_min`.
+//! Exploration (eq. 8–9) is [`crate::exploration`]'s, shared with the robot agent: σ is
+//! multiplied by ξ once per environment step (each [`Ddpg::explore`] call).
 //!
 //! One [`Ddpg::update`] reads, top to bottom, as the equations:
 //! 1. sample a minibatch (uniform over the weighted buffer);
@@ -23,6 +24,7 @@
 //! live in a workspace that is rebuilt lazily (and skipped by serde).
 
 use crate::adam::{Adam, AdamConfig};
+use crate::exploration::{Exploration, NoiseSchedule};
 use crate::mlp::{Activation, ForwardCache, Grads, Mlp};
 use crate::policy::PolicyWeights;
 use crate::replay::{Batch, ReplayBuffer};
@@ -35,13 +37,20 @@ use serde::{Deserialize, Serialize};
 
 /// The paper's initial exploration variance σ²₀ (Table 1), in paper units (cm/s)².
 pub const PAPER_SIGMA2_0: f32 = 40.0;
+/// The paper's per-step decay ξ of the exploration std (Table 1; eq. 9).
+pub const PAPER_NOISE_DECAY: f64 = 0.9996;
+/// Gradient updates per received transition, the learner's default. The paper gives
+/// none: the robot's experience is slow to come (two RL steps a second) and updates are
+/// cheap, so the learner reuses each transition several times (BENCHMARKS.md gives the
+/// comparison this value came from).
+pub const UPDATES_PER_TRANSITION: f32 = 8.0;
 
 /// Every hyperparameter of the learner, with its source.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DdpgConfig {
-    /// State dimension (robot agent: speed, accel, planned speeds, command + age, IoT; SPEC §3).
+    /// State dimension (robot agent: speed, accel, planned speeds, ranges, IoT; SPEC §3).
     pub state_dim: usize,
-    /// Action dimension (1: the speed command).
+    /// Action dimension (robot agent: 1, a gain on the planned speed).
     pub action_dim: usize,
     /// Actor X hidden widths, ReLU; tanh output (paper §3, Fig. 2: 2 × 40).
     pub actor_hidden: Vec<usize>,
@@ -61,14 +70,14 @@ pub struct DdpgConfig {
     pub replay_capacity: usize,
     /// Environment steps of uniform-random actions before learning starts. Our choice.
     pub learning_starts: usize,
+    /// Gradient updates per received transition (the replay ratio). Not given by the
+    /// paper: [`UPDATES_PER_TRANSITION`].
+    pub updates_per_transition: f32,
     /// Paper units (cm/s) per normalised action unit: maps σ²₀ = 40 onto [−1, 1].
     pub action_scale: f32,
-    /// Initial exploration std σ₀ in normalised units (paper: √σ²₀ / action_scale; eq. 8).
-    pub noise_sigma0: f32,
-    /// Per-environment-step decay ξ of σ (Table 1: 0.9996; eq. 9).
-    pub noise_decay: f32,
-    /// Floor of σ (the paper has none: 0).
-    pub noise_sigma_min: f32,
+    /// Exploration, normalised units: σ₀ = √σ²₀ / action_scale (Table 1, eq. 8), decay
+    /// ξ = 0.9996 per environment step (Table 1, eq. 9), floor σ_min = 0 (the paper has none).
+    pub noise: NoiseSchedule,
     /// TD3: two critics, targets use min(Q'₁, Q'₂).
     pub twin_critics: bool,
     /// TD3: target policy smoothing a' = clip(X'(s') + clip(N(0, σ_t), ±c), ±1).
@@ -108,10 +117,13 @@ impl DdpgConfig {
             batch_size: 64,
             replay_capacity: 100_000,
             learning_starts: 1_000,
+            updates_per_transition: UPDATES_PER_TRANSITION,
             action_scale,
-            noise_sigma0: PAPER_SIGMA2_0.sqrt() / action_scale,
-            noise_decay: 0.9996,
-            noise_sigma_min: 0.0,
+            noise: NoiseSchedule {
+                sigma0: paper_sigma0(action_scale),
+                decay: PAPER_NOISE_DECAY,
+                sigma_min: 0.0,
+            },
             twin_critics: false,
             target_smoothing: false,
             target_noise_sigma: 0.2,
@@ -128,14 +140,23 @@ impl DdpgConfig {
     /// Same as [`DdpgConfig::paper`] with a different action scale (σ₀ recomputed).
     pub fn with_action_scale(mut self, action_scale: f32) -> Self {
         self.action_scale = action_scale;
-        self.noise_sigma0 = PAPER_SIGMA2_0.sqrt() / action_scale;
+        self.noise.sigma0 = paper_sigma0(action_scale);
         self
     }
 
-    /// Pendulum-v1 sanity config (not the paper's: γ 0.85 is for the robot's 1 s steps).
-    /// Paper net sizes (40/60), γ 0.99, lr 1e-3, batch 128, constant σ = 0.1 (of max
-    /// torque), ε = 0.005, 1,000 random warm-up steps; TD3 twin critics + smoothing +
-    /// delay 2, because plain DDPG's overestimation makes it noisier from seed to seed.
+    /// TD3's three changes on top of DDPG: twin critics, target smoothing, delayed actor.
+    pub fn with_td3(mut self) -> Self {
+        self.twin_critics = true;
+        self.target_smoothing = true;
+        self.policy_delay = 2;
+        self
+    }
+
+    /// Pendulum-v1 sanity config (not the paper's: γ 0.85 is for the robot's short
+    /// control horizon). Paper net sizes (40/60), γ 0.99, lr 1e-3, batch 128, one update
+    /// per step, constant σ = 0.1 (of max torque), ε = 0.005, 1,000 random warm-up steps;
+    /// TD3 twin critics + smoothing + delay 2, because plain DDPG's overestimation makes
+    /// it noisier from seed to seed.
     pub fn pendulum() -> Self {
         Self {
             gamma: 0.99,
@@ -143,9 +164,13 @@ impl DdpgConfig {
             batch_size: 128,
             replay_capacity: 100_000,
             learning_starts: 1_000,
+            updates_per_transition: 1.0,
             action_scale: 1.0,
-            noise_sigma0: 0.1,
-            noise_decay: 1.0,
+            noise: NoiseSchedule {
+                sigma0: 0.1,
+                decay: 1.0,
+                sigma_min: 0.0,
+            },
             twin_critics: true,
             target_smoothing: true,
             policy_delay: 2,
@@ -165,14 +190,16 @@ impl DdpgConfig {
         if self.batch_size == 0 || self.policy_delay == 0 {
             return bad("batch_size and policy_delay must be > 0");
         }
-        let pos = [
-            self.actor_lr,
-            self.critic_lr,
-            self.noise_decay,
-            self.action_scale,
-        ];
-        if pos.iter().any(|x| !x.is_finite() || *x <= 0.0) || self.noise_sigma0 < 0.0 {
-            return bad("learning rates, noise_decay, action_scale must be > 0, sigma0 ≥ 0");
+        let pos = [self.actor_lr, self.critic_lr, self.action_scale];
+        if pos.iter().any(|x| !x.is_finite() || *x <= 0.0) {
+            return bad("learning rates and action_scale must be > 0");
+        }
+        let n = &self.noise;
+        if !(n.decay.is_finite() && n.decay > 0.0 && n.sigma0 >= 0.0 && n.sigma_min >= 0.0) {
+            return bad("noise decay must be > 0, sigma0 and sigma_min ≥ 0");
+        }
+        if !self.updates_per_transition.is_finite() || self.updates_per_transition < 0.0 {
+            return bad("updates_per_transition must be finite and ≥ 0");
         }
         Ok(())
     }
@@ -185,6 +212,16 @@ impl DdpgConfig {
             eps: self.adam_eps,
         }
     }
+}
+
+/// σ₀ in normalised units for `action_scale` paper units per unit: √σ²₀ / action_scale.
+fn paper_sigma0(action_scale: f32) -> f64 {
+    f64::from(PAPER_SIGMA2_0).sqrt() / f64::from(action_scale)
+}
+
+/// The exploration RNG's seed, derived from the DDPG seed (its own stream).
+fn exploration_seed(seed: u64) -> u64 {
+    seed ^ 0x0E8B_1A7E_0000_0009
 }
 
 /// Diagnostics of one update (paper Fig. 6 plots the mean Q).
@@ -227,8 +264,7 @@ pub struct Ddpg {
     critic_target: Vec<Mlp>,
     actor_opt: Adam,
     critic_opt: Vec<Adam>,
-    /// Current exploration std σ_t (normalised units).
-    sigma: f32,
+    exploration: Exploration,
     env_steps: u64,
     updates: u64,
     rng: ChaCha8Rng,
@@ -279,7 +315,7 @@ impl Ddpg {
             critic_target: critic.clone(),
             actor,
             critic,
-            sigma: cfg.noise_sigma0,
+            exploration: Exploration::new(cfg.noise, exploration_seed(cfg.seed)),
             env_steps: 0,
             updates: 0,
             rng,
@@ -294,8 +330,9 @@ impl Ddpg {
     pub fn critics(&self) -> &[Mlp] {
         &self.critic
     }
-    pub fn sigma(&self) -> f32 {
-        self.sigma
+    /// Current exploration std σ_t (normalised units).
+    pub fn sigma(&self) -> f64 {
+        self.exploration.sigma()
     }
     pub fn env_steps(&self) -> u64 {
         self.env_steps
@@ -312,11 +349,7 @@ impl Ddpg {
     /// Exploration action â ~ N(X(s), σ²) clipped to [−1, 1] (eq. 8), then σ ← ξσ (eq. 9).
     pub fn explore(&mut self, s: &[f32], out: &mut [f32]) -> Result<(), RlError> {
         self.actor.forward_one(s, out)?;
-        for o in out.iter_mut() {
-            let n: f32 = self.rng.sample(StandardNormal);
-            *o = (*o + self.sigma * n).clamp(-1.0, 1.0);
-        }
-        self.sigma = (self.sigma * self.cfg.noise_decay).max(self.cfg.noise_sigma_min);
+        self.exploration.perturb(out);
         self.env_steps += 1;
         Ok(())
     }
@@ -469,14 +502,14 @@ mod tests {
     fn paper_preset_matches_table1() {
         let c = DdpgConfig::paper(8, 1);
         assert_eq!(
-            (c.gamma, c.soft_update_eps, c.noise_decay),
+            (c.gamma, c.soft_update_eps, c.noise.decay),
             (0.85, 0.007, 0.9996)
         );
         assert_eq!(
             (c.actor_hidden.clone(), c.critic_hidden.clone()),
             (vec![40, 40], vec![60, 60])
         );
-        assert!((c.noise_sigma0 * c.action_scale).powi(2) - 40.0 < 1e-3);
+        assert!((c.noise.sigma0 * f64::from(c.action_scale)).powi(2) - 40.0 < 1e-3);
         let d = Ddpg::new(c).unwrap();
         assert_eq!(d.actor().layer_sizes(), vec![8, 40, 40, 1]);
         assert_eq!(
@@ -496,7 +529,7 @@ mod tests {
             d.explore(&[0.1, 0.2], &mut a).unwrap();
             assert!((-1.0..=1.0).contains(&a[0]));
         }
-        let expect = s0 * 0.9996f32.powi(1000);
+        let expect = s0 * 0.9996f64.powi(1000);
         assert!(
             (d.sigma() - expect).abs() < 1e-5 * s0,
             "{} vs {}",

@@ -4,7 +4,9 @@
 //!   single-sample forward for the robot's 0.1 s control tick.
 //! * [`adam`]: Adam (Kingma & Ba 2015) over the flat parameter vector.
 //! * [`replay`]: fixed-dimension ring buffer with the paper's weighted storage (Alg. 1 l.10 / eq. 10).
-//! * [`ddpg`]: DDPG as in the paper (eq. 4–9) with optional TD3 refinements.
+//! * [`ddpg`]: DDPG as in the paper (eq. 4–7) with optional TD3 refinements, and
+//!   [`DdpgConfig`], the one home of the hyperparameters.
+//! * [`exploration`]: Gaussian exploration with decay (eq. 8–9), shared with the robot.
 //! * [`policy`]: the validated weight message the learner streams to robots (SPEC §7).
 //! * [`pendulum`]: a faithful port of Gymnasium `Pendulum-v1`, the sanity benchmark.
 //! * [`bench`]: updates/s helper for the CLI benchmark (SPEC §8).
@@ -12,6 +14,7 @@
 pub mod adam;
 pub mod bench;
 pub mod ddpg;
+pub mod exploration;
 pub mod mlp;
 pub mod pendulum;
 pub mod policy;
@@ -20,6 +23,7 @@ pub mod wire;
 
 pub use adam::{Adam, AdamConfig};
 pub use ddpg::{Ddpg, DdpgConfig, UpdateStats};
+pub use exploration::{Exploration, NoiseSchedule};
 pub use mlp::{Activation, ForwardCache, Grads, Mlp};
 pub use pendulum::Pendulum;
 pub use policy::{PolicyError, PolicyWeights};

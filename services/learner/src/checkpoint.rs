@@ -10,7 +10,8 @@
 //! pending steps are not saved: robots re-stream, and steps lost at a restart are counted
 //! there.
 //!
-//! File layout (little-endian), [`FORMAT_VERSION`] 1:
+//! File layout (little-endian), [`FORMAT_VERSION`] 2 (1 predates the shared exploration
+//! state and the replay ratio in `DdpgConfig`):
 //!
 //! | offset | size | field |
 //! |---|---|---|
@@ -33,7 +34,7 @@ use std::path::{Path, PathBuf};
 use ward_rl::{Ddpg, ReplayBuffer};
 
 pub const MAGIC: [u8; 8] = *b"WARDLCKP";
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 pub const HEADER_LEN: usize = 56;
 const FLAG_REPLAY: u32 = 1;
 

@@ -2,7 +2,8 @@
 //!
 //! * [`Trainer::ingest`] stores each transition `Weighting::copies(v)` times (paper
 //!   Algorithm 1, line 10; v = |speed at step k| in cm/s) and earns
-//!   `updates_per_transition` update credits once `warmup_transitions` transitions are in.
+//!   [`DdpgConfig::updates_per_transition`] update credits once `warmup_transitions`
+//!   transitions are in.
 //! * [`Trainer::train`] spends up to `max_updates` credits on [`Ddpg::update`].
 //! * [`Trainer::due_policy`] hands out a new [`PolicyWeights`] every
 //!   `publish_every_updates` updates; versions are 1, 2, 3, … strictly increasing, also
@@ -15,7 +16,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use ward_rl::{Ddpg, DdpgConfig, PolicyWeights, ReplayBuffer, RlError, Transition, Weighting};
 
-/// Learner settings (the DDPG ones are [`DdpgConfig`]).
+/// Learner settings around the hyperparameters ([`DdpgConfig`]): how it stores,
+/// publishes and reports.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LearnerConfig {
     pub ddpg: DdpgConfig,
@@ -23,8 +25,6 @@ pub struct LearnerConfig {
     pub weighting: Weighting,
     /// Replay capacity in stored copies.
     pub replay_capacity: usize,
-    /// Gradient updates earned per ingested transition (1.0: one per environment step).
-    pub updates_per_transition: f32,
     /// Publish a new policy version every this many updates.
     pub publish_every_updates: u64,
     /// Transitions to ingest before training starts.
@@ -34,13 +34,12 @@ pub struct LearnerConfig {
 }
 
 impl LearnerConfig {
-    /// Defaults around a DDPG config: Algorithm 1 weighting, its replay capacity, one update
-    /// per transition, publish every 200 updates, warm-up = `ddpg.learning_starts`.
+    /// Defaults around a DDPG config: Algorithm 1 weighting, its replay capacity, publish
+    /// every 200 updates, warm-up = `ddpg.learning_starts`.
     pub fn new(ddpg: DdpgConfig) -> Self {
         Self {
             weighting: Weighting::Algorithm1,
             replay_capacity: ddpg.replay_capacity,
-            updates_per_transition: 1.0,
             publish_every_updates: 200,
             warmup_transitions: ddpg.learning_starts as u64,
             max_episode_stats: 10_000,
@@ -55,9 +54,6 @@ impl LearnerConfig {
         let bad = |m: &str| Err(LearnerError::Config(m.into()));
         if self.replay_capacity == 0 {
             return bad("replay_capacity must be > 0");
-        }
-        if !self.updates_per_transition.is_finite() || self.updates_per_transition < 0.0 {
-            return bad("updates_per_transition must be finite and ≥ 0");
         }
         if self.publish_every_updates == 0 {
             return bad("publish_every_updates must be > 0");
@@ -212,7 +208,7 @@ impl Trainer {
                     self.ingest.transitions += 1;
                     self.ingest.copies += m as u64;
                     if self.ingest.transitions > self.cfg.warmup_transitions {
-                        self.credit += self.cfg.updates_per_transition as f64;
+                        self.credit += self.cfg.ddpg.updates_per_transition as f64;
                     }
                     // Q(s, a) of the current critic (paper Fig. 6: average Q per episode).
                     sa.clear();

@@ -1,7 +1,7 @@
 mod common;
 use common::{small_cfg, synth};
 use std::path::PathBuf;
-use ward_learner::checkpoint::{from_bytes, to_bytes, HEADER_LEN};
+use ward_learner::checkpoint::{from_bytes, to_bytes, FORMAT_VERSION, HEADER_LEN};
 use ward_learner::{load, save, save_with, CheckpointError, SaveOptions, Trainer};
 
 fn tmp(name: &str) -> PathBuf {
@@ -146,12 +146,12 @@ fn corrupt_checkpoints_are_typed_errors() {
     ));
     // Wrong version, bad magic, trailing garbage.
     let mut b = good.clone();
-    b[8..12].copy_from_slice(&2u32.to_le_bytes());
+    b[8..12].copy_from_slice(&1u32.to_le_bytes());
     assert!(matches!(
         from_bytes(&b),
         Err(CheckpointError::UnsupportedVersion {
-            found: 2,
-            supported: 1
+            found: 1,
+            supported: FORMAT_VERSION
         })
     ));
     let mut b = good.clone();

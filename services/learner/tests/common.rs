@@ -6,6 +6,7 @@ pub fn small_cfg() -> LearnerConfig {
     let mut c = LearnerConfig::paper(3, 1);
     c.ddpg.batch_size = 16;
     c.ddpg.seed = 42;
+    c.ddpg.updates_per_transition = 1.0;
     c.replay_capacity = 2_000;
     c.warmup_transitions = 32;
     c.publish_every_updates = 10;

@@ -26,7 +26,7 @@ fn warmup_credit_and_cap() {
 #[test]
 fn updates_per_transition_fraction_and_bad_input() {
     let mut c = small_cfg();
-    c.updates_per_transition = 0.5;
+    c.ddpg.updates_per_transition = 0.5;
     c.warmup_transitions = 0;
     c.weighting = Weighting::None;
     let mut t = Trainer::new(c).unwrap();

@@ -3,18 +3,28 @@
 //! controller (`naive`, `spid`, `oracle`; `ddpg` with the learner), follows
 //! the A* route with pure pursuit, and lets nothing past the safety layer.
 //!
-//! Pure logic lives in [`drive_model`], [`pursuit`], [`spid`] and [`safety`];
-//! [`agent`] is the task that ties them to the bus.
+//! Pure logic lives in [`controllers`] (one module per speed controller behind
+//! one trait), [`progress`], [`odometry`], [`operator`], [`surroundings`],
+//! [`motion`], [`drive_model`], [`pursuit`], [`spid`] and [`safety`]; [`agent`] is the
+//! task that wires them to the bus.
 
 pub mod agent;
-pub mod ddpg;
+pub mod config;
+pub mod controllers;
 pub mod drive_model;
-pub mod experience;
+pub mod motion;
+pub mod odometry;
+pub mod operator;
+pub mod progress;
 pub mod pursuit;
 pub mod safety;
 pub mod spid;
+pub mod surroundings;
 
-pub use agent::{AgentConfig, RobotAgent, SERVICE};
+pub use agent::{RobotAgent, SERVICE};
+pub use config::AgentConfig;
+/// The learned controller (its observation and action sizes size the learner).
+pub use controllers::ddpg;
 
 /// The SPID gains chosen by `ward tune-spid` (see `spid_gains.toml`), or the
 /// hand-set defaults if the file does not parse.

@@ -1,7 +1,7 @@
 //! `cargo run --release -p ward --example bench_policy_swap -- [seconds] [rate_hz]`
 //!
 //! Weight publish → in use at the robot agent, over real Zenoh sessions
-//! (issue 3 §6). The closed loop runs in real time as in `ward up` (sim,
+//! . The closed loop runs in real time as in `ward up` (sim,
 //! sensor gateway, teleop gateway and a `ddpg` robot agent, each on its own
 //! peer session over loopback TCP); a publisher session streams complete
 //! actor networks on `learner/policy` at `rate_hz` (default 5, 25× the
@@ -59,19 +59,19 @@ impl Task for Timed {
         self.inner.on_start(out);
     }
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
-        let swaps = self.inner.policy.swaps;
+        let swaps = self.inner.policy().map_or(0, |p| p.swaps);
         let t0 = Instant::now();
         self.inner.on_message(key, payload, out);
         let dt_us = t0.elapsed().as_secs_f64() * 1e6;
         let now = Instant::now();
         let Ok(mut log) = self.log.lock() else { return };
-        if let Some(v) = self.inner.policy.pending_version() {
+        if let Some(v) = self.inner.policy().and_then(|p| p.pending_version()) {
             log.validated.entry(v).or_insert(now);
         }
         if key == self.hw_key {
-            if self.inner.policy.swaps > swaps {
+            if self.inner.policy().map_or(0, |p| p.swaps) > swaps {
                 log.swap_step_us.push(dt_us);
-                if let Some(v) = self.inner.policy.version() {
+                if let Some(v) = self.inner.policy().and_then(|p| p.version()) {
                     log.in_use.entry(v).or_insert(now);
                 }
             } else {

@@ -186,7 +186,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
             if cfg.progress {
                 eprintln!(
                     "training ddpg ({what}) online for {} episodes, weighting {:?}, xi {} ...",
-                    tc.episodes, tc.weighting, tc.noise_decay
+                    tc.episodes, tc.learner.weighting, tc.learner.ddpg.noise.decay
                 );
             }
             let (rep, pol) = crate::train::train(tc, Arc::clone(&mission))?;
@@ -203,14 +203,14 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         training = Some(rep);
         if cfg.replay_study {
             let mut plain = tc.clone();
-            plain.weighting = ward_rl::Weighting::None;
+            plain.learner.weighting = ward_rl::Weighting::None;
             let (rep, pol) = run_one(&plain, "plain replay")?;
             plain_policy = pol;
             training_plain = Some(rep);
         }
         for &xi in &cfg.noise_study {
             let mut t = tc.clone();
-            t.noise_decay = xi;
+            t.learner.ddpg.noise.decay = xi;
             t.progress = false;
             noise_study.push(run_one(&t, &format!("noise study xi {xi}"))?.0);
         }

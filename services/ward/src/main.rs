@@ -432,7 +432,7 @@ struct EvalArgs {
     #[arg(long)]
     train_episodes: Option<u32>,
     /// Gradient updates per transition while training.
-    #[arg(long, default_value_t = ward::train::UPDATES_PER_TRANSITION)]
+    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
     updates_per_transition: f32,
     /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
     #[arg(long)]
@@ -458,7 +458,7 @@ struct TrainArgs {
     #[arg(long, default_value_t = ward::train::TRAIN_SEED)]
     seed: u64,
     /// Per-RL-step decay ξ of the exploration std (paper: 0.9996).
-    #[arg(long, default_value_t = 0.9996)]
+    #[arg(long, default_value_t = ward_rl::ddpg::PAPER_NOISE_DECAY)]
     noise_decay: f64,
     /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
     #[arg(long)]
@@ -467,7 +467,7 @@ struct TrainArgs {
     #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
     weighting: ward_rl::Weighting,
     /// Gradient updates per transition.
-    #[arg(long, default_value_t = ward::train::UPDATES_PER_TRANSITION)]
+    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
     updates_per_transition: f32,
     /// TD3 options on top of DDPG (twin critics, target smoothing, delayed actor).
     #[arg(long)]
@@ -645,7 +645,7 @@ fn main() -> anyhow::Result<()> {
                 trace_dir: a.trace_dir,
                 train: a.train_episodes.map(|n| {
                     let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
-                    t.updates_per_transition = a.updates_per_transition;
+                    t.learner.ddpg.updates_per_transition = a.updates_per_transition;
                     t.progress = true;
                     t
                 }),
@@ -671,12 +671,12 @@ fn main() -> anyhow::Result<()> {
             let mut cfg = ward::train::TrainConfig::paper(a.episodes, a.delay);
             cfg.seed = a.seed;
             cfg.spid = spid_gains(&a.spid_gains)?;
-            cfg.noise_decay = a.noise_decay;
+            cfg.learner.ddpg.noise.decay = a.noise_decay;
             if let Some(s0) = a.sigma0 {
-                cfg.sigma0 = s0;
+                cfg.learner.ddpg.noise.sigma0 = s0;
             }
-            cfg.weighting = a.weighting;
-            cfg.updates_per_transition = a.updates_per_transition;
+            cfg.learner.weighting = a.weighting;
+            cfg.learner.ddpg.updates_per_transition = a.updates_per_transition;
             cfg.td3 = a.td3;
             cfg.progress = true;
             let (report, policy) = ward::train::train(&cfg, mission)?;

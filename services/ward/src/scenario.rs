@@ -31,8 +31,8 @@ pub struct Scenario {
     pub learner_checkpoint: Option<std::path::PathBuf>,
     /// `ddpg`: start from this policy (evaluation of a trained policy).
     pub policy: Option<ward_proto::PolicyUpdate>,
-    /// `ddpg`: explore around the actor (σ₀, decay per step, σ_min), for training.
-    pub explore: Option<(f64, f64, f64)>,
+    /// `ddpg`: explore around the actor, for training.
+    pub explore: Option<ward_rl::NoiseSchedule>,
     /// Serve the operator dashboard from the teleop gateway (real-time runs only).
     pub dashboard: Option<ward_teleop_gateway::DashboardConfig>,
     /// The learner's configuration (default: the paper's preset for the robot's observation).
@@ -160,9 +160,10 @@ impl Scenario {
             acfg.policy_store = Some(d.join("policy.json"));
             acfg.experience_spool = Some(d.join("experience"));
         }
-        acfg.explore = self
-            .explore
-            .map(|(s0, d, m)| (s0, d, m, self.seed ^ 0x5eed));
+        acfg.explore = self.explore.map(|noise| ward_robot_agent::ddpg::Explore {
+            noise,
+            seed: self.seed ^ 0x5eed,
+        });
         if self.lockstep {
             acfg.lockstep_upstreams = Some(vec![
                 (Id::new(ward_sim_service::task::SERVICE)?, main_id()),

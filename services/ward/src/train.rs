@@ -1,4 +1,4 @@
-//! Online DDPG training in the loop (SPEC §4, issue 3): the learner and the
+//! Online DDPG training in the loop (SPEC §4): the learner and the
 //! robot agent on the in-process bus, exactly the tasks of a deployment, the
 //! robot exploring around the actor while the learner trains from its
 //! experience and streams weights back. An *episode* is one leg of the
@@ -13,30 +13,21 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use serde::Serialize;
+use ward_learner::LearnerConfig;
 use ward_nav::Mission;
 use ward_proto::{ControllerKind, PolicyUpdate};
-use ward_rl::Weighting;
 use ward_sim::DelayProfile;
 
 use crate::metrics::episode_metrics;
 use crate::scenario::Scenario;
 
-/// Gradient updates per received transition. The paper gives none. On our ward
-/// (`ward train --episodes 60` then `ward eval --trials 3 --policy`, training
-/// seeds 2001 and 2002) 8 gave n_error 70 / 99 where 4 gave 91 / 106 and 16
-/// gave 92 (seed 2001): the experience is slow to come (two steps a second)
-/// and updates are cheap, so the learner reuses each transition more.
-pub const UPDATES_PER_TRANSITION: f32 = 8.0;
-
-/// The learner for the robot's observation: the paper's preset with
-/// [`UPDATES_PER_TRANSITION`].
-pub fn learner_config() -> ward_learner::LearnerConfig {
-    let mut lc = ward_learner::LearnerConfig::paper(
+/// The learner for the robot's observation: the paper's preset
+/// ([`ward_rl::DdpgConfig::paper`]), the one set of hyperparameters.
+pub fn learner_config() -> LearnerConfig {
+    LearnerConfig::paper(
         ward_robot_agent::ddpg::STATE_DIM,
         ward_robot_agent::ddpg::ACTION_DIM,
-    );
-    lc.updates_per_transition = UPDATES_PER_TRANSITION;
-    lc
+    )
 }
 
 /// The world seed of training runs (evaluation seeds are 1–15, tuning 1001–1006).
@@ -49,15 +40,10 @@ pub struct TrainConfig {
     pub seed: u64,
     pub delay: DelayProfile,
     pub spid: ward_robot_agent::spid::SpidGains,
-    /// Initial exploration std σ₀, action units (paper: √40 / 100).
-    pub sigma0: f64,
-    /// Per-RL-step decay ξ of σ (paper Table 1: 0.9996).
-    pub noise_decay: f64,
-    pub sigma_min: f64,
-    /// Replay weighting (Table 2: `Algorithm1` optimised vs `None` plain).
-    pub weighting: Weighting,
-    /// Gradient updates per received transition.
-    pub updates_per_transition: f32,
+    /// The learner and its hyperparameters. `learner.ddpg.noise` is the robot's
+    /// exploration too (σ₀, ξ per RL step, σ_min); `learner.weighting` the replay's
+    /// (Table 2: `Algorithm1` optimised vs `None` plain).
+    pub learner: LearnerConfig,
     /// TD3's three changes (twin critics, target smoothing, delayed actor) on top of DDPG.
     pub td3: bool,
     /// Print a line per published policy on stderr.
@@ -65,18 +51,15 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// The paper's exploration (σ₀ = √40/100, ξ = 0.9996) and Algorithm 1 weighting.
+    /// The paper's preset ([`learner_config`]): its exploration (σ₀ = √40/100,
+    /// ξ = 0.9996) and Algorithm 1 weighting.
     pub fn paper(episodes: u32, delay: DelayProfile) -> Self {
         TrainConfig {
             episodes,
             seed: TRAIN_SEED,
             delay,
             spid: ward_robot_agent::tuned_spid_gains(),
-            sigma0: 40f64.sqrt() / 100.0,
-            noise_decay: 0.9996,
-            sigma_min: 0.0,
-            weighting: Weighting::Algorithm1,
-            updates_per_transition: UPDATES_PER_TRANSITION,
+            learner: learner_config(),
             td3: false,
             progress: false,
         }
@@ -160,15 +143,10 @@ pub fn train(
     sc.duration_s = Some(f64::from(cfg.episodes) * 600.0);
     sc.stop_after_goals = Some(cfg.episodes);
     sc.spid = cfg.spid.clone();
-    sc.explore = Some((cfg.sigma0, cfg.noise_decay, cfg.sigma_min));
-    let mut lc = learner_config();
-    lc.weighting = cfg.weighting;
-    lc.updates_per_transition = cfg.updates_per_transition;
-    lc.ddpg.noise_decay = cfg.noise_decay as f32;
+    sc.explore = Some(cfg.learner.ddpg.noise);
+    let mut lc = cfg.learner.clone();
     if cfg.td3 {
-        lc.ddpg.twin_critics = true;
-        lc.ddpg.target_smoothing = true;
-        lc.ddpg.policy_delay = 2;
+        lc.ddpg = lc.ddpg.with_td3();
     }
     sc.learner_cfg = Some(lc);
     sc.progress = cfg.progress;
@@ -202,8 +180,8 @@ pub fn train(
         policy_version: trained.policy.as_ref().map(|p| p.version),
         simulated_s: trained.trace.last().map_or(0.0, |r| r.t_s),
         wall_s: started.elapsed().as_secs_f64(),
-        noise_decay: cfg.noise_decay,
-        weighting: format!("{:?}", cfg.weighting),
+        noise_decay: cfg.learner.ddpg.noise.decay,
+        weighting: format!("{:?}", cfg.learner.weighting),
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
         episodes,
     };

@@ -1,0 +1,66 @@
+//! [`AgentConfig`]: everything a robot agent is started with. Each default
+//! is documented where the setting's own type lives (gains, safety, pursuit,
+//! drive model); the agent-level ones here.
+
+use ward_proto::{ControllerKind, Id, PolicyUpdate};
+
+use crate::controllers::ddpg::Explore;
+use crate::drive_model::DriveModel;
+use crate::pursuit::PurePursuit;
+use crate::safety::SafetyConfig;
+use crate::spid::SpidGains;
+
+#[derive(Debug, Clone)]
+pub struct AgentConfig {
+    pub site: Id,
+    pub robot: Id,
+    pub controller: ControllerKind,
+    /// Gains of the `spid` controller (tuned by `ward tune-spid` on the eval metric).
+    pub spid: SpidGains,
+    /// Gains of the speed tracker under `naive` and `oracle`, whose reference is
+    /// the operator's command itself: tuned for tracking, not for the plan.
+    pub tracker: SpidGains,
+    pub safety: SafetyConfig,
+    pub pursuit: PurePursuit,
+    pub model: DriveModel,
+    /// Lockstep: wait for these `(service, instance)` watermarks each tick.
+    pub lockstep_upstreams: Option<Vec<(Id, Id)>>,
+    /// Yaw-rate loop gain (duty per rad/s of error) on top of the feed-forward.
+    pub yaw_kp: f64,
+    /// Turn-in-place yaw rate at the ends of the route, rad/s.
+    pub turn_rate_radps: f64,
+    /// `ddpg`: where the last good policy is kept across restarts.
+    pub policy_store: Option<std::path::PathBuf>,
+    /// `ddpg`: explore around the actor (training).
+    pub explore: Option<Explore>,
+    /// `ddpg`: stream experience to the learner, one batch per this many RL steps.
+    pub experience_every_steps: usize,
+    /// `ddpg`: a policy to start with (checked like any received one).
+    pub initial_policy: Option<PolicyUpdate>,
+    /// `ddpg`: folder where experience batches wait until the learner has
+    /// checkpointed them (survives a restart of the agent); none: in memory only.
+    pub experience_spool: Option<std::path::PathBuf>,
+}
+
+impl AgentConfig {
+    pub fn new(site: Id, robot: Id, controller: ControllerKind) -> Self {
+        AgentConfig {
+            site,
+            robot,
+            controller,
+            spid: SpidGains::default(),
+            tracker: SpidGains::default(),
+            safety: SafetyConfig::default(),
+            pursuit: PurePursuit::default(),
+            model: DriveModel::default(),
+            lockstep_upstreams: None,
+            yaw_kp: 0.05,
+            turn_rate_radps: 0.8,
+            policy_store: None,
+            explore: None,
+            experience_every_steps: 10,
+            initial_policy: None,
+            experience_spool: None,
+        }
+    }
+}

@@ -1,0 +1,320 @@
+//! `ddpg` (SPEC §3): the learned speed controller. Every
+//! [`RL_STEP_TICKS`] control ticks while driving, the actor maps what the
+//! robot knows now ([`observation`]) to a gain on the planned speed; in
+//! training, [`ward_rl::Exploration`] perturbs it. Each step is experience:
+//! batched, numbered and kept by the [`experience`] outbox until the learner
+//! has it durably, and closed at the end of every leg (an episode). New
+//! weights from the learner wait in the [`policy_slot`] for the start of a
+//! tick; the [`stall`] guard benches a policy that holds the robot still.
+//!
+//! Without a usable policy (none received yet, or the one in use benched)
+//! SPID drives: the reference is the plan itself, which is action 0, so what
+//! SPID does is still experience (SPEC §7).
+
+pub mod experience;
+pub mod observation;
+pub mod policy_slot;
+pub mod stall;
+
+pub use experience::ExperienceOutbox;
+pub use observation::{action_to_gain, gain_to_action, Observation, ACTION_DIM, STATE_DIM};
+pub use policy_slot::{PolicyRejected, PolicySlot};
+pub use stall::{StallGuard, STALL_FALLBACK_S};
+
+use ward_proto::{
+    decode, CommandSample, ControllerKind, ExperienceAck, ExperienceBatch, ExperienceStep, Id,
+    Keys, Mode, PolicyUpdate, RejectReason,
+};
+use ward_rl::{Exploration, NoiseSchedule};
+use ward_runtime::{Outbox, Rejections};
+
+use super::{SpeedController, TickContext, TickOutcome};
+use crate::agent::SERVICE;
+use crate::config::AgentConfig;
+use crate::progress::PLAN_LOOKAHEAD_M;
+
+/// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
+pub const RL_STEP_TICKS: u64 = 5;
+/// The plan ahead is sampled at 1, 2, 3 s of travel at the planned speed now,
+/// but at least at this speed, so a robot at rest still sees the plan ahead, m/s.
+const PLAN_REACH_MIN_MPS: f64 = 0.3;
+/// Speeds recorded in experience are clamped to this, m/s (the wire's range).
+const EXPERIENCE_SPEED_MAX_MPS: f64 = 5.0;
+
+/// Exploring around the actor while training: the schedule (the learner's
+/// [`ward_rl::DdpgConfig::noise`]) and the seed of this robot's noise.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Explore {
+    pub noise: NoiseSchedule,
+    pub seed: u64,
+}
+
+pub struct DdpgController {
+    robot: Id,
+    k_policy: String,
+    k_experience: String,
+    k_learner_ack: String,
+    rejections: Rejections,
+    policy: PolicySlot,
+    exploration: Option<Exploration>,
+    stall: StallGuard,
+    /// Gain on the planned speed chosen at the last RL step.
+    gain: f64,
+    /// The safety layer limited the previous tick (so a standstill is not the policy's).
+    limited: bool,
+    /// Person detector range at the previous RL step, m.
+    person_range_prev_m: f64,
+    experience: ExperienceOutbox,
+    experience_every_steps: usize,
+    episode: u64,
+    step_index: u64,
+    steps: Vec<ExperienceStep>,
+    cmd_samples: Vec<CommandSample>,
+    /// The open batch a killed run left in the spool, sent at the first tick.
+    reopened: Option<ExperienceBatch>,
+}
+
+impl DdpgController {
+    /// Reads the policy store and the experience spool `cfg` names (a
+    /// restarted agent goes on from them); `src` is the agent's envelope source.
+    pub fn new(cfg: &AgentConfig, keys: &Keys, src: String, rejections: Rejections) -> Self {
+        let mut experience = ExperienceOutbox::new(src, cfg.experience_spool.clone());
+        let mut policy = PolicySlot::new(cfg.policy_store.clone());
+        if let Some(u) = &cfg.initial_policy {
+            if let Err(e) = policy.offer(u) {
+                tracing::warn!("initial policy rejected: {e}");
+            }
+        }
+        // A restart goes on with a new episode after the one it was driving
+        // and sends the steps it had not batched yet.
+        let episode = experience.resume_episode();
+        let reopened = experience.take_open();
+        DdpgController {
+            robot: cfg.robot.clone(),
+            k_policy: keys.learner_policy(),
+            k_experience: keys.robot_experience(&cfg.robot),
+            k_learner_ack: keys.learner_ack(&cfg.robot),
+            rejections,
+            exploration: cfg.explore.map(|x| Exploration::new(x.noise, x.seed)),
+            stall: StallGuard::resume(policy.benched()),
+            policy,
+            gain: 1.0,
+            limited: false,
+            person_range_prev_m: f64::INFINITY,
+            experience,
+            experience_every_steps: cfg.experience_every_steps,
+            episode,
+            step_index: 0,
+            steps: Vec::new(),
+            cmd_samples: Vec::new(),
+            reopened,
+        }
+    }
+
+    /// Experience sent but not yet durable at the learner.
+    pub fn experience(&self) -> &ExperienceOutbox {
+        &self.experience
+    }
+
+    /// A policy is loaded and not benched by the stall guard.
+    fn policy_active(&self) -> bool {
+        self.policy.actor().is_some() && !self.stall.benched(self.policy.version())
+    }
+
+    /// What the actor sees now.
+    fn observe(&self, tick: &TickContext) -> Observation {
+        let (leg, s) = (tick.leg, tick.s_m);
+        let v_now = leg.profile.at(s + PLAN_LOOKAHEAD_M);
+        let reach = v_now.max(PLAN_REACH_MIN_MPS);
+        let plan = |k: f64| leg.profile.at(s + PLAN_LOOKAHEAD_M + reach * k);
+        let hw = tick.hw;
+        Observation {
+            v_mps: tick.v_mps,
+            accel_mps2: tick.accel_mps2,
+            v_plan_mps: [v_now, plan(1.0), plan(2.0), plan(3.0)],
+            door_ahead: tick.surroundings.door_ahead(tick.leg_index, s),
+            person_range_m: hw.person_range_m,
+            person_range_prev_m: self.person_range_prev_m,
+            front_range_m: hw.front_range_m,
+            beacon_range_m: tick.surroundings.beacon_reading_ahead(tick.leg_index, s),
+            zone_occupancy: tick.surroundings.zone_occupancy([hw.pose.x_m, hw.pose.y_m]),
+        }
+    }
+
+    /// One RL step: act, record, stream.
+    fn rl_step(&mut self, tick: &TickContext, out: &mut Outbox) {
+        let obs = self.observe(tick).to_vec();
+        self.person_range_prev_m = tick.hw.person_range_m;
+        let mut a = [0f32; ACTION_DIM];
+        let acted = match self.policy.actor() {
+            Some(actor) if self.policy_active() => actor.forward_one(&obs, &mut a).is_ok(),
+            _ => false,
+        };
+        if !acted {
+            // No policy: SPID drives, which is action 0 (gain 1).
+            a = [0.0; ACTION_DIM];
+        } else if let Some(x) = self.exploration.as_mut() {
+            x.perturb(&mut a);
+        }
+        self.gain = action_to_gain(a[0]);
+        let t = tick.hw.t_s;
+        self.steps.push(ExperienceStep {
+            index: self.step_index,
+            t_s: t,
+            state: obs.to_vec(),
+            action: a.to_vec(),
+            v_mps: tick
+                .v_mps
+                .clamp(-EXPERIENCE_SPEED_MAX_MPS, EXPERIENCE_SPEED_MAX_MPS),
+            done: false,
+        });
+        self.step_index += 1;
+        if self.steps.len() >= self.experience_every_steps {
+            self.flush_experience(t, out);
+        } else {
+            self.experience.keep_open(&ExperienceBatch {
+                robot: self.robot.clone(),
+                episode: self.episode,
+                steps: self.steps.clone(),
+                commands: self.cmd_samples.clone(),
+            });
+        }
+    }
+
+    fn flush_experience(&mut self, t_s: f64, out: &mut Outbox) {
+        if self.steps.is_empty() && self.cmd_samples.is_empty() {
+            return;
+        }
+        let batch = ExperienceBatch {
+            robot: self.robot.clone(),
+            episode: self.episode,
+            steps: std::mem::take(&mut self.steps),
+            commands: std::mem::take(&mut self.cmd_samples),
+        };
+        // Numbered and kept by the outbox until the learner has it durably.
+        self.experience.push(&self.k_experience, t_s, &batch, out);
+    }
+
+    fn on_policy(&mut self, key: &str, u: &PolicyUpdate) {
+        match self.policy.offer(u) {
+            Ok(v) => tracing::debug!(version = v, "policy accepted; swapping in at the next tick"),
+            Err(e) => {
+                tracing::warn!("policy rejected: {e}");
+                self.rejections.reject_reason(
+                    SERVICE,
+                    key,
+                    RejectReason::OutOfRange,
+                    &e.to_string(),
+                );
+            }
+        }
+    }
+}
+
+impl SpeedController for DdpgController {
+    fn kind(&self) -> ControllerKind {
+        ControllerKind::Ddpg
+    }
+
+    fn subscriptions(&self) -> Vec<String> {
+        vec![self.k_policy.clone(), self.k_learner_ack.clone()]
+    }
+
+    fn on_message(&mut self, key: &str, payload: &[u8]) -> bool {
+        if key == self.k_policy {
+            match decode::<PolicyUpdate>(key, payload) {
+                Ok(env) => self.on_policy(key, &env.body),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if key == self.k_learner_ack {
+            match decode::<ExperienceAck>(key, payload) {
+                Ok(env) => self.experience.on_ack(&env.body),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else {
+            return false;
+        }
+        true
+    }
+
+    fn on_speed_command(&mut self, cmd: CommandSample) {
+        // The learner pairs each late command with the steps the robot drove
+        // when it was issued: that is the reward (SPEC §3).
+        self.cmd_samples.push(cmd);
+    }
+
+    fn on_tick_start(&mut self, t_s: f64, out: &mut Outbox) {
+        // New weights go in between ticks, never in the middle of one.
+        if let Some(v) = self.policy.swap() {
+            tracing::info!(version = v, "policy in use");
+        }
+        if let Some(b) = self.reopened.take() {
+            tracing::info!(
+                episode = b.episode,
+                steps = b.steps.len(),
+                "experience: sending the steps a previous run had not batched"
+            );
+            self.experience.push(&self.k_experience, t_s, &b, out);
+        }
+        self.experience.resend_due(&self.k_experience, t_s, out);
+    }
+
+    /// A leg ended: close the episode.
+    fn on_leg_end(&mut self, t_s: f64, out: &mut Outbox) {
+        if let Some(last) = self.steps.last_mut() {
+            last.done = true;
+        }
+        self.flush_experience(t_s, out);
+        self.episode += 1;
+        self.experience.note_episode(self.episode);
+        self.step_index = 0;
+    }
+
+    fn reference(&mut self, tick: &TickContext, out: &mut Outbox) -> f64 {
+        // The policy shapes the speed while driving; departures keep the
+        // mission's dwell schedule, as with `spid`.
+        if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
+            self.rl_step(tick, out);
+        }
+        if self.policy_active() {
+            self.gain * tick.v_plan_mps
+        } else {
+            tick.v_plan_mps
+        }
+    }
+
+    fn on_tick_end(&mut self, tick: &TickContext, outcome: &TickOutcome) {
+        // A standstill the safety layer, a turn, an E-stop or the operator's
+        // mode explains is not the policy's.
+        if tick.mode == Mode::Assisted && !tick.dwelling && self.policy_active() {
+            if let Some(ver) = self.policy.version() {
+                let other = self.limited || outcome.rotating || tick.estop;
+                if self.stall.observe(
+                    ver,
+                    tick.dt_s,
+                    outcome.v_ref_mps,
+                    tick.v_plan_mps,
+                    tick.v_mps,
+                    other,
+                ) {
+                    self.policy.remember_benched(ver);
+                    tracing::warn!(
+                        version = ver,
+                        held_s = STALL_FALLBACK_S,
+                        "policy held the robot still against the plan: benched, SPID drives until the learner's next version"
+                    );
+                }
+            }
+        }
+        self.limited = outcome.limited;
+    }
+
+    fn policy_version(&self) -> Option<u64> {
+        // None while SPID stands in (no policy yet, or benched).
+        self.policy.version().filter(|_| self.policy_active())
+    }
+
+    fn policy(&self) -> Option<&PolicySlot> {
+        Some(&self.policy)
+    }
+}

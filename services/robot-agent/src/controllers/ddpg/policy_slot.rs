@@ -1,0 +1,245 @@
+//! [`PolicySlot`]: the robot's policy, the one in use and one waiting to be
+//! swapped in between control ticks. A received policy is checked (version,
+//! shape, finite, checksum) before it may drive (SPEC §7), and the last good
+//! one is kept on disk, beside the version the stall guard benched, so a
+//! restarted agent goes on with it.
+
+use std::path::PathBuf;
+
+use ward_proto::PolicyUpdate;
+use ward_rl::{Mlp, PolicyError, PolicyWeights};
+
+use super::observation::{ACTION_DIM, STATE_DIM};
+
+/// Why a received policy was not taken.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PolicyRejected {
+    #[error("invalid weights: {0}")]
+    Invalid(#[from] PolicyError),
+    #[error("network maps {got_in} → {got_out}, this robot needs {STATE_DIM} → {ACTION_DIM}")]
+    Shape { got_in: usize, got_out: usize },
+    #[error("version {got} is not newer than the one in use ({have})")]
+    Old { got: u64, have: u64 },
+}
+
+/// The robot's policy: the one in use, and one waiting to be swapped in
+/// between control ticks.
+#[derive(Debug, Default)]
+pub struct PolicySlot {
+    active: Option<(u64, Mlp)>,
+    pending: Option<(u64, Mlp, PolicyWeights)>,
+    /// Where the last good policy is kept across restarts.
+    pub store: Option<PathBuf>,
+    pub swaps: u64,
+    pub rejected: u64,
+}
+
+impl PolicySlot {
+    pub fn new(store: Option<PathBuf>) -> Self {
+        let mut slot = PolicySlot {
+            store,
+            ..PolicySlot::default()
+        };
+        slot.load_stored();
+        slot
+    }
+
+    fn load_stored(&mut self) {
+        let Some(path) = &self.store else { return };
+        let Ok(text) = std::fs::read(path) else {
+            return;
+        };
+        match serde_json::from_slice::<PolicyWeights>(&text)
+            .map_err(|e| e.to_string())
+            .and_then(|w| w.validate().map(|_| w).map_err(|e| e.to_string()))
+            .and_then(|w| {
+                w.to_mlp()
+                    .map(|m| (w.version, m))
+                    .map_err(|e| e.to_string())
+            }) {
+            Ok((v, m)) if m.input_dim() == STATE_DIM && m.output_dim() == ACTION_DIM => {
+                tracing::info!(version = v, path = %path.display(), "loaded last good policy");
+                self.active = Some((v, m));
+            }
+            Ok(_) => {
+                tracing::warn!(path = %path.display(), "stored policy has the wrong shape; ignored")
+            }
+            Err(e) => tracing::warn!(path = %path.display(), "stored policy unusable: {e}"),
+        }
+    }
+
+    pub fn version(&self) -> Option<u64> {
+        self.active.as_ref().map(|(v, _)| *v)
+    }
+
+    fn benched_file(&self) -> Option<PathBuf> {
+        self.store.as_ref().map(|p| p.with_extension("benched"))
+    }
+
+    /// Remembers beside the stored policy that `version` was benched (a
+    /// restarted agent must not drive it again).
+    pub fn remember_benched(&self, version: u64) {
+        let Some(path) = self.benched_file() else {
+            return;
+        };
+        let tmp = path.with_extension("benched.tmp");
+        let res =
+            std::fs::write(&tmp, version.to_string()).and_then(|()| std::fs::rename(&tmp, &path));
+        if let Err(e) = res {
+            tracing::warn!(path = %path.display(), "benched policy version not kept: {e}");
+        }
+    }
+
+    /// The version a previous run benched, if any.
+    pub fn benched(&self) -> Option<u64> {
+        let text = std::fs::read_to_string(self.benched_file()?).ok()?;
+        text.trim().parse().ok()
+    }
+
+    /// Version validated and waiting for the next tick's swap, if any.
+    pub fn pending_version(&self) -> Option<u64> {
+        self.pending.as_ref().map(|p| p.0)
+    }
+
+    pub fn actor(&self) -> Option<&Mlp> {
+        self.active.as_ref().map(|(_, m)| m)
+    }
+
+    /// Checks a received policy; a good one waits for [`PolicySlot::swap`].
+    pub fn offer(&mut self, u: &PolicyUpdate) -> Result<u64, PolicyRejected> {
+        let res = (|| {
+            let w = PolicyWeights::from_update(u)?;
+            let m = w.to_mlp()?;
+            if m.input_dim() != STATE_DIM || m.output_dim() != ACTION_DIM {
+                return Err(PolicyRejected::Shape {
+                    got_in: m.input_dim(),
+                    got_out: m.output_dim(),
+                });
+            }
+            let have = self
+                .pending
+                .as_ref()
+                .map(|p| p.0)
+                .or(self.version())
+                .unwrap_or(0);
+            if w.version <= have {
+                return Err(PolicyRejected::Old {
+                    got: w.version,
+                    have,
+                });
+            }
+            Ok((w.version, m, w))
+        })();
+        match res {
+            Ok((v, m, w)) => {
+                // Kept on disk now, on receipt, not at the swap: the fsync takes
+                // milliseconds and the swap runs inside a control tick.
+                if let Some(path) = &self.store {
+                    if let Err(e) = store_atomically(path, &w) {
+                        tracing::warn!(path = %path.display(), "could not keep policy on disk: {e}");
+                    }
+                }
+                self.pending = Some((v, m, w));
+                Ok(v)
+            }
+            Err(e) => {
+                self.rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// Called between control ticks: puts a pending policy in use (a move, no I/O).
+    pub fn swap(&mut self) -> Option<u64> {
+        let (v, m, _) = self.pending.take()?;
+        self.active = Some((v, m));
+        self.swaps += 1;
+        Some(v)
+    }
+}
+
+fn store_atomically(path: &std::path::Path, w: &PolicyWeights) -> std::io::Result<()> {
+    use std::io::Write;
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    let tmp = path.with_extension("tmp");
+    let mut f = std::fs::File::create(&tmp)?;
+    f.write_all(&serde_json::to_vec(w).map_err(std::io::Error::other)?)?;
+    f.sync_all()?;
+    std::fs::rename(tmp, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use ward_proto::TrainingStats;
+    use ward_rl::Activation;
+
+    /// A checksummed policy update of the given layer sizes.
+    pub(crate) fn update(version: u64, sizes: &[usize]) -> PolicyUpdate {
+        let mut rng = ChaCha8Rng::seed_from_u64(version);
+        let acts: Vec<Activation> = (1..sizes.len())
+            .map(|i| {
+                if i + 1 == sizes.len() {
+                    Activation::Tanh
+                } else {
+                    Activation::Relu
+                }
+            })
+            .collect();
+        let mlp = Mlp::new(sizes, &acts, &mut rng).expect("net");
+        PolicyWeights::from_mlp(version, &mlp).to_update(TrainingStats::default())
+    }
+
+    #[test]
+    fn only_valid_newer_policies_are_swapped_in_and_kept_on_disk() {
+        let dir = std::env::temp_dir().join(format!("ward-policy-test-{}", std::process::id()));
+        let store = dir.join("policy.json");
+        let _ = std::fs::remove_file(&store);
+        let mut slot = PolicySlot::new(Some(store.clone()));
+        assert_eq!(
+            slot.version(),
+            None,
+            "no policy: the robot falls back to SPID"
+        );
+        let good = update(1, &[STATE_DIM, 40, 40, ACTION_DIM]);
+        assert_eq!(slot.offer(&good), Ok(1));
+        assert_eq!(
+            slot.version(),
+            None,
+            "not in use before the swap between ticks"
+        );
+        assert_eq!(slot.swap(), Some(1));
+        assert_eq!(slot.version(), Some(1));
+
+        let mut tampered = update(2, &[STATE_DIM, 40, 40, ACTION_DIM]);
+        tampered.params[0] += 0.5;
+        assert!(matches!(
+            slot.offer(&tampered),
+            Err(PolicyRejected::Invalid(PolicyError::Checksum))
+        ));
+        assert!(matches!(
+            slot.offer(&update(3, &[8, 40, 1])),
+            Err(PolicyRejected::Shape { .. })
+        ));
+        assert!(matches!(
+            slot.offer(&update(1, &[STATE_DIM, 40, 40, ACTION_DIM])),
+            Err(PolicyRejected::Old { .. })
+        ));
+        assert_eq!(slot.swap(), None);
+        assert_eq!(
+            slot.version(),
+            Some(1),
+            "rejections leave the good policy in use"
+        );
+        assert_eq!(slot.rejected, 3);
+
+        // After a restart the last good policy is back.
+        let again = PolicySlot::new(Some(store.clone()));
+        assert_eq!(again.version(), Some(1));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,98 @@
+//! [`Surroundings`]: what the ward's IoT sensors last said and where their
+//! doors and beacons sit along each leg of the route, so controllers (and the
+//! safety layer) can ask what is *ahead* of the robot. Pure: the agent feeds
+//! it readings as they arrive.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use ward_nav::{Layout, Mission};
+use ward_proto::{Id, IotReading, IotValue};
+
+/// Doors and beacons are looked for this far ahead on the route, m.
+pub const LOOK_AHEAD_M: f64 = 10.0;
+/// A door this far behind the robot still counts as ahead, m (the robot's
+/// body is still in its frame).
+const DOOR_BEHIND_M: f64 = 0.3;
+
+#[derive(Debug)]
+pub struct Surroundings {
+    layout: Arc<Layout>,
+    iot: HashMap<Id, IotReading>,
+    /// Arc length of each door / beacon along each leg.
+    door_s: [Vec<(Id, f64)>; 2],
+    beacon_s: [Vec<(Id, f64)>; 2],
+}
+
+impl Surroundings {
+    pub fn new(mission: &Mission) -> Self {
+        let along = |l: usize, p: [f64; 2]| mission.legs[l].path.project(p, None);
+        Surroundings {
+            layout: mission.layout.clone(),
+            iot: HashMap::new(),
+            door_s: [0, 1].map(|l| {
+                mission
+                    .layout
+                    .doors
+                    .iter()
+                    .filter_map(|d| {
+                        Some((Id::new(d.id.clone()).ok()?, along(l, d.rect.centre_m())))
+                    })
+                    .collect()
+            }),
+            beacon_s: [0, 1].map(|l| {
+                mission
+                    .layout
+                    .beacons
+                    .iter()
+                    .filter_map(|b| Some((Id::new(b.id.clone()).ok()?, along(l, b.pos_m))))
+                    .collect()
+            }),
+        }
+    }
+
+    /// Keeps the latest reading of each sensor.
+    pub fn on_reading(&mut self, r: IotReading) {
+        self.iot.insert(r.sensor.clone(), r);
+    }
+
+    /// Latest reading of a door sensor.
+    pub fn door_open_frac(&self, door: &Id) -> Option<f64> {
+        match self.iot.get(door).map(|r| &r.value) {
+            Some(IotValue::Door { open_frac }) => Some(*open_frac),
+            _ => None,
+        }
+    }
+
+    /// Nearest door ahead of arc length `s_m` on `leg`: its distance, m, and
+    /// its sensor's open fraction (open when it has not reported).
+    pub fn door_ahead(&self, leg: usize, s_m: f64) -> Option<(f64, f64)> {
+        self.door_s[leg]
+            .iter()
+            .filter(|(_, ds)| *ds > s_m - DOOR_BEHIND_M && *ds < s_m + LOOK_AHEAD_M)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(id, ds)| ((ds - s_m).max(0.0), self.door_open_frac(id).unwrap_or(1.0)))
+    }
+
+    /// Smallest range reported by a beacon ahead of `s_m` on `leg`, m (the
+    /// beacon's own reading, measured from where it hangs).
+    pub fn beacon_reading_ahead(&self, leg: usize, s_m: f64) -> Option<f64> {
+        self.beacon_s[leg]
+            .iter()
+            .filter(|(_, bs)| *bs > s_m && *bs < s_m + LOOK_AHEAD_M)
+            .filter_map(|(id, _)| match self.iot.get(id).map(|r| &r.value) {
+                Some(IotValue::Range { range_m, .. }) => Some(*range_m),
+                _ => None,
+            })
+            .reduce(f64::min)
+    }
+
+    /// People counted in the zone at `pos_m`.
+    pub fn zone_occupancy(&self, pos_m: [f64; 2]) -> Option<u32> {
+        let zone = self.layout.zone_at(pos_m).map(|z| z.name.clone());
+        self.iot.values().find_map(|r| match &r.value {
+            IotValue::Occupancy { zone: z, count } if Some(z) == zone.as_ref() => Some(*count),
+            _ => None,
+        })
+    }
+}
