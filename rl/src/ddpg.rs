@@ -509,7 +509,12 @@ mod tests {
             (c.actor_hidden.clone(), c.critic_hidden.clone()),
             (vec![40, 40], vec![60, 60])
         );
-        assert!((c.noise.sigma0 * f64::from(c.action_scale)).powi(2) - 40.0 < 1e-3);
+        // σ²₀ = 40 in paper units (cm/s)², i.e. σ₀ = √40 / 100 per normalised unit.
+        assert_eq!(c.action_scale, 100.0);
+        assert_eq!(c.noise.sigma0, 40f64.sqrt() / 100.0);
+        let sigma2_paper = (c.noise.sigma0 * f64::from(c.action_scale)).powi(2);
+        assert!((sigma2_paper - 40.0).abs() < 1e-9, "σ²₀ = {sigma2_paper}");
+        assert_eq!(c.noise.sigma_min, 0.0, "the paper has no floor");
         let d = Ddpg::new(c).unwrap();
         assert_eq!(d.actor().layer_sizes(), vec![8, 40, 40, 1]);
         assert_eq!(
