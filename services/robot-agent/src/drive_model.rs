@@ -21,7 +21,9 @@
 use serde::{Deserialize, Serialize};
 
 /// Parameters of the drive as the controller sees them. Every default is computed from the
-/// simulator's `DriveParams::default()` (see the module documentation for the algebra).
+/// drive's physical constants (see the module documentation for the algebra); the simulator
+/// models the same drive, and `tests/control.rs` (`drive_model_matches_the_sims_dynamics`)
+/// runs its dynamics to check this model against them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct DriveModel {
@@ -53,7 +55,9 @@ pub struct DriveModel {
 
 impl Default for DriveModel {
     fn default() -> Self {
-        // Simulator constants (DriveParams::default()), kept here only to document the fit.
+        // The drive's constants: wheel radius, gear ratio, k_t, k_e, winding resistance,
+        // viscous drag; Coulomb torque (gearbox + half the rolling resistance of 25 kg);
+        // effective mass with the wheels' and rotors' inertia.
         let r = 0.085_f64;
         let n = 20.0_f64;
         let kt = 0.080_f64;

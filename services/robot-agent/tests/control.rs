@@ -1,11 +1,13 @@
 //! Closed-loop tests of the robot agent's control logic: drive model, segmented PID,
 //! pure pursuit and the safety layer.
 //!
-//! `ward-sim` is not a dependency of this crate, so the plant here is a first-order-plus-
-//! friction model of the drive written for these tests (`Plant`): steady-state speed from
+//! The drive model is checked against the simulator's drive (`ward-sim`, a dev-dependency
+//! only) by running it. The SPID and safety loops run against a plant written for these
+//! tests (`Plant`), a first-order-plus-friction model of the drive: steady-state speed from
 //! the terminal voltage with a friction offset, a first-order lag, the current-limited
 //! acceleration, the brake, and an encoder-like measurement (mean speed over the tick plus
-//! noise). Its parameters deliberately differ from the controller's `DriveModel`.
+//! noise). Its parameters deliberately differ from the controller's `DriveModel`, so the
+//! loops are shown robust to a model that is not exact.
 
 use ward_nav::Path;
 use ward_proto::{Pose2, SafetyLimit};
@@ -13,6 +15,7 @@ use ward_robot_agent::drive_model::DriveModel;
 use ward_robot_agent::pursuit::{wrap_pi, PurePursuit};
 use ward_robot_agent::safety::{Proposal, SafeCommand, SafetyConfig, SafetyInput, SafetyLayer};
 use ward_robot_agent::spid::{Segment, Spid, SpidGains};
+use ward_sim::dynamics::{DiffDrive, DriveInput, DriveParams, Pose2 as SimPose};
 
 /// Control period of the robot agent (the simulator's tick), s.
 const DT_S: f64 = 0.1;
@@ -200,32 +203,112 @@ fn run_spid(gains: SpidGains, tau_s: f64, seed: u64) -> Tracking {
 
 // ---------------------------------------------------------------- drive model
 
+/// The simulator's drive (`ward_sim::dynamics`, default parameters) from rest,
+/// holding (left, right) duties for `secs` in 1 ms steps.
+fn sim_drive(duty: (f64, f64), secs: f64) -> DiffDrive {
+    let mut d = DiffDrive::new(DriveParams::default(), SimPose::default());
+    for _ in 0..(secs * 1000.0).round() as u64 {
+        d.step(
+            1e-3,
+            DriveInput {
+                duty_l: duty.0,
+                duty_r: duty.1,
+                brake: false,
+            },
+        );
+    }
+    d
+}
+
 #[test]
-fn drive_model_matches_sim_steady_state() {
+fn drive_model_matches_the_sims_dynamics() {
     let m = DriveModel::default();
-    assert!(
-        (m.top_speed_per_volt_mps - 0.05296).abs() < 1e-4,
-        "{}",
-        m.top_speed_per_volt_mps
+    let p = DriveParams::default();
+    assert_eq!((m.wheel_radius_m, m.track_m), (p.wheel_radius_m, p.track_m));
+    assert_eq!(m.max_duty, p.max_duty);
+
+    // Steady state: the speed the model gives a duty, at the battery voltage
+    // the sim's battery sags to, is the speed the sim's drive settles at.
+    for duty in [0.05, 0.1, 0.3, 0.6, 0.9, 1.0] {
+        let d = sim_drive((duty, duty), 4.0);
+        let vb = d.battery_v();
+        let model = m.speed_for_duty(duty, vb);
+        assert!(
+            (d.v_mps() - model).abs() < 1e-4,
+            "duty {duty}: sim {} m/s, model {model} m/s at {vb} V",
+            d.v_mps()
+        );
+        if d.v_mps() > 0.0 {
+            assert!((m.duty_for_speed(d.v_mps(), vb) - duty).abs() < 1e-3);
+        }
+    }
+    // The friction offset: below it the robot does not move, above it it does.
+    let vb = sim_drive((0.0, 0.0), 0.5).battery_v();
+    let d_offset = m.friction_offset_v / vb;
+    assert_eq!(
+        sim_drive((0.9 * d_offset, 0.9 * d_offset), 2.0).v_mps(),
+        0.0
     );
+    assert!(sim_drive((1.5 * d_offset, 1.5 * d_offset), 2.0).v_mps() > 0.005);
+    // Top speed at full duty.
+    let top = sim_drive((1.0, 1.0), 4.0);
+    assert!((top.v_mps() - m.speed_for_duty(1.0, top.battery_v())).abs() < 1e-4);
+
+    // Time constant: a small step (below the current limit) reaches 63 % of
+    // its final speed after τ (to the 1 ms step).
+    let duty = 0.1;
+    let v_final = sim_drive((duty, duty), 4.0).v_mps();
+    let mut d = DiffDrive::new(DriveParams::default(), SimPose::default());
+    let mut t63 = None;
+    for k in 1..=1000 {
+        d.step(
+            1e-3,
+            DriveInput {
+                duty_l: duty,
+                duty_r: duty,
+                brake: false,
+            },
+        );
+        if d.v_mps() >= 0.632 * v_final {
+            t63 = Some(k as f64 * 1e-3);
+            break;
+        }
+    }
+    let t63 = t63.expect("the step settles within 1 s");
     assert!(
-        (m.friction_offset_v - 0.2579).abs() < 1e-3,
-        "{}",
-        m.friction_offset_v
-    );
-    assert!(
-        (m.time_constant_s - 0.0847).abs() < 1e-3,
-        "{}",
+        (t63 - m.time_constant_s).abs() < 0.05 * m.time_constant_s,
+        "sim τ ≈ {t63} s, model {} s",
         m.time_constant_s
     );
+    // Current-limited acceleration: full duty from rest.
+    let mut d = sim_drive((1.0, 1.0), 0.02);
+    let v0 = d.v_mps();
+    for _ in 0..50 {
+        d.step(
+            1e-3,
+            DriveInput {
+                duty_l: 1.0,
+                duty_r: 1.0,
+                brake: false,
+            },
+        );
+    }
+    let a = (d.v_mps() - v0) / 0.05;
     assert!(
-        (m.max_accel_mps2 - 2.35).abs() < 0.02,
-        "{}",
+        (a - m.max_accel_mps2).abs() < 0.01 * m.max_accel_mps2,
+        "sim {a} m/s², model {} m/s²",
         m.max_accel_mps2
     );
-    // Top speed ≈ 1.3 m/s at full duty on a full battery under load.
-    let top = m.speed_for_duty(1.0, 25.4);
-    assert!((top - 1.33).abs() < 0.02, "{top}");
+
+    // A turn in place at 1 rad/s with the model's per-wheel duties.
+    let (l, r) = m.wheel_duties(0.0, 1.0, vb);
+    let d = sim_drive((l, r), 3.0);
+    let (l, r) = m.wheel_duties(0.0, 1.0, d.battery_v());
+    let d = sim_drive((l, r), 3.0);
+    assert!((d.omega_radps() - 1.0).abs() < 1e-3, "{}", d.omega_radps());
+    assert!(d.v_mps().abs() < 1e-6);
+
+    // The model's own algebra.
     for v in [0.05, 0.3, 0.9, 1.2] {
         let d = m.duty_for_speed(v, 24.0);
         assert!((m.speed_for_duty(d, 24.0) - v).abs() < 1e-9);
