@@ -232,7 +232,11 @@ impl RobotAgent {
             zone_speed_limit_mps: zone.map_or(OFF_MAP_SPEED_LIMIT_MPS, |z| z.speed_limit_mps),
             zone_accel_limit_mps2: zone.map_or(OFF_MAP_ACCEL_LIMIT_MPS2, |z| z.accel_limit_mps2),
             front_range_m: hw.front_range_m,
-            beacon_range_ahead_m: None,
+            beacon_range_ahead_m: self.surroundings.beacon_range_ahead(
+                self.progress.leg(),
+                self.progress.s_m(),
+                hw.t_s,
+            ),
             person_range_m: hw.person_range_m,
             sensor_age_s: est.sensor_age_s,
             estop: self.operator.estop,

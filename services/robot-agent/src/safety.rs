@@ -104,8 +104,9 @@ pub struct SafetyInput {
     pub zone_accel_limit_mps2: f64,
     /// Onboard forward range, m (non-finite or negative: 0, i.e. stop).
     pub front_range_m: f64,
-    /// Range reported by a corridor beacon ahead, if any, m (non-finite readings ignored:
-    /// messages are validated on receipt, a missing beacon is not an obstacle).
+    /// How far ahead along the route a corridor beacon sees a body, if one does, m
+    /// (`Surroundings::beacon_range_ahead`; non-finite values ignored: messages are
+    /// validated on receipt, a missing beacon is not an obstacle).
     pub beacon_range_ahead_m: Option<f64>,
     /// People detector: distance to the nearest person ahead in its warning field, m; large when nobody is seen.
     pub person_range_m: f64,
