@@ -1,6 +1,6 @@
 //! `cargo run --release -p ward-rl --example bench_learner -- [batch] [state_dim]`
 //!
-//! The learner's throughput on one thread (issue 3 §6), each figure beside a
+//! The learner's throughput on one thread (SPEC §8), each figure beside a
 //! reference measured in the same run:
 //! * DDPG updates/s at the given minibatch (default 256) with the paper's
 //!   40/60 networks and the robot's observation size (default 17);

@@ -1,7 +1,7 @@
 //! `cargo run --release -p ward --example bench_policy_swap -- [seconds] [rate_hz]`
 //!
-//! Weight publish → in use at the robot agent, over real Zenoh sessions
-//! . The closed loop runs in real time as in `ward up` (sim,
+//! Weight publish → in use at the robot agent, over real Zenoh sessions.
+//! The closed loop runs in real time as in `ward up` (sim,
 //! sensor gateway, teleop gateway and a `ddpg` robot agent, each on its own
 //! peer session over loopback TCP); a publisher session streams complete
 //! actor networks on `learner/policy` at `rate_hz` (default 5, 25× the

@@ -1,4 +1,4 @@
-//! The paper's figures from an evaluation (issue 3): Fig. 5 average reward
+//! The paper's figures from an evaluation (SPEC §5): Fig. 5 average reward
 //! per episode, Fig. 6 average Q per episode, Fig. 7 the speed response
 //! v / v_ref / v_plan of an evaluated `ddpg` trial, the noise-decay study
 //! (ξ from 0.999 to 0.99999) and the per-episode mean |v − v_ref| from which

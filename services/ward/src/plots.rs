@@ -1,4 +1,4 @@
-//! The paper's figures as files (issue 3): line charts written twice, as SVG
+//! The paper's figures as files: line charts written twice, as SVG
 //! and as PNG, with `plotters`. Text needs a TrueType font for the PNG; it is
 //! read once from `WARD_PLOT_FONT` or the usual Debian DejaVu paths
 //! (`fonts-dejavu-core`), so the binary embeds no font.
