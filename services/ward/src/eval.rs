@@ -235,7 +235,7 @@ fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Res
         if cfg.progress {
             eprintln!(
                 "training ddpg ({what}, training seed {seed}) online for {} episodes, weighting {:?}, xi {} ...",
-                t.episodes, t.weighting, t.noise_decay
+                t.episodes, t.learner.weighting, t.learner.ddpg.noise.decay
             );
         }
         let (report, policy) = crate::train::train(&t)?;
@@ -314,12 +314,12 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         trained = train_per_seed(cfg, tc, "weighted replay")?;
         if cfg.replay_study {
             let mut plain = tc.clone();
-            plain.weighting = ward_rl::Weighting::None;
+            plain.learner.weighting = ward_rl::Weighting::None;
             trained_plain = train_per_seed(cfg, &plain, "plain replay")?;
         }
         for &xi in &cfg.noise_study {
             let mut t = tc.clone();
-            t.noise_decay = xi;
+            t.learner.ddpg.noise.decay = xi;
             t.progress = false;
             let runs = train_per_seed(cfg, &t, &format!("noise study xi {xi}"))?;
             noise_study.extend(runs.into_iter().map(|r| r.report));
