@@ -430,6 +430,9 @@ struct EvalArgs {
     /// One JSON object on stdout instead of the table.
     #[arg(long)]
     json: bool,
+    /// Also write the JSON report to this file (the table still goes to stdout).
+    #[arg(long)]
+    json_out: Option<std::path::PathBuf>,
     #[arg(long)]
     spid_gains: Option<std::path::PathBuf>,
     /// Write every trial's trace as CSV into this folder.
@@ -701,6 +704,10 @@ fn main() -> anyhow::Result<()> {
                     None => None,
                 },
             })?;
+            if let Some(path) = &a.json_out {
+                std::fs::write(path, serde_json::to_vec_pretty(&report)?)
+                    .with_context(|| format!("write {}", path.display()))?;
+            }
             if a.json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
