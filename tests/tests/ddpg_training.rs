@@ -1,4 +1,4 @@
-//! Issue 3 end to end, in-process: `ddpg` trained online in the loop (learner
+//! The learned controller end to end, in-process: `ddpg` trained online in the loop (learner
 //! and robot agent as deployed, the paper's exploration and replay weighting)
 //! for 30 episodes, then evaluated beside `spid` on the same unseen seeds.
 
