@@ -5,6 +5,7 @@
 //! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics, the paper's tables;
 //! - [`figures`]: the paper's figures from an evaluation;
 //! - [`metrics`]: the paper's metrics over a recorded trace (pure);
+//! - [`tables`]: `ward eval`'s human-readable table and the paper's Tables 2–4;
 //! - [`plots`]: the paper's figures as SVG + PNG;
 //! - [`train`]: online DDPG training in the loop, per-episode curves;
 //! - [`tune`]: the reproducible SPID gain search;
@@ -20,6 +21,7 @@ pub mod metrics;
 pub mod plots;
 pub mod probe;
 pub mod router;
+pub mod tables;
 pub mod train;
 pub mod trial;
 pub mod tune;

@@ -711,7 +711,7 @@ fn main() -> anyhow::Result<()> {
             if a.json {
                 println!("{}", serde_json::to_string(&report)?);
             } else {
-                print!("{}", eval::table(&report));
+                print!("{}", ward::tables::table(&report));
             }
             Ok(())
         }
