@@ -203,10 +203,15 @@ def account(check_file):
         problems.append(f"{a['durable_timeouts']} commands sent before their row was committed")
     if a.get("acks_unmatched", 0):
         problems.append(f"{a['acks_unmatched']} robot acks found no row")
-    # Acks keep arriving while the check runs: the filled rows lie between the two reads.
-    if not (before.get("audit") or {}).get("acks_matched", 0) <= acked <= a.get("acks_matched", 0):
-        problems.append(f"{acked} rows filled by acks, gateway matched "
-                        f"{(before.get('audit') or {}).get('acks_matched')} … {a.get('acks_matched')}")
+    # Acks keep arriving while the check runs: the filled rows lie between the two
+    # reads. This run's gateway also fills an earlier run's rows (acks of commands
+    # the killed gateway sent arrive after the restart): each of its matches filled
+    # one row of some run, and every row of this run was filled by this run.
+    acked_all = sum(s["acked"] for s in chk["streams"])
+    matched_before = (before.get("audit") or {}).get("acks_matched", 0)
+    if not (matched_before <= acked_all and acked <= a.get("acks_matched", 0)):
+        problems.append(f"{acked} rows of this run ({acked_all} of all runs) filled by acks, "
+                        f"gateway matched {matched_before} … {a.get('acks_matched')}")
     # `missing` counts from 0, so a stream that does not start at 0 shows here too.
     for s in chk["streams"]:
         if not (s["missing"] == 0 and s["duplicates"] == 0):

@@ -16,6 +16,8 @@ const STALL_PLAN_MPS: f64 = 0.3;
 #[derive(Debug, Clone, Default)]
 pub struct StallGuard {
     held_s: f64,
+    /// The version `held_s` was counted under: a new version starts from 0.
+    held_version: Option<u64>,
     benched: Option<u64>,
     /// Policies benched so far.
     pub trips: u64,
@@ -45,6 +47,10 @@ impl StallGuard {
         if self.benched == Some(version) {
             return false;
         }
+        if self.held_version != Some(version) {
+            self.held_version = Some(version);
+            self.held_s = 0.0;
+        }
         let stalled = v_policy_mps < STALL_SPEED_MPS
             && v_mps.abs() < STALL_SPEED_MPS
             && v_plan_mps >= STALL_PLAN_MPS
@@ -69,6 +75,27 @@ impl StallGuard {
 mod tests {
     use super::super::policy_slot::PolicySlot;
     use super::*;
+
+    #[test]
+    fn a_new_version_gets_its_own_time_before_it_is_benched() {
+        let mut g = StallGuard::default();
+        let tick = 0.1;
+        // 19 s held still under version 1, then version 2 arrives and holds still too.
+        for _ in 0..190 {
+            assert!(!g.observe(1, tick, 0.0, 0.8, 0.0, false));
+        }
+        for _ in 0..199 {
+            assert!(
+                !g.observe(2, tick, 0.0, 0.8, 0.0, false),
+                "benched on version 1's time"
+            );
+        }
+        assert!(
+            g.observe(2, tick, 0.0, 0.8, 0.0, false),
+            "benched after 20 s of its own"
+        );
+        assert!(g.benched(Some(2)) && !g.benched(Some(1)));
+    }
 
     #[test]
     fn a_policy_that_stalls_the_robot_is_benched_until_the_next_version() {
