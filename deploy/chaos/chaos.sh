@@ -13,7 +13,9 @@
 #   (the audit trail's owner), kill -9 router-ward, docker pause of the ops
 #   node (router-ops + teleop-gateway) for 30 s.
 # Asserts (exit 1 with the reason): 0 collisions; the robot reaches B and
-# keeps driving (ddpg, or the spid fallback before a policy arrives); every
+# keeps driving (ddpg, or the spid fallback before a policy arrives or while
+# the stall guard benches one); a policy version the learner sends after the
+# last fault healed reaches the robot and is put in use; every
 # service reconnects within RECOVERY_BOUND_S after each fault heals; the
 # learner resumes from its checkpoint; no experience batch is lost (the
 # learner has accepted, in order, every batch the robot numbered); no audit
@@ -336,6 +338,8 @@ fault_ctl
 human "ops paused"
 sleep_until $((t_cut + PAUSE_S))
 docker unpause "$(cname router-ops)" "$(cname teleop-gateway)" >/dev/null
+# Container logs are stamped in UTC with this layout; lines at or after it came after the last heal.
+HEAL_TS="$(date -u +%Y-%m-%dT%H:%M:%S)"
 say "heal: ops node unpaused"
 dash_back "ops pause"
 recover "ops pause" monitor-ops down
@@ -349,6 +353,11 @@ kv faults "$FAULTS"; kv faults_under_ddpg "$FAULTS_UNDER_DDPG"
 say "waiting for the robot to reach B and for the learner to hold all experience"
 # The monitor's poses every 3 s, summed: how far the robot drove after the last fault healed.
 xy() { local t; t="$(g -o '"tel":{[^}]*}' <<<"$1")"; echo "$(json_num "$t" x_m) $(json_num "$t" y_m)"; }
+# Policy versions the robot put in use after the last heal (all its runs' logs).
+versions_after_heal() {
+    docker logs "$(cname robot-agent)" 2>&1 | awk -v t="$HEAL_TS" '$1 >= t && /policy in use/' \
+        | g -o 'version=[0-9]*' | cut -d= -f2 | tr '\n' ' '
+}
 deadline=$((SECONDS + ${FINAL_WAIT_S:-240}))
 since=$SECONDS
 driven=0
@@ -361,8 +370,10 @@ while true; do
     prev="$cur"
     b="$(json_num "$w" b_arrivals)"
     # Reached B, 30 s past the heal, and 5 m driven since (arriving at B just
-    # then means a 20 s dwell and a turn before it moves again: wait for it).
-    [[ "${b:-0}" -ge 1 ]] && (( SECONDS - since >= 30 )) && awk "BEGIN{exit !($driven >= 5.0)}" && break
+    # then means a 20 s dwell and a turn before it moves again: wait for it),
+    # and a policy version the learner sent after the heal is in use.
+    [[ "${b:-0}" -ge 1 ]] && (( SECONDS - since >= 30 )) && awk "BEGIN{exit !($driven >= 5.0)}" \
+        && [[ -n "$(versions_after_heal)" ]] && break
     (( SECONDS < deadline )) || break
 done
 tel2="$(g -o '"tel":{[^}]*}' <<<"$w")"
@@ -377,8 +388,14 @@ say "robot: arrivals at B ${b:-0}; drove ${driven} m in the $((SECONDS - since))
 awk "BEGIN{exit !($driven >= 5.0)}" || fail "the robot is not driving (drove $driven m after the last fault)"
 kv collisions "${coll:-null}"; kv b_arrivals "${b:-0}"; kv driven_after_faults_m "$driven"
 kv controller "\"$ctrl\""; kv policy_version "${pol:-null}"
-# Weights reached the robot through the faults: it ends on a learned policy.
-[[ -n "$pol" && "$pol" != null ]] || fail "the robot never received a policy from the learner"
+# Weights reach the robot through the faults: a version sent after the last
+# heal was put in use. Whether it still drives at the end is the stall
+# guard's call (an immature policy that holds the robot still is benched and
+# SPID drives until the next version): reported, not asserted.
+after_heal="$(versions_after_heal)"
+say "policy: versions put in use after the last heal: ${after_heal:-none}; in use at the end: ${pol:-none}$([[ "$pol" == null || -z "$pol" ]] && echo ' (benched or none: spid drives)')"
+[[ -n "$after_heal" ]] || fail "no policy version from the learner reached the robot after the last fault healed"
+kv policy_versions_after_heal "\"${after_heal% }\""
 
 # No experience batch lost: the learner takes the stream strictly in order, so
 # once it has accepted up to the robot's numbering, every batch got there once.

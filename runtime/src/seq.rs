@@ -44,6 +44,15 @@ impl SeqTracker {
             SeqEvent::Stale
         }
     }
+
+    /// The last [`SeqEvent::Stale`] for (`src`, `key`) was the source
+    /// numbering from the start again (it restarted), not a late message:
+    /// `seq` is its newest number now.
+    pub fn rebase(&mut self, src: &str, key: &str, seq: u64) {
+        self.next
+            .insert((src.to_string(), key.to_string()), seq + 1);
+        self.stale = self.stale.saturating_sub(1);
+    }
 }
 
 #[cfg(test)]
@@ -59,5 +68,10 @@ mod tests {
         assert_eq!(t.observe("a", "k", 7), SeqEvent::Stale);
         assert_eq!(t.observe("b", "k", 0), SeqEvent::InOrder);
         assert_eq!((t.gaps, t.missing, t.stale), (1, 2, 1));
+        // "a" restarts and numbers from 0 again.
+        assert_eq!(t.observe("a", "k", 0), SeqEvent::Stale);
+        t.rebase("a", "k", 0);
+        assert_eq!(t.observe("a", "k", 1), SeqEvent::InOrder);
+        assert_eq!((t.gaps, t.stale), (1, 1));
     }
 }

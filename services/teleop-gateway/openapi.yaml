@@ -58,7 +58,7 @@ components:
       properties:
         site: { type: string }
         robot: { type: string }
-        now_s: { type: number, nullable: true, description: Ward clock now, s }
+        now_s: { type: number, nullable: true, description: "Ward clock now, s" }
         clock: { type: string, enum: [sim, unix] }
         telemetry:
           type: object
@@ -73,9 +73,9 @@ components:
             v_plan_mps: { type: number }
             estop: { type: boolean }
         telemetry_age_s: { type: number, nullable: true, description: "Ward-clock age of that telemetry (now − its stamp), s" }
-        telemetry_received_ago_s: { type: number, nullable: true, description: wall time since it arrived, s }
+        telemetry_received_ago_s: { type: number, nullable: true, description: "wall time since it arrived, s" }
         downlink_delay_s: { type: number, nullable: true }
-        uplink_delay_s: { type: number, nullable: true, description: applied_at − issued_at of the newest ack, s }
+        uplink_delay_s: { type: number, nullable: true, description: "applied_at − issued_at of the newest ack, s" }
         driver: { $ref: "#/components/schemas/Driver" }
         v_ref: { type: object, nullable: true }
         last_human_command: { type: object, nullable: true }
@@ -84,6 +84,7 @@ components:
           required: [late, message]
           properties:
             late: { type: boolean }
+            uplink_delay_s: { type: number, nullable: true, description: "how late the newest acknowledged command reached the robot (applied − issued), s" }
             robot_cmd_age_s: { type: number, nullable: true }
             unacked_s: { type: number, nullable: true }
             telemetry_age_s: { type: number, nullable: true }
@@ -92,9 +93,13 @@ components:
           type: object
           description: messages handled this run; script_sent + human_sent = the numbered commands and E-stops published
           properties:
+            telemetry: { type: integer, description: telemetry frames received }
             script_sent: { type: integer }
+            script_muted: { type: integer, description: scripted intents not sent because a human held control }
             human_sent: { type: integer }
             acks: { type: integer }
+            sensor_readings: { type: integer, description: IoT sensor readings received }
+            policies: { type: integer, description: policy updates received from the learner }
         audit:
           type: object
           required: [run, written, acks_matched, acks_unmatched, failures, durable_timeouts]
@@ -321,7 +326,7 @@ paths:
       summary: Take control of the robot (one driver at a time; the scripted operator yields)
       x-min-role: operator
       parameters:
-        - { name: force, in: query, description: admin only, take it from another driver, schema: { type: boolean, default: false } }
+        - { name: force, in: query, description: "admin only, take it from another driver", schema: { type: boolean, default: false } }
       responses:
         "200": { description: you drive, content: { application/json: { schema: { $ref: "#/components/schemas/Control" } } } }
         "401": { $ref: "#/components/responses/Unauthenticated" }

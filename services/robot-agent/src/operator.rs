@@ -1,12 +1,20 @@
 //! [`OperatorLink`]: the robot's side of the operator's commands — the mode,
-//! the latest speed command and its age, the E-stop, the sequence check that
-//! keeps a stale command from rolling the robot back, and the acks owed for
+//! the latest speed command and its age, the E-stop, the staleness check that
+//! keeps a late command from rolling the robot back, and the acks owed for
 //! every command and E-stop taken in. Pure: the agent decodes, this decides.
+//!
+//! A command numbered below the newest taken from its sender is stale (late
+//! or a duplicate), unless the sender issued it later (Ward clock): then the
+//! sender restarted and numbers from 0 again. Its new run's commands are
+//! taken, not dropped as stale until the numbers catch up, and the dead run's
+//! still in flight are stale.
 
+use std::collections::HashMap;
 use ward_proto::{
     AckOutcome, Action, CommandAck, CommandSample, EStop, Envelope, Goal, Id, LastCommand, Mode,
     OperatorCommand,
 };
+
 use ward_runtime::{SeqEvent, SeqTracker};
 
 /// A speed command as received: what was asked, and when it was issued.
@@ -57,6 +65,13 @@ pub struct OperatorLink {
     last_cmd: Option<ReceivedCommand>,
     pending_acks: Vec<PendingAck>,
     seq: SeqTracker,
+    /// Issue time of the newest command taken from each (sender, key), Ward clock s.
+    newest_issued_s: HashMap<(String, String), f64>,
+    /// Issue time of the first command of each (sender, key)'s current run,
+    /// once it has restarted, Ward clock s.
+    run_start_s: HashMap<(String, String), f64>,
+    /// Senders seen numbering from the start again (restarted).
+    pub sender_restarts: u64,
 }
 
 impl Default for OperatorLink {
@@ -67,6 +82,9 @@ impl Default for OperatorLink {
             last_cmd: None,
             pending_acks: Vec::new(),
             seq: SeqTracker::default(),
+            newest_issued_s: HashMap::new(),
+            run_start_s: HashMap::new(),
+            sender_restarts: 0,
         }
     }
 }
@@ -92,15 +110,31 @@ impl OperatorLink {
     pub fn on_command(&mut self, key: &str, env: Envelope<OperatorCommand>) -> Applied {
         let ev = self.seq.observe(&env.src, key, env.seq);
         let cmd = env.body;
-        let (outcome, applied) = match ev {
-            // A command older than one already applied must not roll the robot back.
-            SeqEvent::Stale => (
+        let slot = (env.src.clone(), key.to_string());
+        let newest = self.newest_issued_s.get(&slot).copied();
+        let run_start = self.run_start_s.get(&slot).copied();
+        // A command older than one already applied must not roll the robot
+        // back: numbered below the newest and not issued later (late or
+        // duplicate), or issued before its sender's restart (a dead run's).
+        let stale = (ev == SeqEvent::Stale && newest.is_none_or(|t| cmd.issued_at_s <= t))
+            || run_start.is_some_and(|r| cmd.issued_at_s < r);
+        if ev == SeqEvent::Stale && !stale {
+            // Numbered below what came before but issued later: the sender restarted.
+            self.seq.rebase(&env.src, key, env.seq);
+            self.run_start_s.insert(slot.clone(), cmd.issued_at_s);
+            self.sender_restarts += 1;
+            tracing::info!(src = %env.src, key, seq = env.seq, "command sender restarted: its numbering began again");
+        }
+        let (outcome, applied) = match stale {
+            true => (
                 AckOutcome::Rejected {
                     reason: "stale: a newer command was already applied".into(),
                 },
                 Applied::Nothing,
             ),
-            SeqEvent::InOrder | SeqEvent::Gap { .. } => {
+            false => {
+                let t = newest.map_or(cmd.issued_at_s, |t| t.max(cmd.issued_at_s));
+                self.newest_issued_s.insert(slot, t);
                 let applied = match cmd.action {
                     Action::Speed { v_mps } => {
                         self.last_cmd = Some(ReceivedCommand {
@@ -157,5 +191,55 @@ impl OperatorLink {
     /// The acks owed, oldest first.
     pub fn take_acks(&mut self) -> std::vec::Drain<'_, PendingAck> {
         self.pending_acks.drain(..)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn speed(seq: u64, issued_at_s: f64, v_mps: f64) -> Envelope<OperatorCommand> {
+        Envelope {
+            v: 1,
+            src: "teleop-gateway/main".into(),
+            seq,
+            stamp_s: issued_at_s,
+            body: OperatorCommand {
+                robot: Id::new("r1").expect("id"),
+                operator: "op".into(),
+                issued_at_s,
+                action: Action::Speed { v_mps },
+            },
+        }
+    }
+
+    fn taken(a: Applied) -> bool {
+        matches!(a, Applied::Speed(_))
+    }
+
+    #[test]
+    fn a_late_command_is_stale_but_a_restarted_sender_is_heard() {
+        let mut link = OperatorLink::default();
+        let k = "ward/gh1/robot/r1/cmd";
+        for i in 0..5 {
+            assert!(taken(link.on_command(k, speed(i, 10.0 + i as f64, 0.5))));
+        }
+        // Reordered: number 2 again, issued before the newest: never applied.
+        assert!(!taken(link.on_command(k, speed(2, 12.0, 0.1))));
+        assert_eq!(link.command_mps(), 0.5);
+        // The gateway restarts and numbers from 0, issuing later on the Ward clock.
+        assert!(taken(link.on_command(k, speed(0, 30.0, 0.8))));
+        assert!(taken(link.on_command(k, speed(1, 30.5, 0.9))));
+        assert_eq!((link.command_mps(), link.sender_restarts), (0.9, 1));
+        // A late one of the first run is still stale, and the same message twice too.
+        assert!(!taken(link.on_command(k, speed(4, 14.0, 0.1))));
+        assert!(!taken(link.on_command(k, speed(1, 30.5, 0.9))));
+        assert_eq!(link.sender_restarts, 1);
+        let outcomes: Vec<bool> = link
+            .take_acks()
+            .map(|a| a.outcome == AckOutcome::Applied)
+            .collect();
+        assert_eq!(outcomes.iter().filter(|a| !**a).count(), 3);
+        assert_eq!(outcomes.len(), 10);
     }
 }

@@ -4,7 +4,8 @@
 //! allowed calls the documented success status with the schema's required
 //! fields; driving needs control (409 without); bad input is a 4xx JSON
 //! error; the WebSocket checks the cookie and the Origin; logins are
-//! throttled (429). Every command lands in the SQLite audit trail.
+//! throttled (429). Every command lands in the SQLite audit trail. The
+//! document has no key without a value (the mark of an unquoted comma).
 
 mod common;
 
@@ -15,6 +16,39 @@ use serde_yaml::Value as Y;
 
 fn spec() -> Y {
     serde_yaml::from_str(include_str!("../openapi.yaml")).expect("openapi.yaml parses")
+}
+
+/// Keys with no value, by path. The document has none on purpose: one
+/// means a plain scalar with `, ` inside a flow mapping, which YAML splits
+/// into a second key (`{ description: a, b }` is `description: a` and `b:`).
+fn keys_without_value(v: &Y, at: &str, out: &mut Vec<String>) {
+    match v {
+        Y::Mapping(m) => {
+            for (k, x) in m {
+                let here = format!("{at}/{}", k.as_str().unwrap_or("?"));
+                if x.is_null() {
+                    out.push(here.clone());
+                }
+                keys_without_value(x, &here, out);
+            }
+        }
+        Y::Sequence(s) => {
+            for (i, x) in s.iter().enumerate() {
+                keys_without_value(x, &format!("{at}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+#[test]
+fn openapi_yaml_has_no_keys_without_value() {
+    let mut stray = Vec::new();
+    keys_without_value(&spec(), "", &mut stray);
+    assert!(
+        stray.is_empty(),
+        "openapi.yaml: keys without a value (quote the scalar before them): {stray:?}"
+    );
 }
 
 fn resolve<'a>(spec: &'a Y, v: &'a Y) -> &'a Y {

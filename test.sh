@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Runs every test of the workspace, after installing what the tests need and
+# the machine lacks (README "The two commands"). Idempotent: on a machine
+# that has it all, it only runs `cargo test --workspace`. Extra arguments go
+# to `cargo test` instead of `--workspace` (e.g. `./test.sh -p ward-sim`).
+#
+# From Debian (apt-get, as root or through sudo), only when missing:
+# - fonts-dejavu-core: the figure writer's test draws PNG text with DejaVu Sans;
+# - debootstrap, docker-compose, python3: the chaos test
+#   (services/ward/tests/chaos.rs) builds the base image locally (no image
+#   registry), runs the compose deployment and drives it with
+#   deploy/chaos/dash.py (standard library only);
+# - chromium, chromium-driver: the dashboard's real-browser test
+#   (tests/tests/dashboard_browser.rs).
+# The tests themselves create their Python venvs from PyPI under target/ on
+# first use (gymnasium for the Pendulum cross-check, the OpenAPI validator).
+# Needs the Rust toolchain and a running Docker engine; says so if either is missing.
+set -euo pipefail
+cd "$(dirname "$0")"
+command -v cargo >/dev/null || { echo "test.sh: cargo is not installed (https://rustup.rs)" >&2; exit 1; }
+echo "== toolchain: $(cargo --version)"
+need_apt=()
+[ -f /usr/share/fonts/truetype/dejavu/DejaVuSans.ttf ] || need_apt+=(fonts-dejavu-core)
+command -v debootstrap >/dev/null || need_apt+=(debootstrap)
+command -v python3 >/dev/null || need_apt+=(python3)
+docker compose version >/dev/null 2>&1 || command -v docker-compose >/dev/null || need_apt+=(docker-compose)
+command -v chromium >/dev/null || need_apt+=(chromium)
+command -v chromedriver >/dev/null || need_apt+=(chromium-driver)
+python3 -c 'import venv, ensurepip' 2>/dev/null || need_apt+=(python3-venv)
+if ((${#need_apt[@]})); then
+    echo "== apt-get install ${need_apt[*]}"
+    if [[ "$(id -u)" == 0 ]]; then sudo=()
+    elif command -v sudo >/dev/null; then sudo=(sudo)
+    else echo "test.sh: needs root (or sudo) to install ${need_apt[*]}" >&2; exit 1; fi
+    command -v apt-get >/dev/null || { echo "test.sh: no apt-get here: install ${need_apt[*]} by hand" >&2; exit 1; }
+    "${sudo[@]}" apt-get -o DPkg::Lock::Timeout=600 update -qq
+    "${sudo[@]}" env DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=600 install -y -qq "${need_apt[@]}" >/dev/null
+fi
+command -v docker >/dev/null || { echo "test.sh: docker is not installed: the chaos test needs a Docker engine" >&2; exit 1; }
+docker info >/dev/null 2>&1 || { echo "test.sh: the Docker engine is not running (or not reachable by $(id -un)): the chaos test needs it" >&2; exit 1; }
+if (($#)); then exec cargo test "$@"; fi
+exec cargo test --workspace
