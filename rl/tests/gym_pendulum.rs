@@ -1,94 +1,23 @@
 //! Cross-check of `ward_rl::Pendulum` against Gymnasium's own `Pendulum-v1`.
 //!
-//! Python comes from `WARD_GYM_PYTHON` if set, else a venv at `<workspace>/target/gym-venv`
-//! created once (`python3 -m venv` + `pip install gymnasium numpy`) under a lock file so
-//! parallel test runs don't race. If neither works the test FAILS with the reason: a
-//! silent pass would hide that the port was never checked.
+//! Python comes from `WARD_GYM_PYTHON` if set, else the venv `<workspace>/target/gym-venv`
+//! with `gymnasium` and `numpy` ([`ward_testkit::python_venv`]). If neither works the test
+//! FAILS with the reason: a silent pass would hide that the port was never checked.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{json, Value};
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant, SystemTime};
 use ward_rl::Pendulum;
-
-fn run(cmd: &mut Command) -> Result<(), String> {
-    let out = cmd
-        .output()
-        .map_err(|e| format!("cannot run {cmd:?}: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "{cmd:?} failed: {}\n{}",
-            out.status,
-            String::from_utf8_lossy(&out.stderr)
-        ))
-    }
-}
-
-fn gym_python() -> Result<PathBuf, String> {
-    if let Ok(p) = std::env::var("WARD_GYM_PYTHON") {
-        return Ok(PathBuf::from(p));
-    }
-    let target = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target");
-    let venv = target.join("gym-venv");
-    let python = venv.join("bin/python");
-    let ready = venv.join(".ward-ready");
-    let lock = target.join("gym-venv.lock");
-    std::fs::create_dir_all(&target).map_err(|e| format!("create {target:?}: {e}"))?;
-    let deadline = Instant::now() + Duration::from_secs(900);
-    loop {
-        if ready.exists() {
-            return Ok(python);
-        }
-        match std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&lock)
-        {
-            Ok(_) => {
-                let res = (|| {
-                    run(Command::new("python3").args(["-m", "venv"]).arg(&venv))?;
-                    run(Command::new(&python).args([
-                        "-m",
-                        "pip",
-                        "install",
-                        "-q",
-                        "gymnasium",
-                        "numpy",
-                    ]))?;
-                    std::fs::write(&ready, b"ok").map_err(|e| e.to_string())
-                })();
-                let _ = std::fs::remove_file(&lock);
-                res.map_err(|e| format!("setting up the gymnasium venv at {venv:?} failed: {e}"))?;
-                return Ok(python);
-            }
-            Err(_) => {
-                // Another test process is installing; a lock older than 20 min is stale.
-                let age = std::fs::metadata(&lock)
-                    .and_then(|m| m.modified())
-                    .ok()
-                    .and_then(|t| SystemTime::now().duration_since(t).ok());
-                if age.is_some_and(|a| a > Duration::from_secs(1200)) {
-                    let _ = std::fs::remove_file(&lock);
-                }
-                if Instant::now() > deadline {
-                    return Err(format!("timed out waiting for {lock:?}"));
-                }
-                std::thread::sleep(Duration::from_millis(500));
-            }
-        }
-    }
-}
 
 #[test]
 fn pendulum_matches_gymnasium() {
-    let python = gym_python().unwrap_or_else(|e| {
-        panic!("gymnasium reference unavailable (set WARD_GYM_PYTHON or allow PyPI): {e}")
-    });
+    let python = ward_testkit::python_venv("gym-venv", &["gymnasium", "numpy"], "WARD_GYM_PYTHON")
+        .unwrap_or_else(|e| {
+            panic!("gymnasium reference unavailable (set WARD_GYM_PYTHON or allow PyPI): {e}")
+        });
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let mut episodes = Vec::new();
     let mut total = 0;

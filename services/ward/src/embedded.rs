@@ -74,9 +74,48 @@ pub async fn run(
     shutdown: watch::Receiver<bool>,
     log_status: bool,
 ) -> anyhow::Result<Outcome> {
-    let mesh = ZenohConfig::loopback_mesh(PEERS)?;
+    run_with_clients(scenario, &[], shutdown, log_status).await
+}
+
+/// Where `ward up` lets other Zenoh clients in by default (`proto/README.md`).
+pub const CLIENT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Like [`run`], with the status monitor's session also listening on
+/// `client_endpoints`: the door for clients outside the process (peers or
+/// clients of any language), which then reach every service through it.
+pub async fn run_with_clients(
+    scenario: &Trial,
+    client_endpoints: &[String],
+    shutdown: watch::Receiver<bool>,
+    log_status: bool,
+) -> anyhow::Result<Outcome> {
+    let mut mesh = ZenohConfig::loopback_mesh(PEERS)?;
+    mesh[MONITOR_PEER]
+        .listen
+        .extend(client_endpoints.iter().cloned());
     run_on(scenario, &mesh, shutdown, log_status).await
 }
+
+/// Fails with a clear error if a `tcp/HOST:PORT` endpoint's port is taken
+/// (zenoh's own error names neither the port nor the likely cause).
+pub fn check_free(endpoints: &[String]) -> anyhow::Result<()> {
+    for e in endpoints {
+        let Some(addr) = e.strip_prefix("tcp/") else {
+            continue;
+        };
+        let addr = addr.split('#').next().unwrap_or(addr);
+        if let Err(err) = std::net::TcpListener::bind(addr) {
+            anyhow::bail!(
+                "cannot listen for Zenoh clients on {e}: {err} (is another `ward up` or a zenohd running? \
+                 --zenoh-listen tcp/127.0.0.1:PORT picks another port, --zenoh-listen none opens none)"
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Index in the mesh of the status monitor's session (the one clients join).
+const MONITOR_PEER: usize = 4;
 
 /// Sessions `run` opens: sim, sensor gateway, teleop gateway, robot agent, status monitor, learner.
 pub const PEERS: usize = 6;

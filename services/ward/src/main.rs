@@ -338,6 +338,16 @@ struct UpArgs {
     common: Common,
     #[command(flatten)]
     dash: DashArgs,
+    /// Where other Zenoh clients (another language's, `ward probe`) join the
+    /// running services, e.g. `tcp/0.0.0.0:7447`; repeatable; `none`: no
+    /// door, the services talk only among themselves.
+    #[arg(
+        long,
+        env = "WARD_ZENOH_LISTEN",
+        value_delimiter = ',',
+        default_value = ward::embedded::CLIENT_ENDPOINT
+    )]
+    zenoh_listen: Vec<String>,
 }
 
 #[derive(Args)]
@@ -653,9 +663,19 @@ async fn run_service(
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    // In one process every endpoint is in-process: zenoh 1.10's start-up
+    // bookkeeping misses a loopback link whose declarations arrive before its
+    // connector learns the peer's id, waits out the scouting delay and warns
+    // though the link is up. `ward up` keeps that module to errors, so a
+    // warning in its log always means something is wrong; services that
+    // connect across a network keep its warnings (a router not reached).
+    let default_filter = match cli.cmd {
+        Cmd::Up(_) => "info,zenoh=warn,zenoh::net::runtime::orchestrator=error",
+        _ => "info,zenoh=warn",
+    };
     let filter = || {
         tracing_subscriber::EnvFilter::try_from_default_env()
-            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"))
+            .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter))
     };
     let fmt = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
@@ -772,6 +792,9 @@ fn main() -> anyhow::Result<()> {
             rt.block_on(async move {
                 match cmd {
                     Cmd::Up(a) => {
+                        let doors: Vec<String> =
+                            a.zenoh_listen.into_iter().filter(|e| e != "none").collect();
+                        embedded::check_free(&doors)?;
                         let mut sc = scenario(&a.common, false)?;
                         sc.dashboard = a.dash.config()?;
                         tracing::info!(
@@ -782,7 +805,7 @@ fn main() -> anyhow::Result<()> {
                             a.common.delay
                         );
                         let stop = shutdown_on_ctrl_c();
-                        let out = embedded::run(&sc, stop, true).await?;
+                        let out = embedded::run_with_clients(&sc, &doors, stop, true).await?;
                         tracing::info!("stopped cleanly after {} control ticks", out.agent_ticks);
                         Ok(())
                     }
