@@ -27,13 +27,21 @@ x-ward: &ward
     driver: json-file
     options: { max-size: "20m", max-file: "3" }
 
+# Each node's settings are one file, deploy/nodes/<node>.toml, mounted at
+# /etc/ward/node.toml (`--config`, WARD_CONFIG). The variables here are the
+# deployment's knobs, which win over the file (hospital.sh, the chaos test).
+x-knobs: &knobs
+  RUST_LOG: ${WARD_RUST_LOG:-info,zenoh=warn}
+  WARD_CONFIG: /etc/ward/node.toml
+  WARD_SEED: ${WARD_SEED:-1}
+  WARD_CONTROLLER: ${WARD_CONTROLLER:-ddpg}
+  WARD_DELAY: ${WARD_DELAY:-30}
+
+# The read-only monitors (`ward probe`) take their settings from variables.
 x-env: &env
   RUST_LOG: ${WARD_RUST_LOG:-info,zenoh=warn}
   WARD_SITE: ${WARD_SITE:-gh1}
   WARD_ROBOT: ${WARD_ROBOT:-r1}
-  WARD_SEED: ${WARD_SEED:-1}
-  WARD_CONTROLLER: ${WARD_CONTROLLER:-ddpg}
-  WARD_DELAY: ${WARD_DELAY:-30}
   WARD_ZENOH_MODE: client
   WARD_ZENOH_CONFIG: /etc/ward/zenoh/client.json5
   WARD_ZENOH_PASSWORD_FILE: /run/secrets/zenoh-password
@@ -56,8 +64,7 @@ x-router-sysctls: &router-sysctls
 
 x-router-env: &router-env
   RUST_LOG: ${WARD_ROUTER_RUST_LOG:-info,zenoh=warn}
-  WARD_ZENOH_CONFIG: /etc/ward/zenoh/router.json5
-  WARD_ZENOH_PASSWORD_FILE: /run/secrets/zenoh-password
+  WARD_CONFIG: /etc/ward/node.toml
 
 services:
   # ---------------------------------------------------------------- ops node
@@ -68,10 +75,9 @@ services:
     sysctls: *router-sysctls
     environment:
       <<: *router-env
-      WARD_ZENOH_USER: router-ops
-      WARD_ZENOH_CONNECT: tls/router-ward:7447
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ops.toml:/etc/ward/node.toml:ro
       - ./secrets/ca.pem:/run/secrets/ca.pem:ro
       - ./secrets/router-ops.pem:/run/secrets/router.pem:ro
       - ./secrets/router-ops.key:/run/secrets/router.key:ro
@@ -89,15 +95,10 @@ services:
     <<: *ward
     command: ["teleop-gateway"]
     environment:
-      <<: *env
-      WARD_ZENOH_USER: teleop-gateway
-      WARD_ZENOH_CONNECT: tcp/router-ops:7448
-      # The dashboard (HTTP API + UI) of the teleop gateway.
-      WARD_HTTP_LISTEN: 0.0.0.0:8080
-      WARD_AUDIT_DB: /var/lib/ward/audit/audit.db
-      WARD_USERS_FILE: /var/lib/ward/audit/users.toml
+      <<: *knobs
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ops.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/teleop-gateway:/run/secrets/zenoh-password:ro
       - audit:/var/lib/ward/audit
     ports:
@@ -130,9 +131,9 @@ services:
     sysctls: *router-sysctls
     environment:
       <<: *router-env
-      WARD_ZENOH_USER: router-ward
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/ca.pem:/run/secrets/ca.pem:ro
       - ./secrets/router-ward.pem:/run/secrets/router.pem:ro
       - ./secrets/router-ward.key:/run/secrets/router.key:ro
@@ -150,11 +151,10 @@ services:
     <<: *ward
     command: ["sim"]
     environment:
-      <<: *env
-      WARD_ZENOH_USER: sim
-      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+      <<: *knobs
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/sim:/run/secrets/zenoh-password:ro
     networks: [ward]
     depends_on: [router-ward]
@@ -166,11 +166,10 @@ services:
     <<: *ward
     command: ["sensor-gateway"]
     environment:
-      <<: *env
-      WARD_ZENOH_USER: sensor-gateway
-      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+      <<: *knobs
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/sensor-gateway:/run/secrets/zenoh-password:ro
     networks: [ward]
     depends_on: [router-ward]
@@ -182,12 +181,10 @@ services:
     <<: *ward
     command: ["robot-agent"]
     environment:
-      <<: *env
-      WARD_ZENOH_USER: robot-agent
-      WARD_ZENOH_CONNECT: tcp/router-ward:7448
-      WARD_AGENT_STATE_DIR: /var/lib/ward/agent
+      <<: *knobs
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/robot-agent:/run/secrets/zenoh-password:ro
       - agent-state:/var/lib/ward/agent
     networks: [ward]
@@ -217,10 +214,9 @@ services:
     sysctls: *router-sysctls
     environment:
       <<: *router-env
-      WARD_ZENOH_USER: router-compute
-      WARD_ZENOH_CONNECT: tls/router-ward:7447
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/compute.toml:/etc/ward/node.toml:ro
       - ./secrets/ca.pem:/run/secrets/ca.pem:ro
       - ./secrets/router-compute.pem:/run/secrets/router.pem:ro
       - ./secrets/router-compute.key:/run/secrets/router.key:ro
@@ -238,14 +234,12 @@ services:
     <<: *ward
     command: ["learner"]
     environment:
-      <<: *env
-      WARD_ZENOH_USER: learner
-      WARD_ZENOH_CONNECT: tcp/router-compute:7448
-      WARD_LEARNER_CHECKPOINT: /var/lib/ward/learner/learner.ckpt
+      <<: *knobs
       # Transitions before the first update (the paper's 1000 = 500 s of driving).
       WARD_LEARNER_WARMUP_TRANSITIONS: ${WARD_LEARNER_WARMUP_TRANSITIONS:-1000}
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/compute.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/learner:/run/secrets/zenoh-password:ro
       - checkpoints:/var/lib/ward/learner
     networks: [compute]

@@ -14,6 +14,7 @@
 //! - [`bench_dash`]: `ward bench-dashboard`, dashboard clients against the live control loop.
 
 pub mod bench_dash;
+pub mod config_file;
 pub mod embedded;
 pub mod eval;
 pub mod figures;

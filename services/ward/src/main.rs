@@ -30,6 +30,46 @@ struct Cli {
     cmd: Cmd,
 }
 
+/// The command line, with the settings of `--config FILE` (or `WARD_CONFIG`)
+/// put in where neither a flag nor a variable gives them.
+fn parse_cli() -> Cli {
+    use clap::{CommandFactory, FromArgMatches};
+    let argv: Vec<std::ffi::OsString> = std::env::args_os().collect();
+    let first = Cli::parse_from(&argv);
+    let file = match &first.cmd {
+        Cmd::Up(a) => a.common.config.file.clone(),
+        Cmd::Sim(a) | Cmd::SensorGateway(a) | Cmd::RobotAgent(a) | Cmd::Learner(a) => {
+            a.common.config.file.clone()
+        }
+        Cmd::TeleopGateway(a) => a.service.common.config.file.clone(),
+        Cmd::Router(a) => a.config.file.clone(),
+        _ => None,
+    };
+    let Some(file) = file else {
+        return first;
+    };
+    let full = match ward::config_file::apply(&Cli::command(), &argv, &file, |v| {
+        std::env::var_os(v).is_some()
+    }) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    let mut cmd = Cli::command();
+    match cmd
+        .try_get_matches_from_mut(&full)
+        .and_then(|m| Cli::from_arg_matches(&m))
+    {
+        Ok(cli) => cli,
+        Err(e) => {
+            eprintln!("(settings from {} are flags here)", file.display());
+            e.format(&mut cmd).exit()
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run every service in this process, each on its own Zenoh session (embedded default).
@@ -291,8 +331,20 @@ fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `--config FILE`, on the subcommands that run a service.
+#[derive(Args, Clone)]
+struct ConfigArg {
+    /// Settings file (TOML): every flag is a key (`http-listen =
+    /// "0.0.0.0:8080"`), a `[subcommand]` table applies to that one alone;
+    /// flags and WARD_* variables win over it (deploy/ward.example.toml).
+    #[arg(long = "config", env = "WARD_CONFIG")]
+    file: Option<std::path::PathBuf>,
+}
+
 #[derive(Args, Clone)]
 struct Common {
+    #[command(flatten)]
+    config: ConfigArg,
     /// World scenario: a shipped one (busy, paper) or a TOML file (sim/scenarios/README.md).
     #[arg(long, env = "WARD_SCENARIO", default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
     scenario: String,
@@ -360,6 +412,8 @@ struct ServiceArgs {
 
 #[derive(Args)]
 struct RouterArgs {
+    #[command(flatten)]
+    config: ConfigArg,
     #[command(flatten)]
     zenoh: ZenohArgs,
 }
@@ -662,7 +716,7 @@ async fn run_service(
 }
 
 fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    let cli = parse_cli();
     // In one process every endpoint is in-process: zenoh 1.10's start-up
     // bookkeeping misses a loopback link whose declarations arrive before its
     // connector learns the peer's id, waits out the scouting delay and warns
@@ -842,6 +896,92 @@ fn main() -> anyhow::Result<()> {
                     }
                 }
             })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// `deploy/ward.example.toml` loads for every service subcommand, its
+    /// values parse as their flags, and it names every flag of every one.
+    #[test]
+    fn the_example_config_documents_every_flag_and_loads_for_every_service() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/ward.example.toml");
+        let text = std::fs::read_to_string(&path).expect("deploy/ward.example.toml");
+        let table: toml::Table = text.parse().expect("TOML");
+        let cli = Cli::command();
+        let mut missing = Vec::new();
+        for name in ward::config_file::SERVICE_COMMANDS {
+            let sub = cli.find_subcommand(name).expect("subcommand");
+            for arg in sub.get_arguments() {
+                let Some(long) = arg.get_long() else { continue };
+                if ["config", "help", "version"].contains(&long) {
+                    continue;
+                }
+                // Documented at the top or in any subcommand's table.
+                let somewhere = table.contains_key(long)
+                    || table
+                        .values()
+                        .any(|v| v.as_table().is_some_and(|t| t.contains_key(long)));
+                if !somewhere {
+                    missing.push(format!("{name} --{long}"));
+                }
+            }
+            let argv: Vec<std::ffi::OsString> = ["ward", name].iter().map(Into::into).collect();
+            let full = ward::config_file::apply_text(&cli, &argv, "example", &text, |_| false)
+                .unwrap_or_else(|e| panic!("ward {name}: {e}"));
+            assert!(full.len() > 2, "ward {name}: nothing set from the example");
+            if let Err(e) = Cli::try_parse_from(&full) {
+                panic!("ward {name} with the example's settings {full:?}: {e}");
+            }
+        }
+        assert!(
+            missing.is_empty(),
+            "flags the example does not document: {missing:?}"
+        );
+    }
+
+    /// Each node's file of the compose deployment loads for every service
+    /// that node runs (its tables), each with a Zenoh user of its own.
+    #[test]
+    fn the_deployment_node_files_load_for_their_services() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/nodes");
+        let cli = Cli::command();
+        for node in ["ops", "ward", "compute"] {
+            let text =
+                std::fs::read_to_string(dir.join(format!("{node}.toml"))).expect("node file");
+            let table: toml::Table = text.parse().expect("TOML");
+            let services: Vec<&String> = table
+                .iter()
+                .filter(|(_, v)| v.is_table())
+                .map(|(k, _)| k)
+                .collect();
+            assert!(
+                services.iter().any(|s| *s == "router"),
+                "{node}: no [router]"
+            );
+            for svc in services {
+                let argv: Vec<std::ffi::OsString> =
+                    ["ward", svc.as_str()].iter().map(Into::into).collect();
+                let full = ward::config_file::apply_text(&cli, &argv, node, &text, |_| false)
+                    .unwrap_or_else(|e| panic!("{node} {svc}: {e}"));
+                let user = if svc == "router" {
+                    format!("--zenoh-user=router-{node}")
+                } else {
+                    format!("--zenoh-user={svc}")
+                };
+                assert!(
+                    full.iter().any(|a| a.to_str() == Some(user.as_str())),
+                    "{node} {svc}: not {user} in {full:?}"
+                );
+                if let Err(e) = Cli::try_parse_from(&full) {
+                    panic!("{node} {svc} with {full:?}: {e}");
+                }
+            }
         }
     }
 }
