@@ -1,0 +1,295 @@
+//! The flags of the subcommands that run services (`up`, each service,
+//! `router`, `probe`) and how they become a trial and a running service.
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Args;
+use tokio::sync::watch;
+use ward::probe::ProbeCmd;
+use ward::trial::Trial;
+use ward_proto::{ControllerKind, Id};
+use ward_runtime::{open_session, run_task, RunOptions, ZenohConfig};
+use ward_sim::DelayProfile;
+
+use crate::study_args::{load_world, spid_gains};
+
+#[derive(Args, Clone)]
+pub(crate) struct DashArgs {
+    /// Address the operator dashboard listens on.
+    #[arg(long, env = "WARD_HTTP_LISTEN", default_value = "127.0.0.1:8080")]
+    pub(crate) http_listen: std::net::SocketAddr,
+    /// Do not serve the dashboard.
+    #[arg(long, env = "WARD_NO_DASHBOARD")]
+    pub(crate) no_dashboard: bool,
+    /// Dashboard users file (TOML, argon2 hashes; see `ward user`).
+    #[arg(long, env = "WARD_USERS_FILE", default_value = "ward-data/users.toml")]
+    pub(crate) users_file: std::path::PathBuf,
+    /// Audit trail database (SQLite).
+    #[arg(long, env = "WARD_AUDIT_DB", default_value = "ward-data/audit.db")]
+    pub(crate) audit_db: std::path::PathBuf,
+    /// Further origins the dashboard accepts (e.g. a reverse proxy's https://host); repeatable.
+    #[arg(long, env = "WARD_HTTP_ALLOWED_ORIGINS", value_delimiter = ',')]
+    pub(crate) http_allowed_origin: Vec<String>,
+    /// Mark the session cookie Secure (when served behind TLS).
+    #[arg(long, env = "WARD_HTTP_SECURE_COOKIE")]
+    pub(crate) http_secure_cookie: bool,
+}
+
+impl DashArgs {
+    /// The dashboard's config; creates the first admin (printing its password once) if there are no users.
+    pub(crate) fn config(&self) -> anyhow::Result<Option<ward_teleop_gateway::DashboardConfig>> {
+        if self.no_dashboard {
+            return Ok(None);
+        }
+        // Fail before starting anything if the port is taken.
+        drop(std::net::TcpListener::bind(self.http_listen).with_context(|| {
+            format!(
+                "dashboard: cannot listen on {} (choose another with --http-listen or WARD_HTTP_LISTEN, or --no-dashboard)",
+                self.http_listen
+            )
+        })?);
+        if let Some(pw) = ward_teleop_gateway::users::bootstrap_admin(&self.users_file)? {
+            println!(
+                "Dashboard first start: created user `admin` with password  {pw}\n  (shown only this once; stored as an argon2 hash in {}; change it with `ward user add admin --role admin`)",
+                self.users_file.display()
+            );
+        }
+        println!("Dashboard: http://{}/", self.http_listen);
+        let mut c = ward_teleop_gateway::DashboardConfig::new(
+            self.http_listen,
+            self.users_file.clone(),
+            self.audit_db.clone(),
+        );
+        c.allowed_origins = self.http_allowed_origin.clone();
+        c.secure_cookie = self.http_secure_cookie;
+        Ok(Some(c))
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct TeleopArgs {
+    #[command(flatten)]
+    pub(crate) service: ServiceArgs,
+    #[command(flatten)]
+    pub(crate) dash: DashArgs,
+}
+
+/// `--config FILE`, on the subcommands that run a service.
+#[derive(Args, Clone)]
+pub(crate) struct ConfigArg {
+    /// Settings file (TOML): every flag is a key (`http-listen =
+    /// "0.0.0.0:8080"`), a `[subcommand]` table applies to that one alone;
+    /// flags and WARD_* variables win over it (deploy/ward.example.toml).
+    #[arg(long = "config", env = "WARD_CONFIG")]
+    pub(crate) file: Option<std::path::PathBuf>,
+}
+
+#[derive(Args, Clone)]
+pub(crate) struct Common {
+    #[command(flatten)]
+    pub(crate) config: ConfigArg,
+    /// World scenario: a shipped one (busy, paper) or a TOML file (sim/scenarios/README.md).
+    #[arg(long, env = "WARD_SCENARIO", default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    pub(crate) scenario: String,
+    /// Site id (first key chunk after `ward/`).
+    #[arg(long, env = "WARD_SITE", default_value = "gh1")]
+    pub(crate) site: Id,
+    /// Robot id.
+    #[arg(long, env = "WARD_ROBOT", default_value = "r1")]
+    pub(crate) robot: Id,
+    /// Seed of the simulated world.
+    #[arg(long, env = "WARD_SEED", default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Speed controller: naive, spid, ddpg or oracle.
+    #[arg(long, env = "WARD_CONTROLLER", default_value = "spid")]
+    pub(crate) controller: ControllerKind,
+    /// Uplink/downlink delay profile, e.g. `30`, `ramp:0:30:600,jitter:0.5,loss:0.2`.
+    #[arg(long, env = "WARD_DELAY", default_value = "30")]
+    pub(crate) delay: DelayProfile,
+    /// Stop after this many simulated seconds (default: run until Ctrl-C).
+    #[arg(long, env = "WARD_DURATION_S")]
+    pub(crate) duration_s: Option<f64>,
+    /// SPID gains file (TOML); default: the tuned gains shipped in the binary.
+    #[arg(long, env = "WARD_SPID_GAINS")]
+    pub(crate) spid_gains: Option<std::path::PathBuf>,
+    /// Learner checkpoint file: saved every 1000 updates, resumed from at start.
+    #[arg(long, env = "WARD_LEARNER_CHECKPOINT")]
+    pub(crate) learner_checkpoint: Option<std::path::PathBuf>,
+    /// Robot agent state folder (last good policy, unacknowledged experience), kept across restarts.
+    #[arg(long, env = "WARD_AGENT_STATE_DIR")]
+    pub(crate) agent_state_dir: Option<std::path::PathBuf>,
+    /// Learner: publish the actor every this many gradient updates.
+    #[arg(long, env = "WARD_PUBLISH_EVERY_UPDATES", default_value_t = 200)]
+    pub(crate) publish_every_updates: u64,
+    /// Learner: transitions to collect before the first update (default: the paper's 1000,
+    /// 500 s of driving; the chaos test lowers it so faults hit a robot driving `ddpg`).
+    #[arg(long, env = "WARD_LEARNER_WARMUP_TRANSITIONS")]
+    pub(crate) learner_warmup_transitions: Option<u64>,
+}
+
+#[derive(Args)]
+pub(crate) struct UpArgs {
+    #[command(flatten)]
+    pub(crate) common: Common,
+    #[command(flatten)]
+    pub(crate) dash: DashArgs,
+    /// Where other Zenoh clients (another language's, `ward probe`) join the
+    /// running services, e.g. `tcp/0.0.0.0:7447`; repeatable; `none`: no
+    /// door, the services talk only among themselves.
+    #[arg(
+        long,
+        env = "WARD_ZENOH_LISTEN",
+        value_delimiter = ',',
+        default_value = ward::embedded::CLIENT_ENDPOINT
+    )]
+    pub(crate) zenoh_listen: Vec<String>,
+}
+
+#[derive(Args)]
+pub(crate) struct ServiceArgs {
+    #[command(flatten)]
+    pub(crate) common: Common,
+    #[command(flatten)]
+    pub(crate) zenoh: ZenohArgs,
+}
+
+#[derive(Args)]
+pub(crate) struct RouterArgs {
+    #[command(flatten)]
+    pub(crate) config: ConfigArg,
+    #[command(flatten)]
+    pub(crate) zenoh: ZenohArgs,
+}
+
+#[derive(Args)]
+pub(crate) struct ProbeArgs {
+    /// Site id.
+    #[arg(long, env = "WARD_SITE", default_value = "gh1")]
+    pub(crate) site: Id,
+    /// Robot id.
+    #[arg(long, env = "WARD_ROBOT", default_value = "r1")]
+    pub(crate) robot: Id,
+    #[command(flatten)]
+    pub(crate) zenoh: ZenohArgs,
+    #[command(subcommand)]
+    pub(crate) cmd: ProbeCmd,
+}
+
+#[derive(Args)]
+pub(crate) struct ZenohArgs {
+    /// Zenoh mode: peer, client or router.
+    #[arg(long, env = "WARD_ZENOH_MODE", default_value = "peer")]
+    pub(crate) mode: String,
+    /// Endpoints to listen on (e.g. tcp/0.0.0.0:7447); repeatable.
+    #[arg(long, env = "WARD_ZENOH_LISTEN", value_delimiter = ',')]
+    pub(crate) listen: Vec<String>,
+    /// Endpoints to connect to (e.g. tcp/router:7447); repeatable.
+    #[arg(long, env = "WARD_ZENOH_CONNECT", value_delimiter = ',')]
+    pub(crate) connect: Vec<String>,
+    /// A zenoh JSON5 config file (TLS, ACL, ...); the flags above override it.
+    #[arg(long, env = "WARD_ZENOH_CONFIG")]
+    pub(crate) zenoh_config: Option<std::path::PathBuf>,
+    /// Zenoh user name (user/password authentication to the router).
+    #[arg(long, env = "WARD_ZENOH_USER")]
+    pub(crate) zenoh_user: Option<String>,
+    /// File holding the Zenoh password (first line).
+    #[arg(long, env = "WARD_ZENOH_PASSWORD_FILE")]
+    pub(crate) zenoh_password_file: Option<std::path::PathBuf>,
+}
+
+impl ZenohArgs {
+    pub(crate) fn config(self, mode: Option<&str>) -> ZenohConfig {
+        ZenohConfig {
+            mode: mode.map_or(self.mode, str::to_string),
+            listen: self.listen,
+            connect: self.connect,
+            multicast_scouting: false,
+            config_file: self.zenoh_config,
+            user: self.zenoh_user,
+            password_file: self.zenoh_password_file,
+        }
+    }
+}
+
+pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
+    let mut s = Trial::new(c.seed, c.controller, c.delay.clone());
+    s.world = load_world(&c.scenario)?;
+    s.site = c.site.clone();
+    s.robot = c.robot.clone();
+    s.lockstep = lockstep;
+    s.duration_s = c.duration_s;
+    s.spid = spid_gains(&c.spid_gains, &s.world)?;
+    s.learner_checkpoint = c.learner_checkpoint.clone();
+    s.agent_state_dir = c.agent_state_dir.clone();
+    let mut lc = ward::train::learner_config();
+    lc.publish_every_updates = c.publish_every_updates;
+    if let Some(n) = c.learner_warmup_transitions {
+        lc.warmup_transitions = n;
+    }
+    s.learner_cfg = Some(lc);
+    Ok(s)
+}
+
+/// Turns true on Ctrl-C or SIGTERM (`docker stop`: a container's PID 1 gets
+/// no default signal handling, so without this it would be killed after 10 s).
+pub(crate) fn shutdown_on_ctrl_c() -> watch::Receiver<bool> {
+    let (tx, rx) = watch::channel(false);
+    tokio::spawn(async move {
+        #[cfg(unix)]
+        let term = async {
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(mut s) => {
+                    s.recv().await;
+                }
+                Err(_) => std::future::pending::<()>().await,
+            }
+        };
+        #[cfg(not(unix))]
+        let term = std::future::pending::<()>();
+        tokio::select! {
+            r = tokio::signal::ctrl_c() => if r.is_err() { return },
+            _ = term => {}
+        }
+        tracing::info!("signal: shutting down");
+        let _ = tx.send(true);
+    });
+    rx
+}
+
+pub(crate) async fn run_service(
+    which: &str,
+    a: ServiceArgs,
+    dash: Option<ward_teleop_gateway::DashboardConfig>,
+) -> anyhow::Result<()> {
+    let sc = scenario(&a.common, false)?;
+    let mission = sc.world.mission();
+    let tasks = sc.build(Arc::clone(&mission))?;
+    let zc = a.zenoh.config(None);
+    let session = open_session(&zc).await?;
+    let stop = shutdown_on_ctrl_c();
+    let o = RunOptions::default();
+    match which {
+        "sim" => run_task(&session, tasks.sim, o, stop).await.map(|_| ())?,
+        "sensor-gateway" => run_task(&session, tasks.sensors, o, stop)
+            .await
+            .map(|_| ())?,
+        "teleop-gateway" => match dash {
+            Some(d) => ward_teleop_gateway::run(&session, tasks.teleop, mission, d, o, stop)
+                .await
+                .map(|_| ())?,
+            None => run_task(&session, tasks.teleop, o, stop)
+                .await
+                .map(|_| ())?,
+        },
+        "learner" => run_task(&session, sc.learner()?, o, stop)
+            .await
+            .map(|_| ())?,
+        _ => run_task(&session, tasks.agent, o, stop).await.map(|_| ())?,
+    }
+    session
+        .close()
+        .await
+        .map_err(|e| anyhow::anyhow!("close: {e}"))?;
+    Ok(())
+}

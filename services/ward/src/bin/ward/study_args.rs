@@ -1,0 +1,175 @@
+//! The flags of the simulation studies (`eval`, `train`, `tune-spid`) and
+//! the files they read: policies, SPID gains, scenarios.
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use clap::Args;
+use ward_proto::ControllerKind;
+use ward_sim::scenario::Scenario as WorldScenario;
+use ward_sim::DelayProfile;
+
+#[derive(Args)]
+pub(crate) struct EvalArgs {
+    /// World scenario: a shipped one (busy, paper) or a TOML file (sim/scenarios/README.md).
+    #[arg(long, default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    pub(crate) scenario: String,
+    /// Trials (default: the scenario's `trial.trials`).
+    #[arg(long)]
+    pub(crate) trials: Option<usize>,
+    /// Delay profile of uplink and downlink (see `ward up --help`).
+    #[arg(long, default_value = "30")]
+    pub(crate) delay: DelayProfile,
+    /// Comma-separated controllers.
+    #[arg(long, value_delimiter = ',', default_value = "naive,spid,oracle")]
+    pub(crate) controllers: Vec<ControllerKind>,
+    /// Simulated length of each trial (default: the scenario's `trial.duration_s`).
+    #[arg(long)]
+    pub(crate) duration_s: Option<f64>,
+    /// First seed; trial i uses seed + i.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) seed: u64,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub(crate) threads: Option<usize>,
+    /// One JSON object on stdout instead of the table.
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// Also write the JSON report to this file (the table still goes to stdout).
+    #[arg(long)]
+    pub(crate) json_out: Option<std::path::PathBuf>,
+    #[arg(long)]
+    pub(crate) spid_gains: Option<std::path::PathBuf>,
+    /// Write every trial's trace as CSV into this folder.
+    #[arg(long)]
+    pub(crate) trace_dir: Option<std::path::PathBuf>,
+    /// Train `ddpg` online in the loop for this many episodes (mission legs)
+    /// before evaluating it (learner and robot agent as deployed, exploring).
+    #[arg(long)]
+    pub(crate) train_episodes: Option<u32>,
+    /// Training worlds: `ddpg` is trained once per seed, each policy evaluated
+    /// on every trial, and reported as the mean (and min-max) over them.
+    #[arg(long, value_delimiter = ',', default_values_t = ward::train::TRAIN_SEEDS)]
+    pub(crate) train_seeds: Vec<u64>,
+    /// Gradient updates per transition while training.
+    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
+    pub(crate) updates_per_transition: f32,
+    /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
+    #[arg(long)]
+    pub(crate) replay_study: bool,
+    /// Noise-decay study: train once per ξ, e.g. `0.999,0.9996,0.9999,0.99999`.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) noise_study: Vec<f64>,
+    /// Write the paper's figures (SVG + PNG) into this folder.
+    #[arg(long)]
+    pub(crate) plots_dir: Option<std::path::PathBuf>,
+    /// Evaluate `ddpg` with this policy file (from `ward train --policy-out`).
+    #[arg(long)]
+    pub(crate) policy: Option<std::path::PathBuf>,
+}
+
+#[derive(Args)]
+pub(crate) struct TrainArgs {
+    /// World scenario: a shipped one (busy, paper) or a TOML file.
+    #[arg(long, default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    pub(crate) scenario: String,
+    /// Training episodes (mission legs, ~2 min simulated each).
+    #[arg(long, default_value_t = 60)]
+    pub(crate) episodes: u32,
+    #[arg(long, default_value = "30")]
+    pub(crate) delay: DelayProfile,
+    #[arg(long, default_value_t = ward::train::TRAIN_SEED)]
+    pub(crate) seed: u64,
+    /// Per-RL-step decay ξ of the exploration std (paper: 0.9996).
+    #[arg(long, default_value_t = ward_rl::ddpg::PAPER_NOISE_DECAY)]
+    pub(crate) noise_decay: f64,
+    /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
+    #[arg(long)]
+    pub(crate) sigma0: Option<f64>,
+    /// Replay weighting: algorithm1, eq10 or none.
+    #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
+    pub(crate) weighting: ward_rl::Weighting,
+    /// Gradient updates per transition.
+    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
+    pub(crate) updates_per_transition: f32,
+    /// TD3 options on top of DDPG (twin critics, target smoothing, delayed actor).
+    #[arg(long)]
+    pub(crate) td3: bool,
+    /// One JSON object on stdout instead of the table.
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// Write the last published policy (JSON, checksummed) here.
+    #[arg(long)]
+    pub(crate) policy_out: Option<std::path::PathBuf>,
+    #[arg(long)]
+    pub(crate) spid_gains: Option<std::path::PathBuf>,
+}
+
+/// A policy file (`PolicyWeights` JSON), checked like a received policy.
+pub(crate) fn load_policy(path: &std::path::Path) -> anyhow::Result<ward_proto::PolicyUpdate> {
+    let text = std::fs::read(path).with_context(|| format!("read {}", path.display()))?;
+    let w: ward_rl::PolicyWeights =
+        serde_json::from_slice(&text).with_context(|| format!("parse {}", path.display()))?;
+    w.validate()
+        .with_context(|| format!("check {}", path.display()))?;
+    Ok(w.to_update(ward_proto::TrainingStats::default()))
+}
+
+pub(crate) fn parse_weighting(s: &str) -> Result<ward_rl::Weighting, String> {
+    match s.to_ascii_lowercase().as_str() {
+        "algorithm1" | "alg1" | "weighted" => Ok(ward_rl::Weighting::Algorithm1),
+        "eq10" => Ok(ward_rl::Weighting::Eq10),
+        "none" | "plain" => Ok(ward_rl::Weighting::None),
+        _ => Err(format!("unknown weighting {s:?}: algorithm1, eq10 or none")),
+    }
+}
+
+#[derive(Args)]
+pub(crate) struct TuneArgs {
+    /// World scenario to tune on (its training seeds 1001..).
+    #[arg(long, default_value = ward_sim::scenario::DEFAULT_SCENARIO)]
+    pub(crate) scenario: String,
+    /// Training seeds (1001, 1002, ...).
+    #[arg(long, default_value_t = 6)]
+    pub(crate) seeds: usize,
+    #[arg(long, default_value_t = 600.0)]
+    pub(crate) duration_s: f64,
+    #[arg(long)]
+    pub(crate) threads: Option<usize>,
+    /// Where to write the winning gains (default: the shipped file of that
+    /// scenario, `services/robot-agent/spid_gains[_NAME].toml`).
+    #[arg(long)]
+    pub(crate) out: Option<std::path::PathBuf>,
+}
+
+pub(crate) fn threads(n: Option<usize>) -> usize {
+    n.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+}
+
+/// SPID's gains: from `path`, else those tuned for the scenario, else the busy ward's.
+pub(crate) fn spid_gains(
+    path: &Option<std::path::PathBuf>,
+    world: &WorldScenario,
+) -> anyhow::Result<ward_robot_agent::spid::SpidGains> {
+    match path {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?;
+            toml::from_str(&text).with_context(|| format!("parse SPID gains {}", p.display()))
+        }
+        None => Ok(match ward_robot_agent::tuned_spid_gains_for(&world.name) {
+            Some(g) => g,
+            None => {
+                tracing::info!(
+                    scenario = world.name,
+                    "no SPID gains tuned for this scenario: the busy ward's (`ward tune-spid --scenario ...` tunes them)"
+                );
+                ward_robot_agent::tuned_spid_gains()
+            }
+        }),
+    }
+}
+
+pub(crate) fn load_world(name_or_path: &str) -> anyhow::Result<Arc<WorldScenario>> {
+    Ok(WorldScenario::load(name_or_path)?)
+}
