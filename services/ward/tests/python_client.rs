@@ -7,7 +7,7 @@
 
 use std::io::Read;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 /// The Rust side's zenoh release: the Python client is pinned to it.
@@ -21,6 +21,21 @@ fn readme_client() -> String {
     let start = section.find("```python\n").expect("python block") + "```python\n".len();
     let len = section[start..].find("```").expect("block end");
     section[start..start + len].to_string()
+}
+
+/// The child's exit status within `limit`, or None (and the child killed).
+fn wait_or_kill(child: &mut Child, limit: Duration) -> Option<ExitStatus> {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(st) = child.try_wait().expect("child") {
+            return Some(st);
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
 }
 
 #[test]
@@ -64,17 +79,7 @@ fn the_readme_python_client_reads_telemetry_and_gets_an_ack_from_ward_up() {
         .stderr(Stdio::piped())
         .spawn()
         .expect("start the Python client");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    let status = loop {
-        if let Some(st) = client.try_wait().expect("client") {
-            break Some(st);
-        }
-        if Instant::now() > deadline {
-            let _ = client.kill();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let status = wait_or_kill(&mut client, Duration::from_secs(60));
     let (mut out, mut err) = (String::new(), String::new());
     client
         .stdout
@@ -93,17 +98,7 @@ fn the_readme_python_client_reads_telemetry_and_gets_an_ack_from_ward_up() {
     let _ = Command::new("kill")
         .args(["-INT", &up.id().to_string()])
         .status();
-    let deadline = Instant::now() + Duration::from_secs(20);
-    let up_status = loop {
-        if let Some(st) = up.try_wait().expect("ward up") {
-            break Some(st);
-        }
-        if Instant::now() > deadline {
-            let _ = up.kill();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    let up_status = wait_or_kill(&mut up, Duration::from_secs(20));
     let log = std::fs::read_to_string(dir.join("ward-up.log")).expect("ward up log");
 
     println!("client:\n{out}");
