@@ -49,6 +49,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
         instance: id("main"),
         learner: lc,
         checkpoint: None,
+        seed: None,
         checkpoint_every_updates: 1000,
         checkpoint_every_batches: 6,
         max_updates_per_batch: 50,

@@ -116,10 +116,23 @@ fn digest(header: &[u8], payload: &[u8]) -> [u8; 32] {
 
 /// Encode a trainer as checkpoint bytes (layout in the module doc).
 pub fn to_bytes(t: &Trainer, opts: &SaveOptions) -> Result<Vec<u8>, CheckpointError> {
+    encode(t, opts.include_replay, true)
+}
+
+/// A *seed*: a checkpoint of what was learnt (config, networks, counters,
+/// publication version) without the replay buffer, the experience stream
+/// positions or the per-episode table. A learner started from it trains on
+/// from those networks for robots it has never heard from; its next
+/// policy's version is above every one the seed's run published.
+pub fn seed_bytes(t: &Trainer) -> Result<Vec<u8>, CheckpointError> {
+    encode(t, false, false)
+}
+
+fn encode(t: &Trainer, include_replay: bool, history: bool) -> Result<Vec<u8>, CheckpointError> {
     let state = StateRef {
         cfg: &t.cfg,
         ddpg: &t.ddpg,
-        replay: opts.include_replay.then_some(&t.replay),
+        replay: include_replay.then_some(&t.replay),
         ingest: t.ingest,
         credit: t.credit,
         total_updates: t.total_updates,
@@ -128,15 +141,21 @@ pub fn to_bytes(t: &Trainer, opts: &SaveOptions) -> Result<Vec<u8>, CheckpointEr
         episodes: t
             .episodes
             .iter()
+            .filter(|_| history)
             .map(|((r, e), a)| (r.as_str(), *e, *a))
             .collect(),
         episode_seq: t.episode_seq,
-        streams: t.streams.iter().map(|(s, n)| (s.as_str(), *n)).collect(),
+        streams: t
+            .streams
+            .iter()
+            .filter(|_| history)
+            .map(|(s, n)| (s.as_str(), *n))
+            .collect(),
     };
     let mut payload = Vec::new();
     ciborium::into_writer(&state, &mut payload)
         .map_err(|e| CheckpointError::Encode(e.to_string()))?;
-    let flags = if opts.include_replay { FLAG_REPLAY } else { 0 };
+    let flags = if include_replay { FLAG_REPLAY } else { 0 };
     let mut out = Vec::with_capacity(HEADER_LEN + payload.len());
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());

@@ -29,6 +29,9 @@ pub struct LearnerTaskConfig {
     pub learner: LearnerConfig,
     /// Checkpoint file; resumed from at start when present.
     pub checkpoint: Option<PathBuf>,
+    /// Seed checkpoint bytes ([`checkpoint::seed_bytes`]) to start from when
+    /// no checkpoint file holds a run to resume.
+    pub seed: Option<std::sync::Arc<[u8]>>,
     /// Save a checkpoint every this many updates.
     pub checkpoint_every_updates: u64,
     /// Most updates run per received batch (keeps a burst from stalling the task).
@@ -88,7 +91,20 @@ impl LearnerTask {
                 );
                 t
             }
-            _ => Trainer::new(cfg.learner.clone())?,
+            _ => match &cfg.seed {
+                Some(bytes) => {
+                    let mut t = checkpoint::from_bytes(bytes)?;
+                    t.adopt_settings(&cfg.learner)?;
+                    t.warm_up_again();
+                    tracing::info!(
+                        updates = t.total_updates(),
+                        version = t.version(),
+                        "started from the seed: training on from its networks"
+                    );
+                    t
+                }
+                None => Trainer::new(cfg.learner.clone())?,
+            },
         };
         let keys = Keys::new(cfg.site.clone());
         Ok(LearnerTask {

@@ -119,6 +119,9 @@ pub struct Trainer {
     /// Saved with the checkpoint, so a resumed learner knows which batches it
     /// already holds and robots resend only the rest.
     pub streams: BTreeMap<String, u64>,
+    /// Transitions ingested before the current warm-up began (not saved: a
+    /// resumed learner has its replay buffer back and needs none).
+    warmup_base: u64,
 }
 
 /// The replay buffer's seed, derived from the DDPG seed (same seed, same run).
@@ -152,7 +155,33 @@ impl Trainer {
             episodes: BTreeMap::new(),
             episode_seq: 0,
             streams: BTreeMap::new(),
+            warmup_base: 0,
         }
+    }
+
+    /// Collects `warmup_transitions` again before the next update: for a
+    /// learner started from a seed, whose replay buffer starts empty.
+    pub fn warm_up_again(&mut self) {
+        self.warmup_base = self.ingest.transitions;
+        self.credit = 0.0;
+    }
+
+    /// Takes this deployment's learner settings (warm-up, publication
+    /// period, statistics cap) over a seed's, keeping the seed's networks and
+    /// hyperparameters; fails if `cfg` is for another observation or action.
+    pub fn adopt_settings(&mut self, cfg: &LearnerConfig) -> Result<(), LearnerError> {
+        let (have, want) = (&self.cfg.ddpg, &cfg.ddpg);
+        if (have.state_dim, have.action_dim) != (want.state_dim, want.action_dim) {
+            return Err(LearnerError::Config(format!(
+                "the seed maps {} → {}, this learner is for {} → {}",
+                have.state_dim, have.action_dim, want.state_dim, want.action_dim
+            )));
+        }
+        cfg.validate()?;
+        self.cfg.warmup_transitions = cfg.warmup_transitions;
+        self.cfg.publish_every_updates = cfg.publish_every_updates;
+        self.cfg.max_episode_stats = cfg.max_episode_stats;
+        Ok(())
     }
 
     pub(crate) fn fresh_replay(cfg: &LearnerConfig) -> Result<ReplayBuffer, RlError> {
@@ -207,7 +236,7 @@ impl Trainer {
                     accepted += 1;
                     self.ingest.transitions += 1;
                     self.ingest.copies += m as u64;
-                    if self.ingest.transitions > self.cfg.warmup_transitions {
+                    if self.ingest.transitions > self.warmup_base + self.cfg.warmup_transitions {
                         self.credit += self.cfg.ddpg.updates_per_transition as f64;
                     }
                     // Q(s, a) of the current critic (paper Fig. 6: average Q per episode).

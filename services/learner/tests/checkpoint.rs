@@ -1,7 +1,7 @@
 mod common;
 use common::{small_cfg, synth};
 use std::path::PathBuf;
-use ward_learner::checkpoint::{from_bytes, to_bytes, FORMAT_VERSION, HEADER_LEN};
+use ward_learner::checkpoint::{from_bytes, seed_bytes, to_bytes, FORMAT_VERSION, HEADER_LEN};
 use ward_learner::{load, save, save_with, CheckpointError, SaveOptions, Trainer};
 
 fn tmp(name: &str) -> PathBuf {
@@ -68,6 +68,39 @@ fn round_trip_resumes_bitwise() {
     save(&loaded, &path).unwrap();
     assert_eq!(all_params(&load(&path).unwrap()), all_params(&loaded));
     std::fs::remove_file(&path).unwrap();
+}
+
+#[test]
+fn a_seed_keeps_the_networks_and_forgets_the_streams_and_the_buffer() {
+    let mut t = trained(3);
+    t.streams.insert("robot-agent/r1".into(), 17);
+    let seed = from_bytes(&seed_bytes(&t).unwrap()).unwrap();
+    assert_eq!(all_params(&seed), all_params(&t));
+    assert_eq!(seed.version(), t.version());
+    assert!(seed.streams.is_empty(), "a new robot's stream starts at 0");
+    assert_eq!(seed.replay().len(), 0);
+    assert!(seed.episode_stats().is_empty());
+    // Started from it, a learner collects its warm-up again before it updates
+    // (its buffer is empty), then trains on and publishes above the seed's versions.
+    let mut cfg = small_cfg();
+    cfg.warmup_transitions = 40;
+    cfg.publish_every_updates = 5;
+    let mut s = seed;
+    s.adopt_settings(&cfg).unwrap();
+    s.warm_up_again();
+    s.ingest(&synth(40, 99));
+    assert_eq!(s.train(100).updates, 0, "updated inside the warm-up");
+    s.ingest(&synth(20, 100));
+    assert!(s.train(100).updates > 0);
+    let v = s.due_policy().expect("a new version").version;
+    assert!(
+        v > t.version(),
+        "version {v} not above the seed's {}",
+        t.version()
+    );
+    // A seed for another observation is refused.
+    let other = ward_learner::LearnerConfig::paper(5, 1);
+    assert!(s.adopt_settings(&other).is_err());
 }
 
 #[test]

@@ -590,16 +590,19 @@ async fn openapi_matches_the_running_server() {
     let v = error_json(r, 429, "throttled even with the right password").await;
     assert_eq!(v["code"], "rate_limited");
 
-    // The audit trail has what happened, refusals included.
-    let r = http
-        .get(s.url("/api/v1/audit?limit=500"))
-        .header("Cookie", &adm)
-        .send()
-        .await
-        .expect("audit");
-    assert_eq!(r.status(), 200);
-    let rows: Vec<serde_json::Value> = r.json().await.expect("json");
-    let has = |user: &str, kind: &str, outcome: &str| {
+    // The audit trail has what happened, refusals included. Rows are written
+    // behind the answers (the audit writer commits in batches): read until
+    // the last one is in, bounded.
+    let want = [
+        ("op", "command", "sent"),
+        ("op", "estop", "sent"),
+        ("nurse", "command", "refused"),
+        ("op", "command", "refused"),
+        ("op", "login", "failed"),
+        ("op", "login", "throttled"),
+        ("adm", "control", "ok"),
+    ];
+    let matches = |rows: &[serde_json::Value], (user, kind, outcome): (&str, &str, &str)| {
         rows.iter().any(|r| {
             r["user"] == user
                 && r["kind"] == kind
@@ -608,6 +611,22 @@ async fn openapi_matches_the_running_server() {
                     .is_some_and(|o| o.starts_with(outcome))
         })
     };
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let rows = loop {
+        let r = http
+            .get(s.url("/api/v1/audit?limit=500"))
+            .header("Cookie", &adm)
+            .send()
+            .await
+            .expect("audit");
+        assert_eq!(r.status(), 200);
+        let rows: Vec<serde_json::Value> = r.json().await.expect("json");
+        if want.iter().all(|w| matches(&rows, *w)) || std::time::Instant::now() > deadline {
+            break rows;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
+    let has = |user: &str, kind: &str, outcome: &str| matches(&rows, (user, kind, outcome));
     assert!(has("op", "command", "sent"), "op's commands audited");
     assert!(has("op", "estop", "sent"), "op's E-stop audited");
     assert!(

@@ -22,6 +22,7 @@ pub mod metrics;
 pub mod plots;
 pub mod probe;
 pub mod router;
+pub mod shipped;
 pub mod tables;
 pub mod train;
 pub mod trial;

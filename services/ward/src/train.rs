@@ -144,6 +144,31 @@ pub fn episodes_to_converge(curve: &[f64]) -> Option<u32> {
 
 /// Trains for `cfg.episodes` legs and reports the curve and the last policy.
 pub fn train(cfg: &TrainConfig) -> anyhow::Result<(TrainReport, Option<PolicyUpdate>)> {
+    let (report, policy, _) = run(cfg)?;
+    Ok((report, policy))
+}
+
+/// [`train`], ending with one more publication (the actor as training left
+/// it, which may be a few updates past the last one the robot drove), and the
+/// learner's seed checkpoint at that point
+/// ([`ward_learner::checkpoint::seed_bytes`]): the policy and the seed then
+/// hold the same actor and version, and a learner started from the seed
+/// trains on from there for robots it has never heard from.
+pub fn train_seeded(cfg: &TrainConfig) -> anyhow::Result<(TrainReport, PolicyUpdate, Vec<u8>)> {
+    let (report, _, mut trainer) = run(cfg)?;
+    let last = trainer.publish_now();
+    let seed = ward_learner::checkpoint::seed_bytes(&trainer)?;
+    let stats = ward_proto::TrainingStats {
+        updates: trainer.total_updates(),
+        transitions: trainer.ingest_stats().transitions,
+        ..Default::default()
+    };
+    Ok((report, last.to_update(stats), seed))
+}
+
+fn run(
+    cfg: &TrainConfig,
+) -> anyhow::Result<(TrainReport, Option<PolicyUpdate>, ward_learner::Trainer)> {
     let started = Instant::now();
     let mut sc = Trial::new(cfg.seed, ControllerKind::Ddpg, cfg.delay.clone());
     sc.world = cfg.world.clone();
@@ -195,7 +220,7 @@ pub fn train(cfg: &TrainConfig) -> anyhow::Result<(TrainReport, Option<PolicyUpd
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
         episodes,
     };
-    Ok((report, trained.policy))
+    Ok((report, trained.policy, trained.learner.trainer))
 }
 
 /// The per-episode curve as a table.

@@ -32,6 +32,9 @@ pub struct Trial {
     pub spid: ward_robot_agent::spid::SpidGains,
     /// The learner's checkpoint file (resumed from when present).
     pub learner_checkpoint: Option<std::path::PathBuf>,
+    /// The learner starts from this seed checkpoint when no checkpoint file
+    /// holds a run to resume (`ward up`: the shipped one).
+    pub learner_seed: Option<std::sync::Arc<[u8]>>,
     /// `ddpg`: start from this policy (evaluation of a trained policy).
     pub policy: Option<ward_proto::PolicyUpdate>,
     /// `ddpg`: explore around the actor, for training.
@@ -64,6 +67,7 @@ impl Trial {
             stop_after_goals: None,
             spid: ward_robot_agent::spid::SpidGains::default(),
             learner_checkpoint: None,
+            learner_seed: None,
             policy: None,
             explore: None,
             dashboard: None,
@@ -86,6 +90,7 @@ impl Trial {
                 )
             }),
             checkpoint: self.learner_checkpoint.clone(),
+            seed: self.learner_seed.clone(),
             checkpoint_every_updates: 1000,
             checkpoint_every_batches: 6,
             max_updates_per_batch: 100,

@@ -193,7 +193,15 @@ fn main() -> anyhow::Result<()> {
             cfg.learner.ddpg.updates_per_transition = a.updates_per_transition;
             cfg.td3 = a.td3;
             cfg.progress = true;
-            let (report, policy) = ward::train::train(&cfg)?;
+            let (report, policy) = match &a.learner_out {
+                Some(path) => {
+                    let (report, last, seed) = ward::train::train_seeded(&cfg)?;
+                    std::fs::write(path, &seed)
+                        .with_context(|| format!("write {}", path.display()))?;
+                    (report, Some(last))
+                }
+                None => ward::train::train(&cfg)?,
+            };
             if let (Some(path), Some(p)) = (&a.policy_out, &policy) {
                 let w = ward_rl::PolicyWeights::from_update(p)?;
                 std::fs::write(path, serde_json::to_vec(&w)?)

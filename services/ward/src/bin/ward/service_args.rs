@@ -101,8 +101,9 @@ pub(crate) struct Common {
     /// Seed of the simulated world.
     #[arg(long, env = "WARD_SEED", default_value_t = 1)]
     pub(crate) seed: u64,
-    /// Speed controller: naive, spid, ddpg or oracle.
-    #[arg(long, env = "WARD_CONTROLLER", default_value = "spid")]
+    /// Speed controller: ddpg (the learned one, from the policy shipped for
+    /// the scenario), spid (the baseline), naive or oracle.
+    #[arg(long, env = "WARD_CONTROLLER", default_value = "ddpg")]
     pub(crate) controller: ControllerKind,
     /// Uplink/downlink delay profile, e.g. `30`, `ramp:0:30:600,jitter:0.5,loss:0.2`.
     #[arg(long, env = "WARD_DELAY", default_value = "30")]
@@ -228,6 +229,21 @@ pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
         lc.warmup_transitions = n;
     }
     s.learner_cfg = Some(lc);
+    // The learned controller starts from the policy shipped for this world
+    // (the learner from its seed) when there is one; without, SPID drives
+    // until the learner's first policy.
+    if c.controller == ControllerKind::Ddpg {
+        match ward::shipped::for_scenario(&s.world.name)? {
+            Some((policy, seed)) => {
+                s.policy = Some(policy);
+                s.learner_seed = Some(seed);
+            }
+            None => tracing::info!(
+                scenario = s.world.name,
+                "no policy shipped for this scenario: SPID drives until the learner's first"
+            ),
+        }
+    }
     Ok(s)
 }
 

@@ -101,6 +101,12 @@ pub(crate) struct TrainArgs {
     /// Write the last published policy (JSON, checksummed) here.
     #[arg(long)]
     pub(crate) policy_out: Option<std::path::PathBuf>,
+    /// Write the learner's seed checkpoint here (its networks and counters,
+    /// no replay): a learner started from it trains on from them. The run
+    /// then ends with one more publication, the actor as training left it,
+    /// which is what `--policy-out` writes, so the two hold the same actor.
+    #[arg(long)]
+    pub(crate) learner_out: Option<std::path::PathBuf>,
     #[arg(long)]
     pub(crate) spid_gains: Option<std::path::PathBuf>,
 }
