@@ -28,8 +28,10 @@ x-ward: &ward
     options: { max-size: "20m", max-file: "3" }
 
 # Each node's settings are one file, deploy/nodes/<node>.toml, mounted at
-# /etc/ward/node.toml (`--config`, WARD_CONFIG). The variables here are the
-# deployment's knobs, which win over the file (hospital.sh, the chaos test).
+# /etc/ward/node.toml (`--config`, WARD_CONFIG; the health probes read it
+# too). The variables here are the deployment's knobs, which win over the
+# file (hospital.sh, the chaos test), and each container's Zenoh user
+# (WARD_ZENOH_USER), which goes with the password file it mounts.
 x-knobs: &knobs
   RUST_LOG: ${WARD_RUST_LOG:-info,zenoh=warn}
   WARD_CONFIG: /etc/ward/node.toml
@@ -75,6 +77,7 @@ services:
     sysctls: *router-sysctls
     environment:
       <<: *router-env
+      WARD_ZENOH_USER: router-ops
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ops.toml:/etc/ward/node.toml:ro
@@ -96,6 +99,7 @@ services:
     command: ["teleop-gateway"]
     environment:
       <<: *knobs
+      WARD_ZENOH_USER: teleop-gateway
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ops.toml:/etc/ward/node.toml:ro
@@ -131,6 +135,7 @@ services:
     sysctls: *router-sysctls
     environment:
       <<: *router-env
+      WARD_ZENOH_USER: router-ward
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
@@ -152,6 +157,7 @@ services:
     command: ["sim"]
     environment:
       <<: *knobs
+      WARD_ZENOH_USER: sim
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
@@ -167,6 +173,7 @@ services:
     command: ["sensor-gateway"]
     environment:
       <<: *knobs
+      WARD_ZENOH_USER: sensor-gateway
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
@@ -182,6 +189,7 @@ services:
     command: ["robot-agent"]
     environment:
       <<: *knobs
+      WARD_ZENOH_USER: robot-agent
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
@@ -214,6 +222,7 @@ services:
     sysctls: *router-sysctls
     environment:
       <<: *router-env
+      WARD_ZENOH_USER: router-compute
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/compute.toml:/etc/ward/node.toml:ro
@@ -235,6 +244,7 @@ services:
     command: ["learner"]
     environment:
       <<: *knobs
+      WARD_ZENOH_USER: learner
       # Transitions before the first update (the paper's 1000 = 500 s of driving).
       WARD_LEARNER_WARMUP_TRANSITIONS: ${WARD_LEARNER_WARMUP_TRANSITIONS:-1000}
     volumes:

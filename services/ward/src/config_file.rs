@@ -18,7 +18,9 @@ use std::path::Path;
 
 use clap::{ArgAction, Command};
 
-/// The subcommands that run a service and so read a config file.
+/// The subcommands that read a config file: those that run a service, the
+/// probe that checks them from the same node, and the operator's tools on
+/// the dashboard's files (users, audit trail).
 pub const SERVICE_COMMANDS: &[&str] = &[
     "up",
     "sim",
@@ -27,6 +29,9 @@ pub const SERVICE_COMMANDS: &[&str] = &[
     "robot-agent",
     "learner",
     "router",
+    "probe",
+    "user",
+    "audit",
 ];
 
 /// Flags never read from a file: the file's own and clap's.

@@ -4,8 +4,12 @@
 use anyhow::Context;
 use clap::{Args, Subcommand};
 
+use crate::service_args::ConfigArg;
+
 #[derive(Args)]
 pub(crate) struct UserArgs {
+    #[command(flatten)]
+    pub(crate) config: ConfigArg,
     #[command(subcommand)]
     pub(crate) cmd: UserCmd,
     /// Dashboard users file.
@@ -38,6 +42,8 @@ pub(crate) enum UserCmd {
 
 #[derive(Args)]
 pub(crate) struct AuditArgs {
+    #[command(flatten)]
+    pub(crate) config: ConfigArg,
     #[command(subcommand)]
     pub(crate) cmd: AuditCmd,
     /// Audit trail database (SQLite; may be in use by a running gateway).

@@ -45,6 +45,9 @@ fn parse_cli() -> Cli {
         }
         Cmd::TeleopGateway(a) => a.service.common.config.file.clone(),
         Cmd::Router(a) => a.config.file.clone(),
+        Cmd::Probe(a) => a.config.file.clone(),
+        Cmd::User(a) => a.config.file.clone(),
+        Cmd::Audit(a) => a.config.file.clone(),
         _ => None,
     };
     let Some(file) = file else {
@@ -329,9 +332,15 @@ mod tests {
                 }
             }
             let argv: Vec<std::ffi::OsString> = ["ward", name].iter().map(Into::into).collect();
-            let full = ward::config_file::apply_text(&cli, &argv, "example", &text, |_| false)
+            let mut full = ward::config_file::apply_text(&cli, &argv, "example", &text, |_| false)
                 .unwrap_or_else(|e| panic!("ward {name}: {e}"));
             assert!(full.len() > 2, "ward {name}: nothing set from the example");
+            match *name {
+                "probe" => full.push("wait".into()),
+                "user" => full.push("list".into()),
+                "audit" => full.push("check".into()),
+                _ => {}
+            }
             if let Err(e) = Cli::try_parse_from(&full) {
                 panic!("ward {name} with the example's settings {full:?}: {e}");
             }
@@ -343,38 +352,46 @@ mod tests {
     }
 
     /// Each node's file of the compose deployment loads for every service
-    /// that node runs (its tables), each with a Zenoh user of its own.
+    /// that node runs and for its health probe, and points them at the
+    /// node's router.
     #[test]
     fn the_deployment_node_files_load_for_their_services() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/nodes");
         let cli = Cli::command();
-        for node in ["ops", "ward", "compute"] {
+        let nodes: [(&str, &[&str]); 3] = [
+            (
+                "ops",
+                &["router", "teleop-gateway", "probe", "user", "audit"],
+            ),
+            (
+                "ward",
+                &["router", "sim", "sensor-gateway", "robot-agent", "probe"],
+            ),
+            ("compute", &["router", "learner", "probe"]),
+        ];
+        for (node, services) in nodes {
             let text =
                 std::fs::read_to_string(dir.join(format!("{node}.toml"))).expect("node file");
-            let table: toml::Table = text.parse().expect("TOML");
-            let services: Vec<&String> = table
-                .iter()
-                .filter(|(_, v)| v.is_table())
-                .map(|(k, _)| k)
-                .collect();
-            assert!(
-                services.iter().any(|s| *s == "router"),
-                "{node}: no [router]"
-            );
             for svc in services {
-                let argv: Vec<std::ffi::OsString> =
-                    ["ward", svc.as_str()].iter().map(Into::into).collect();
-                let full = ward::config_file::apply_text(&cli, &argv, node, &text, |_| false)
+                let argv: Vec<std::ffi::OsString> = ["ward", svc].iter().map(Into::into).collect();
+                let mut full = ward::config_file::apply_text(&cli, &argv, node, &text, |_| false)
                     .unwrap_or_else(|e| panic!("{node} {svc}: {e}"));
-                let user = if svc == "router" {
-                    format!("--zenoh-user=router-{node}")
-                } else {
-                    format!("--zenoh-user={svc}")
+                let want = match *svc {
+                    "router" => "--zenoh-config=/etc/ward/zenoh/router.json5",
+                    "user" => "--users-file=/var/lib/ward/audit/users.toml",
+                    "audit" => "--audit-db=/var/lib/ward/audit/audit.db",
+                    _ => "--zenoh-config=/etc/ward/zenoh/client.json5",
                 };
                 assert!(
-                    full.iter().any(|a| a.to_str() == Some(user.as_str())),
-                    "{node} {svc}: not {user} in {full:?}"
+                    full.iter().any(|a| a.to_str() == Some(want)),
+                    "{node} {svc}: not {want} in {full:?}"
                 );
+                match *svc {
+                    "probe" => full.push("wait".into()),
+                    "user" => full.push("list".into()),
+                    "audit" => full.push("check".into()),
+                    _ => {}
+                }
                 if let Err(e) = Cli::try_parse_from(&full) {
                     panic!("{node} {svc} with {full:?}: {e}");
                 }

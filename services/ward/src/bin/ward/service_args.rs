@@ -165,6 +165,8 @@ pub(crate) struct RouterArgs {
 
 #[derive(Args)]
 pub(crate) struct ProbeArgs {
+    #[command(flatten)]
+    pub(crate) config: ConfigArg,
     /// Site id.
     #[arg(long, env = "WARD_SITE", default_value = "gh1")]
     pub(crate) site: Id,
