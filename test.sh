@@ -13,7 +13,8 @@
 # - chromium, chromium-driver: the dashboard's real-browser test
 #   (tests/tests/dashboard_browser.rs).
 # The tests themselves create their Python venvs from PyPI under target/ on
-# first use (gymnasium for the Pendulum cross-check, the OpenAPI validator).
+# first use (gymnasium for the Pendulum cross-check, the OpenAPI validator,
+# eclipse-zenoh and cbor2 for the Python client run against `ward up`).
 # Needs the Rust toolchain and a running Docker engine; says so if either is missing.
 set -euo pipefail
 cd "$(dirname "$0")"
