@@ -81,8 +81,18 @@ impl DdpgController {
         let mut experience = ExperienceOutbox::new(src, cfg.experience_spool.clone());
         let mut policy = PolicySlot::new(cfg.policy_store.clone());
         if let Some(u) = &cfg.initial_policy {
-            if let Err(e) = policy.offer(u) {
-                tracing::warn!("initial policy rejected: {e}");
+            match policy.version() {
+                // A restart keeps what the learner sent since (the store).
+                Some(v) if v >= u.version => tracing::info!(
+                    stored = v,
+                    initial = u.version,
+                    "keeping the stored policy: newer than the initial one"
+                ),
+                _ => {
+                    if let Err(e) = policy.offer(u) {
+                        tracing::warn!("initial policy rejected: {e}");
+                    }
+                }
             }
         }
         // A restart goes on with a new episode after the one it was driving
@@ -316,5 +326,35 @@ impl SpeedController for DdpgController {
 
     fn policy(&self) -> Option<&PolicySlot> {
         Some(&self.policy)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::policy_slot::tests::update;
+    use super::*;
+
+    #[test]
+    fn a_restart_keeps_a_stored_policy_newer_than_the_initial_one() {
+        let dir = std::env::temp_dir().join(format!("ward-initial-policy-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = dir.join("policy.json");
+        let sizes = [STATE_DIM, 4, ACTION_DIM];
+        // An earlier run of the agent received and stored version 7.
+        let mut earlier = PolicySlot::new(Some(store.clone()));
+        earlier.offer(&update(7, &sizes)).expect("v7");
+        let id = |s: &str| Id::new(s).expect("id");
+        let mut cfg = AgentConfig::new(id("gh1"), id("r1"), ControllerKind::Ddpg);
+        cfg.policy_store = Some(store);
+        cfg.initial_policy = Some(update(3, &sizes));
+        let keys = Keys::new(id("gh1"));
+        let c = DdpgController::new(&cfg, &keys, "robot-agent/r1".into(), Rejections::default());
+        assert_eq!(c.policy.version(), Some(7), "the stored policy drives");
+        assert_eq!((c.policy.pending_version(), c.policy.rejected), (None, 0));
+        // A first start (nothing stored) takes the initial one.
+        cfg.policy_store = None;
+        let c = DdpgController::new(&cfg, &keys, "robot-agent/r1".into(), Rejections::default());
+        assert_eq!(c.policy.pending_version(), Some(3));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

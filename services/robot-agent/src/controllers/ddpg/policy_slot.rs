@@ -171,7 +171,7 @@ fn store_atomically(path: &std::path::Path, w: &PolicyWeights) -> std::io::Resul
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
