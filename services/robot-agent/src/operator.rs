@@ -58,6 +58,15 @@ pub enum Applied {
     Nothing,
 }
 
+/// When one sender's commands were issued, Ward clock s.
+#[derive(Debug, Clone, Copy, Default)]
+struct SenderClock {
+    /// The newest command taken.
+    newest_issued_s: Option<f64>,
+    /// The first command of its current run, once it has restarted.
+    run_start_s: Option<f64>,
+}
+
 #[derive(Debug)]
 pub struct OperatorLink {
     pub mode: Mode,
@@ -65,11 +74,8 @@ pub struct OperatorLink {
     last_cmd: Option<ReceivedCommand>,
     pending_acks: Vec<PendingAck>,
     seq: SeqTracker,
-    /// Issue time of the newest command taken from each (sender, key), Ward clock s.
-    newest_issued_s: HashMap<(String, String), f64>,
-    /// Issue time of the first command of each (sender, key)'s current run,
-    /// once it has restarted, Ward clock s.
-    run_start_s: HashMap<(String, String), f64>,
+    /// Per (sender, key): when its commands were issued.
+    senders: HashMap<(String, String), SenderClock>,
     /// Senders seen numbering from the start again (restarted).
     pub sender_restarts: u64,
 }
@@ -82,8 +88,7 @@ impl Default for OperatorLink {
             last_cmd: None,
             pending_acks: Vec::new(),
             seq: SeqTracker::default(),
-            newest_issued_s: HashMap::new(),
-            run_start_s: HashMap::new(),
+            senders: HashMap::new(),
             sender_restarts: 0,
         }
     }
@@ -110,9 +115,11 @@ impl OperatorLink {
     pub fn on_command(&mut self, key: &str, env: Envelope<OperatorCommand>) -> Applied {
         let ev = self.seq.observe(&env.src, key, env.seq);
         let cmd = env.body;
-        let slot = (env.src.clone(), key.to_string());
-        let newest = self.newest_issued_s.get(&slot).copied();
-        let run_start = self.run_start_s.get(&slot).copied();
+        let clock = self
+            .senders
+            .entry((env.src.clone(), key.to_string()))
+            .or_default();
+        let (newest, run_start) = (clock.newest_issued_s, clock.run_start_s);
         // A command older than one already applied must not roll the robot
         // back: numbered below the newest and not issued later (late or
         // duplicate), or issued before its sender's restart (a dead run's).
@@ -121,7 +128,7 @@ impl OperatorLink {
         if ev == SeqEvent::Stale && !stale {
             // Numbered below what came before but issued later: the sender restarted.
             self.seq.rebase(&env.src, key, env.seq);
-            self.run_start_s.insert(slot.clone(), cmd.issued_at_s);
+            clock.run_start_s = Some(cmd.issued_at_s);
             self.sender_restarts += 1;
             tracing::info!(src = %env.src, key, seq = env.seq, "command sender restarted: its numbering began again");
         }
@@ -133,8 +140,8 @@ impl OperatorLink {
                 Applied::Nothing,
             ),
             false => {
-                let t = newest.map_or(cmd.issued_at_s, |t| t.max(cmd.issued_at_s));
-                self.newest_issued_s.insert(slot, t);
+                clock.newest_issued_s =
+                    Some(newest.map_or(cmd.issued_at_s, |t| t.max(cmd.issued_at_s)));
                 let applied = match cmd.action {
                     Action::Speed { v_mps } => {
                         self.last_cmd = Some(ReceivedCommand {

@@ -305,6 +305,18 @@ mod tests {
     use super::*;
     use clap::CommandFactory;
 
+    /// `argv` of subcommand `name` parses, with a nested subcommand where
+    /// `name` needs one.
+    fn parses(name: &str, mut argv: Vec<std::ffi::OsString>) -> Result<Cli, clap::Error> {
+        match name {
+            "probe" => argv.push("wait".into()),
+            "user" => argv.push("list".into()),
+            "audit" => argv.push("check".into()),
+            _ => {}
+        }
+        Cli::try_parse_from(argv)
+    }
+
     /// `deploy/ward.example.toml` loads for every service subcommand, its
     /// values parse as their flags, and it names every flag of every one.
     #[test]
@@ -332,16 +344,10 @@ mod tests {
                 }
             }
             let argv: Vec<std::ffi::OsString> = ["ward", name].iter().map(Into::into).collect();
-            let mut full = ward::config_file::apply_text(&cli, &argv, "example", &text, |_| false)
+            let full = ward::config_file::apply_text(&cli, &argv, "example", &text, |_| false)
                 .unwrap_or_else(|e| panic!("ward {name}: {e}"));
             assert!(full.len() > 2, "ward {name}: nothing set from the example");
-            match *name {
-                "probe" => full.push("wait".into()),
-                "user" => full.push("list".into()),
-                "audit" => full.push("check".into()),
-                _ => {}
-            }
-            if let Err(e) = Cli::try_parse_from(&full) {
+            if let Err(e) = parses(name, full.clone()) {
                 panic!("ward {name} with the example's settings {full:?}: {e}");
             }
         }
@@ -374,7 +380,7 @@ mod tests {
                 std::fs::read_to_string(dir.join(format!("{node}.toml"))).expect("node file");
             for svc in services {
                 let argv: Vec<std::ffi::OsString> = ["ward", svc].iter().map(Into::into).collect();
-                let mut full = ward::config_file::apply_text(&cli, &argv, node, &text, |_| false)
+                let full = ward::config_file::apply_text(&cli, &argv, node, &text, |_| false)
                     .unwrap_or_else(|e| panic!("{node} {svc}: {e}"));
                 let want = match *svc {
                     "router" => "--zenoh-config=/etc/ward/zenoh/router.json5",
@@ -386,13 +392,7 @@ mod tests {
                     full.iter().any(|a| a.to_str() == Some(want)),
                     "{node} {svc}: not {want} in {full:?}"
                 );
-                match *svc {
-                    "probe" => full.push("wait".into()),
-                    "user" => full.push("list".into()),
-                    "audit" => full.push("check".into()),
-                    _ => {}
-                }
-                if let Err(e) = Cli::try_parse_from(&full) {
+                if let Err(e) = parses(svc, full.clone()) {
                     panic!("{node} {svc} with {full:?}: {e}");
                 }
             }
