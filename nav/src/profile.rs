@@ -44,6 +44,10 @@ pub const ROBOT_RANGE_SLOW_ZONE: RangeSlowZone = RangeSlowZone {
 /// inside the stop range: the route is still driven (slowly), and the safety
 /// layer, which sees the real range, has the last word.
 const CLEARANCE_CREEP_MPS: f64 = 0.1;
+/// How far back along the path the robot's heading may still point through
+/// a corner, m: the path follower's shortest lookahead.
+pub const HEADING_LAG_M: f64 = 0.5;
+const HEADING_LAG_STEPS: usize = 5;
 
 impl RangeSlowZone {
     /// Speed cap for an obstacle at `range_m`, m/s (`INFINITY` when far).
@@ -160,13 +164,21 @@ impl SpeedProfile {
         for i in 1..n.saturating_sub(1) {
             let s = self.s_m[i];
             let p = path.point_at(s);
-            let range = grid.strip_range_m(
-                p[0],
-                p[1],
-                path.heading_at(s),
-                radius_m,
-                zone.slow_range_m + 1.0,
-            );
+            // Through a corner the robot's heading lags the path's: its
+            // range sensor still faces where the path pointed a little
+            // way back, so every heading of the last HEADING_LAG_M counts.
+            let range = (0..=HEADING_LAG_STEPS)
+                .map(|k| {
+                    let back = (s - HEADING_LAG_M * k as f64 / HEADING_LAG_STEPS as f64).max(0.0);
+                    grid.strip_range_m(
+                        p[0],
+                        p[1],
+                        path.heading_at(back),
+                        radius_m,
+                        zone.slow_range_m + 1.0,
+                    )
+                })
+                .fold(f64::INFINITY, f64::min);
             let cap = zone.cap_mps(range);
             if cap.is_finite() {
                 self.v_mps[i] = self.v_mps[i].min(cap.max(CLEARANCE_CREEP_MPS));

@@ -22,7 +22,7 @@ use ward_runtime::{Outbox, Rejections, Task, TaskId};
 use crate::config::AgentConfig;
 use crate::controllers::ddpg::PolicySlot;
 use crate::controllers::{self, SpeedController, TickContext, TickOutcome};
-use crate::motion::{Drive, Motion, RouteStep};
+use crate::motion::{Drive, DriveOut, Motion, RouteStep};
 use crate::odometry::{Estimate, Odometry};
 use crate::operator::{Applied, OperatorLink};
 use crate::progress::MissionProgress;
@@ -113,10 +113,10 @@ impl RobotAgent {
             id,
             keys,
             controller,
-            drive: Drive {
-                tracker: Spid::new(gains, cfg.model.clone()),
-                safety: SafetyLayer::new(cfg.safety.clone(), cfg.model.clone()),
-            },
+            drive: Drive::new(
+                Spid::new(gains, cfg.model.clone()),
+                SafetyLayer::new(cfg.safety.clone(), cfg.model.clone()),
+            ),
             odometry: Odometry::default(),
             progress: MissionProgress::default(),
             operator: OperatorLink::default(),
@@ -285,7 +285,8 @@ impl RobotAgent {
         };
         let motion = Motion::plan(&self.cfg, &tick, &route, v_ref);
         let safety = self.safety_input(&hw, &est);
-        let safe = self.drive.apply(&self.cfg, &hw, &est, &motion, &safety);
+        let DriveOut { safe, v_track_mps } =
+            self.drive.apply(&self.cfg, &hw, &est, &motion, &safety);
         self.controller.on_tick_end(
             &tick,
             &TickOutcome {
@@ -297,7 +298,7 @@ impl RobotAgent {
         let report = Report {
             v_mps: tick.v_mps,
             v_plan_mps: tick.v_plan_mps,
-            v_target_mps: motion.v_target_mps,
+            v_target_mps: v_track_mps,
             leg_len_m: route.leg_len_m,
             safe,
         };

@@ -166,6 +166,17 @@ impl SafeCommand {
     }
 }
 
+/// The speed caps in force this tick ([`SafetyLayer::speed_caps`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpeedCaps {
+    /// The strictest cap, m/s (`f64::INFINITY` when nothing caps the speed).
+    pub cap_mps: f64,
+    /// The rule that sets it.
+    pub limit: SafetyLimit,
+    pub zone_cap_mps: f64,
+    pub stale_cap_mps: f64,
+}
+
 /// The safety layer: configuration plus the drive model used by the governor.
 #[derive(Debug, Clone, Default)]
 pub struct SafetyLayer {
@@ -228,17 +239,10 @@ impl SafetyLayer {
         }
     }
 
-    /// Apply every rule to the controller's proposal.
-    pub fn apply(&self, input: &SafetyInput, proposal: Proposal) -> SafeCommand {
+    /// The speed caps of rules 2–4 for this tick, strictest first.
+    pub fn speed_caps(&self, input: &SafetyInput) -> SpeedCaps {
         let c = &self.config;
-        if input.estop {
-            return SafeCommand::braking(SafetyLimit::EStop);
-        }
-        let p = self.sanitise(input, proposal);
         let v_ok = input.v_meas_mps.is_finite();
-        let v = if v_ok { input.v_meas_mps } else { 0.0 };
-
-        // Speed caps per rule.
         let zone_cap = if input.zone_speed_limit_mps.is_finite() {
             input.zone_speed_limit_mps.max(0.0)
         } else {
@@ -269,8 +273,8 @@ impl SafetyLayer {
         };
         // Strictest wins; on a tie the more severe rule (later in the list) is reported.
         let mut cap = f64::INFINITY;
-        let mut cap_limit = SafetyLimit::None;
-        for (rule_cap, limit) in [
+        let mut limit = SafetyLimit::None;
+        for (rule_cap, rule) in [
             (zone_cap, SafetyLimit::ZoneSpeed),
             (range_cap, range_limit),
             (person_cap, SafetyLimit::PersonNear),
@@ -278,9 +282,35 @@ impl SafetyLayer {
         ] {
             if rule_cap <= cap && rule_cap.is_finite() {
                 cap = rule_cap;
-                cap_limit = limit;
+                limit = rule;
             }
         }
+        SpeedCaps {
+            cap_mps: cap,
+            limit,
+            zone_cap_mps: zone_cap,
+            stale_cap_mps: stale_cap,
+        }
+    }
+
+    /// Apply every rule to the controller's proposal.
+    pub fn apply(&self, input: &SafetyInput, proposal: Proposal) -> SafeCommand {
+        let c = &self.config;
+        if input.estop {
+            return SafeCommand::braking(SafetyLimit::EStop);
+        }
+        let p = self.sanitise(input, proposal);
+        let v = if input.v_meas_mps.is_finite() {
+            input.v_meas_mps
+        } else {
+            0.0
+        };
+        let SpeedCaps {
+            cap_mps: cap,
+            limit: cap_limit,
+            zone_cap_mps: zone_cap,
+            stale_cap_mps: stale_cap,
+        } = self.speed_caps(input);
 
         if cap <= 0.0 {
             let turn_ok = c.allow_turn_when_blocked
