@@ -250,8 +250,12 @@ impl ScriptedOperator {
         }
         // The hand ramps the slider.
         let err = self.perceived_mps - self.setpoint_mps;
-        // A trained operator ramps no faster than the zone allows the robot to accelerate.
-        let zone_accel = self.mission.legs[self.leg].profile.accel_limit_at(self.s_m);
+        // A trained operator ramps no faster than the zone the robot is in
+        // allows it to accelerate: the limit its safety layer enforces.
+        let zone_accel = self.mission.layout.zone_at(pos).map_or_else(
+            || self.mission.legs[self.leg].profile.accel_limit_at(self.s_m),
+            |z| z.accel_limit_mps2,
+        );
         let ramp_up = match self.p.start_ramp_mps2 {
             Some(r) if self.starting => r,
             _ => self.p.ramp_up_mps2,
@@ -313,8 +317,13 @@ impl ScriptedOperator {
         } else {
             leg.profile.at(ahead)
         } * self.preference;
-        // The preference may not push past the zone's limit.
-        v = v.min(leg.profile.limit_at(self.s_m));
+        // The preference may not push past the limit of the zone the robot is in.
+        let zone_limit = self
+            .mission
+            .layout
+            .zone_at(pos)
+            .map_or_else(|| leg.profile.limit_at(self.s_m), |z| z.speed_limit_mps);
+        v = v.min(zone_limit);
         let (c, s) = (heading.cos(), heading.sin());
         for p in &truth.people {
             let d = [p.x_m - pos[0], p.y_m - pos[1]];
