@@ -48,6 +48,8 @@ const CLEARANCE_CREEP_MPS: f64 = 0.1;
 /// a corner, m: the path follower's shortest lookahead.
 pub const HEADING_LAG_M: f64 = 0.5;
 const HEADING_LAG_STEPS: usize = 5;
+/// A heading this close to the one cast before it is not cast again, rad.
+const HEADING_SAME_RAD: f64 = 1e-6;
 
 impl RangeSlowZone {
     /// Speed cap for an obstacle at `range_m`, m/s (`INFINITY` when far).
@@ -166,19 +168,20 @@ impl SpeedProfile {
             let p = path.point_at(s);
             // Through a corner the robot's heading lags the path's: its
             // range sensor still faces where the path pointed a little
-            // way back, so every heading of the last HEADING_LAG_M counts.
-            let range = (0..=HEADING_LAG_STEPS)
-                .map(|k| {
-                    let back = (s - HEADING_LAG_M * k as f64 / HEADING_LAG_STEPS as f64).max(0.0);
-                    grid.strip_range_m(
-                        p[0],
-                        p[1],
-                        path.heading_at(back),
-                        radius_m,
-                        zone.slow_range_m + 1.0,
-                    )
-                })
-                .fold(f64::INFINITY, f64::min);
+            // way back, so every heading of the last HEADING_LAG_M counts
+            // (on a straight they are all one, cast once).
+            let mut range = f64::INFINITY;
+            let mut last_rad: Option<f64> = None;
+            for k in 0..=HEADING_LAG_STEPS {
+                let back = (s - HEADING_LAG_M * k as f64 / HEADING_LAG_STEPS as f64).max(0.0);
+                let h = path.heading_at(back);
+                if last_rad.is_some_and(|l| (h - l).abs() <= HEADING_SAME_RAD) {
+                    continue;
+                }
+                last_rad = Some(h);
+                let r = grid.strip_range_m(p[0], p[1], h, radius_m, zone.slow_range_m + 1.0);
+                range = range.min(r);
+            }
             let cap = zone.cap_mps(range);
             if cap.is_finite() {
                 self.v_mps[i] = self.v_mps[i].min(cap.max(CLEARANCE_CREEP_MPS));

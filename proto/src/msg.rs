@@ -346,7 +346,8 @@ pub struct Telemetry {
     pub pose: Pose2,
     /// Measured forward speed, m/s.
     pub v_mps: f64,
-    /// Speed the active controller is aiming for, m/s.
+    /// Speed the speed loop is tracking, m/s: the active controller's
+    /// reference under the safety cap, ramped at the zone's acceleration limit.
     pub v_target_mps: f64,
     /// The mission plan's speed at the robot's position, m/s.
     pub v_plan_mps: f64,

@@ -1,7 +1,8 @@
 //! From a tick's speed reference to wheel duties: the end-of-route cap,
 //! turning in place at A and B or pursuing the path ([`Motion::plan`]), then
-//! the SPID speed loop, the yaw loop, and the safety layer after both
-//! ([`Drive::apply`]). Pure: the agent hands in what the tick knows.
+//! the reference ramp, the SPID speed loop, the yaw loop, and the safety
+//! layer after both ([`Drive::apply`]). Pure: the agent hands in what the
+//! tick knows.
 
 use ward_proto::HwState;
 
@@ -125,11 +126,6 @@ impl ReferenceRamp {
         let r = target.min(from + a * dt);
         self.prev_mps = Some(r);
         r
-    }
-
-    /// Forget the last reference (e.g. after an E-stop).
-    pub fn reset(&mut self) {
-        self.prev_mps = None;
     }
 }
 
