@@ -3,9 +3,10 @@
 //! robot reaches it, by about that much time. Driven on the paper scenario's
 //! first leg with a robot that tracks the operator exactly.
 
+mod common;
+
 use std::sync::Arc;
 
-use ward_proto::{Id, Pose2, RobotTruth, Truth};
 use ward_sim::operator::{OperatorParams, ScriptedOperator};
 use ward_sim::scenario::Scenario;
 
@@ -22,25 +23,7 @@ fn first_slowdown(params: OperatorParams, drop_mps: f64) -> (f64, f64) {
     let mut slowed = None;
     for tick in 0..600u64 {
         let t = tick as f64 * DT_S;
-        let [x, y] = path.point_at(s);
-        let truth = Truth {
-            tick,
-            t_s: t,
-            robots: vec![RobotTruth {
-                robot: Id::new("r1").expect("id"),
-                pose: Pose2 {
-                    x_m: x,
-                    y_m: y,
-                    theta_rad: path.heading_at(s),
-                },
-                v_mps: v,
-                omega_radps: 0.0,
-                collisions: 0,
-                min_clearance_m: f64::INFINITY,
-            }],
-            people: vec![],
-            doors: vec![],
-        };
+        let truth = common::robot_on_path(tick, t, path, s, v);
         v = op.step(&truth).v_ref_mps;
         peak = peak.max(v);
         if slowed.is_none() && peak > 0.5 && v < peak - drop_mps {

@@ -5,9 +5,10 @@
 //! error that no controller can avoid. Driven on the paper scenario's two
 //! legs with a robot that tracks the operator exactly.
 
+mod common;
+
 use std::sync::Arc;
 
-use ward_proto::{Id, Pose2, RobotTruth, Truth};
 use ward_sim::operator::ScriptedOperator;
 use ward_sim::scenario::Scenario;
 
@@ -27,24 +28,7 @@ fn the_operator_keeps_the_limits_of_the_zone_the_robot_is_in() {
         let t = tick as f64 * DT_S;
         let path = &mission.legs[leg].path;
         let [x, y] = path.point_at(s);
-        let truth = Truth {
-            tick,
-            t_s: t,
-            robots: vec![RobotTruth {
-                robot: Id::new("r1").expect("id"),
-                pose: Pose2 {
-                    x_m: x,
-                    y_m: y,
-                    theta_rad: path.heading_at(s),
-                },
-                v_mps: v,
-                omega_radps: 0.0,
-                collisions: 0,
-                min_clearance_m: f64::INFINITY,
-            }],
-            people: vec![],
-            doors: vec![],
-        };
+        let truth = common::robot_on_path(tick, t, path, s, v);
         let intent = op.step(&truth);
         if intent.leg != leg {
             (leg, s) = (intent.leg, 0.0);
