@@ -63,10 +63,34 @@ mod tests {
         for (name, text) in crate::TUNED_SPID_GAINS {
             let parsed: Result<crate::spid::SpidGains, _> = toml::from_str(text);
             let g = parsed.unwrap_or_else(|e| panic!("{name}: not SpidGains TOML: {e}"));
-            assert_ne!(
-                g,
-                crate::spid::SpidGains::default(),
-                "{name}: the tuned gains are the untuned defaults"
+            // The file is what the tuner wrote: the defaults scaled by the
+            // winner its header records (the winner may be the defaults).
+            let best: serde_json::Value = text
+                .lines()
+                .find_map(|l| l.strip_prefix("# Best: "))
+                .and_then(|j| serde_json::from_str(j).ok())
+                .unwrap_or_else(|| panic!("{name}: no '# Best: {{json}}' header"));
+            let scale = |k: &str| {
+                best[k]
+                    .as_f64()
+                    .unwrap_or_else(|| panic!("{name}: header has no {k}"))
+            };
+            let (kp, ki) = (scale("kp_scale"), scale("ki_scale"));
+            let d = crate::spid::SpidGains::default();
+            for (seg, got, base) in [
+                ("start", g.start, d.start),
+                ("cruise", g.cruise, d.cruise),
+                ("decel", g.decel, d.decel),
+                ("low", g.low, d.low),
+            ] {
+                assert!(
+                    (got.kp - base.kp * kp).abs() < 1e-9 && (got.ki - base.ki * ki).abs() < 1e-9,
+                    "{name}: {seg} gains are not the defaults scaled by the recorded winner"
+                );
+            }
+            assert!(
+                (g.ff_gain - scale("ff_gain")).abs() < 1e-9,
+                "{name}: ff_gain"
             );
             assert_eq!(Some(g), crate::tuned_spid_gains_for(name));
         }
