@@ -107,6 +107,8 @@ pub struct TrainReport {
     pub simulated_s: f64,
     pub wall_s: f64,
     pub noise_decay: f64,
+    /// Initial exploration std σ₀, action units.
+    pub noise_sigma0: f64,
     pub weighting: String,
     pub collisions: u32,
 }
@@ -216,6 +218,7 @@ fn run(
         simulated_s: trained.trace.last().map_or(0.0, |r| r.t_s),
         wall_s: started.elapsed().as_secs_f64(),
         noise_decay: cfg.learner.ddpg.noise.decay,
+        noise_sigma0: cfg.learner.ddpg.noise.sigma0,
         weighting: format!("{:?}", cfg.learner.weighting),
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
         episodes,
@@ -229,8 +232,8 @@ pub fn table(r: &TrainReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}, xi {}, collisions {}",
-        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, r.noise_decay, r.collisions
+        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}, sigma0 {:.4}, xi {}, collisions {}",
+        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, r.noise_sigma0, r.noise_decay, r.collisions
     );
     let _ = writeln!(
         s,

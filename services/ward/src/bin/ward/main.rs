@@ -142,6 +142,9 @@ fn main() -> anyhow::Result<()> {
                 let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
                 t.world = world.clone();
                 t.learner.ddpg.updates_per_transition = a.updates_per_transition;
+                if let Some(s0) = a.sigma0 {
+                    t.learner.ddpg.noise.sigma0 = s0;
+                }
                 t.progress = true;
                 t
             });

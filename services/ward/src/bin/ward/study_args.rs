@@ -54,6 +54,9 @@ pub(crate) struct EvalArgs {
     /// Gradient updates per transition while training.
     #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
     pub(crate) updates_per_transition: f32,
+    /// Initial exploration std σ₀ in action units while training (paper: √40/100 ≈ 0.063)
+    #[arg(long)]
+    pub(crate) sigma0: Option<f64>,
     /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
     #[arg(long)]
     pub(crate) replay_study: bool,
