@@ -226,10 +226,10 @@ struct Arm {
     train_seed: Option<u64>,
 }
 
-/// Trains `tc` once per training seed.
+/// Trains `tc` once per training seed, up to `cfg.threads` at a time (each
+/// training is its own in-process world; the results come in seed order).
 fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Result<Vec<Trained>> {
-    let mut out = Vec::new();
-    for &seed in &cfg.train_seeds {
+    let train_one = |seed: u64| -> anyhow::Result<Trained> {
         let mut t = tc.clone();
         t.seed = seed;
         if cfg.progress {
@@ -245,13 +245,38 @@ fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Res
                 report.training_episodes, report.wall_s, report.policy_version, report.episodes_to_converge
             );
         }
-        out.push(Trained {
+        Ok(Trained {
             train_seed: seed,
             report,
             policy,
-        });
+        })
+    };
+    let seeds = &cfg.train_seeds;
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<(usize, anyhow::Result<Trained>)>> = Mutex::new(Vec::new());
+    let threads = cfg.threads.max(1).min(seeds.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&seed) = seeds.get(i) else { break };
+                let r = train_one(seed);
+                if let Ok(mut d) = done.lock() {
+                    d.push((i, r));
+                }
+            });
+        }
+    });
+    let mut done = done.into_inner().unwrap_or_default();
+    done.sort_by_key(|(i, _)| *i);
+    if done.len() != seeds.len() {
+        anyhow::bail!(
+            "{what}: {} of {} trainings finished",
+            done.len(),
+            seeds.len()
+        );
     }
-    Ok(out)
+    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// The mean over training seeds of arms evaluated once per seed: per trial
