@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -251,32 +251,31 @@ fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Res
             policy,
         })
     };
-    let seeds = &cfg.train_seeds;
+    par_map(&cfg.train_seeds, cfg.threads, |&seed| train_one(seed))
+        .into_iter()
+        .collect()
+}
+
+/// `f` over `items` on up to `threads` scoped threads, each taking the next
+/// item when it finishes one; the results in the order of `items`.
+fn par_map<T: Sync, R: Send>(items: &[T], threads: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let next = AtomicUsize::new(0);
-    let done: Mutex<Vec<(usize, anyhow::Result<Trained>)>> = Mutex::new(Vec::new());
-    let threads = cfg.threads.max(1).min(seeds.len().max(1));
+    let out: Mutex<Vec<(usize, R)>> = Mutex::new(Vec::with_capacity(items.len()));
     std::thread::scope(|s| {
-        for _ in 0..threads {
+        for _ in 0..threads.max(1).min(items.len().max(1)) {
             s.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&seed) = seeds.get(i) else { break };
-                let r = train_one(seed);
-                if let Ok(mut d) = done.lock() {
-                    d.push((i, r));
-                }
+                let Some(item) = items.get(i) else { break };
+                let r = f(item);
+                out.lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .push((i, r));
             });
         }
     });
-    let mut done = done.into_inner().unwrap_or_default();
-    done.sort_by_key(|(i, _)| *i);
-    if done.len() != seeds.len() {
-        anyhow::bail!(
-            "{what}: {} of {} trainings finished",
-            done.len(),
-            seeds.len()
-        );
-    }
-    done.into_iter().map(|(_, r)| r).collect()
+    let mut out = out.into_inner().unwrap_or_else(PoisonError::into_inner);
+    out.sort_by_key(|(i, _)| *i);
+    out.into_iter().map(|(_, r)| r).collect()
 }
 
 /// The mean over training seeds of arms evaluated once per seed: per trial
@@ -379,74 +378,66 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         .collect();
     let fig7: Mutex<Option<Vec<ward_sim_service::TickRecord>>> = Mutex::new(None);
     let fig7_arm = arms.iter().position(|a| a.label == "ddpg");
-    let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, TrialMetrics)>> = Mutex::new(Vec::new());
-    let errors: Mutex<Vec<String>> = Mutex::new(Vec::new());
     let started = Instant::now();
     let threads = cfg.threads.max(1).min(jobs.len().max(1));
-    std::thread::scope(|s| {
-        for _ in 0..threads {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&(arm_i, seed)) = jobs.get(i) else { break };
-                let arm = &arms[arm_i];
-                let label = match arm.train_seed {
-                    Some(ts) => format!("{}@{ts}", arm.label),
-                    None => arm.label.clone(),
-                };
-                let mut sc = Trial::new(seed, arm.controller, cfg.delay.clone());
-                sc.world = cfg.world.clone();
-                sc.duration_s = Some(cfg.duration_s);
-                sc.spid = cfg.spid.clone();
-                sc.policy = arm.policy.clone();
-                match sc.run_inproc(Arc::clone(&mission)) {
-                    Ok(trace) => {
-                        if let Some(dir) = &cfg.trace_dir {
-                            let path = dir.join(format!("trace-{label}-seed{seed}.csv"));
-                            if let Err(e) = std::fs::create_dir_all(dir).and_then(|_| write_trace_csv(&path, &trace)) {
-                                eprintln!("could not write {}: {e}", path.display());
-                            }
-                        }
-                        let m = trial_metrics(seed, &trace);
-                        if Some(arm_i) == fig7_arm && seed == cfg.first_seed {
-                            if let Ok(mut f) = fig7.lock() {
-                                *f = Some(trace.clone());
-                            }
-                        }
-                        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
-                        if cfg.progress {
-                            eprintln!(
-                                "[{n:>3}/{}] {:<15} seed {seed:<4} n_error {:>3} mean {:>5.2} cm/s collisions {} goals {} ({:.1} s)",
-                                jobs.len(),
-                                label,
-                                m.n_error,
-                                m.mean_abs_diff,
-                                m.collisions,
-                                m.goals_reached,
-                                started.elapsed().as_secs_f64()
-                            );
-                        }
-                        if let Ok(mut r) = results.lock() {
-                            r.push((arm_i, m));
-                        }
-                    }
-                    Err(e) => {
-                        if let Ok(mut errs) = errors.lock() {
-                            errs.push(format!("{label} seed {seed}: {e:#}"));
-                        }
-                    }
-                }
-            });
+    let outcomes = par_map(&jobs, threads, |&(arm_i, seed)| {
+        let arm = &arms[arm_i];
+        let label = match arm.train_seed {
+            Some(ts) => format!("{}@{ts}", arm.label),
+            None => arm.label.clone(),
+        };
+        let mut sc = Trial::new(seed, arm.controller, cfg.delay.clone());
+        sc.world = cfg.world.clone();
+        sc.duration_s = Some(cfg.duration_s);
+        sc.spid = cfg.spid.clone();
+        sc.policy = arm.policy.clone();
+        let trace = sc
+            .run_inproc(Arc::clone(&mission))
+            .map_err(|e| format!("{label} seed {seed}: {e:#}"))?;
+        if let Some(dir) = &cfg.trace_dir {
+            let path = dir.join(format!("trace-{label}-seed{seed}.csv"));
+            if let Err(e) =
+                std::fs::create_dir_all(dir).and_then(|_| write_trace_csv(&path, &trace))
+            {
+                eprintln!("could not write {}: {e}", path.display());
+            }
         }
+        let m = trial_metrics(seed, &trace);
+        if Some(arm_i) == fig7_arm && seed == cfg.first_seed {
+            if let Ok(mut f) = fig7.lock() {
+                *f = Some(trace.clone());
+            }
+        }
+        let n = done.fetch_add(1, Ordering::Relaxed) + 1;
+        if cfg.progress {
+            eprintln!(
+                "[{n:>3}/{}] {:<15} seed {seed:<4} n_error {:>3} mean {:>5.2} cm/s collisions {} goals {} ({:.1} s)",
+                jobs.len(),
+                label,
+                m.n_error,
+                m.mean_abs_diff,
+                m.collisions,
+                m.goals_reached,
+                started.elapsed().as_secs_f64()
+            );
+        }
+        Ok((arm_i, m))
     });
-    let errors = errors.into_inner().unwrap_or_default();
+    let mut results: Vec<(usize, TrialMetrics)> = Vec::new();
+    let mut errors: Vec<String> = Vec::new();
+    for o in outcomes {
+        match o {
+            Ok(r) => results.push(r),
+            Err(e) => errors.push(e),
+        }
+    }
     if !errors.is_empty() {
         anyhow::bail!("trials failed: {}", errors.join("; "));
     }
     let wall_s = started.elapsed().as_secs_f64();
     let mut by_arm: Vec<Vec<TrialMetrics>> = vec![Vec::new(); arms.len()];
-    for (a, m) in results.into_inner().unwrap_or_default() {
+    for (a, m) in results {
         by_arm[a].push(m);
     }
     let mut grouped: BTreeMap<String, Vec<ControllerReport>> = BTreeMap::new();
