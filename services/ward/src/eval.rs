@@ -229,7 +229,7 @@ struct Arm {
 /// Trains `tc` once per training seed, up to `cfg.threads` at a time (each
 /// training is its own in-process world; the results come in seed order).
 fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Result<Vec<Trained>> {
-    let train_one = |seed: u64| -> anyhow::Result<Trained> {
+    let train_one = |&seed: &u64| -> anyhow::Result<Trained> {
         let mut t = tc.clone();
         t.seed = seed;
         if cfg.progress {
@@ -251,7 +251,7 @@ fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Res
             policy,
         })
     };
-    par_map(&cfg.train_seeds, cfg.threads, |&seed| train_one(seed))
+    par_map(&cfg.train_seeds, cfg.threads, train_one)
         .into_iter()
         .collect()
 }
