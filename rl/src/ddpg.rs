@@ -13,7 +13,8 @@
 //! multiplied by ξ once per environment step (each [`Ddpg::explore`] call).
 //!
 //! One [`Ddpg::update`] reads, top to bottom, as the equations:
-//! 1. sample a minibatch (uniform over the weighted buffer);
+//! 1. sample a minibatch (uniform over the weighted buffer, or by priority: then the
+//!    critic's squared errors carry importance weights and set the new priorities);
 //! 2. eq. 4: y = r + γ (1 − done) Q'(s', X'(s')) — min over twin targets, optional smoothing;
 //! 3. eq. 5: critic step on L = mean (Q(s,a) − y)²;
 //! 4. eq. 6: actor step along ∇_θ X(s) · ∇_a Q(s,a)|_{a=X(s)} (backprop through the critic
@@ -27,6 +28,7 @@ use crate::adam::{Adam, AdamConfig};
 use crate::exploration::{Exploration, NoiseSchedule};
 use crate::mlp::{Activation, ForwardCache, Grads, Mlp};
 use crate::policy::PolicyWeights;
+use crate::priority::PriorityConfig;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::{check_dim, RlError};
 use nalgebra::DMatrix;
@@ -96,6 +98,10 @@ pub struct DdpgConfig {
     /// outputs ≈ 0 (Lillicrap et al. 2016, §7: 3·10⁻³). `None`: Glorot like every layer.
     #[serde(default)]
     pub actor_out_init: Option<f32>,
+    /// Prioritised replay (Schaul et al. 2016) instead of uniform sampling. Not the
+    /// paper's: `None` in its preset.
+    #[serde(default)]
+    pub priority: Option<PriorityConfig>,
     /// Seed of every random choice (init, exploration, smoothing): same seed, same run.
     pub seed: u64,
 }
@@ -133,6 +139,7 @@ impl DdpgConfig {
             adam_beta2: 0.999,
             adam_eps: 1e-8,
             actor_out_init: Some(3e-3),
+            priority: None,
             seed: 0,
         }
     }
@@ -252,6 +259,10 @@ struct Workspace {
     g_critic: [Grads; 2],
     g_pi: Grads,
     g_actor: Grads,
+    /// Prioritised replay: each column's slot, importance weight and |TD error|.
+    slots: Vec<usize>,
+    is_w: Vec<f32>,
+    td_abs: Vec<f32>,
 }
 
 /// Learner state: eval + target nets, optimisers, noise, counters, RNG. Serde = checkpoint.
@@ -384,13 +395,22 @@ impl Ddpg {
             ws.y = DMatrix::zeros(1, bsz);
             ws.dq = DMatrix::zeros(1, bsz);
             ws.d_act = DMatrix::zeros(ad, bsz);
+            ws.slots = vec![0; bsz];
+            ws.is_w = vec![1.0; bsz];
+            ws.td_abs = vec![0.0; bsz];
         }
         let Some(batch) = ws.batch.as_mut() else {
             unreachable!("batch allocated above")
         };
 
-        // 1. Minibatch.
-        replay.sample_into(batch)?;
+        // 1. Minibatch: uniform, or by priority with importance weights.
+        if let Some(pc) = &cfg.priority {
+            replay.enable_priorities();
+            let beta = pc.beta(self.updates);
+            replay.sample_prioritized_into(batch, beta, &mut ws.slots, &mut ws.is_w)?;
+        } else {
+            replay.sample_into(batch)?;
+        }
 
         // 2. Eq. 4 target: a' = X'(s') (+ TD3 smoothing), y = r + γ(1 − done) Q'(s', a').
         self.actor_target.forward(&batch.s2, &mut ws.c_actor_t)?;
@@ -414,7 +434,8 @@ impl Ddpg {
             ws.y[(0, j)] = batch.r[(0, j)] + cfg.gamma * (1.0 - batch.done[(0, j)]) * q_next;
         }
 
-        // 3. Eq. 5 critic step: L = mean (Q(s,a) − y)², dL/dQ = 2 (Q − y) / B.
+        // 3. Eq. 5 critic step: L = mean (Q(s,a) − y)², dL/dQ = 2 (Q − y) / B (each term
+        //    times its importance weight under prioritised replay).
         ws.sa.rows_mut(0, sd).copy_from(&batch.s);
         ws.sa.rows_mut(sd, ad).copy_from(&batch.a);
         let mut stats = UpdateStats::default();
@@ -426,7 +447,15 @@ impl Ddpg {
                 let e = q[(0, j)] - ws.y[(0, j)];
                 loss += e * e;
                 sum_q += q[(0, j)];
-                ws.dq[(0, j)] = 2.0 * e / bsz as f32;
+                let w = if cfg.priority.is_some() {
+                    ws.is_w[j]
+                } else {
+                    1.0
+                };
+                ws.dq[(0, j)] = 2.0 * w * e / bsz as f32;
+                if k == 0 {
+                    ws.td_abs[j] = e.abs();
+                }
             }
             if k == 0 {
                 stats.critic_loss = loss / bsz as f32;
@@ -437,6 +466,9 @@ impl Ddpg {
         }
         if !stats.critic_loss.is_finite() {
             return Err(RlError::NonFinite("critic loss"));
+        }
+        if let Some(pc) = &cfg.priority {
+            replay.update_priorities(&ws.slots, &ws.td_abs, pc);
         }
         self.updates += 1;
 
@@ -545,8 +577,9 @@ mod tests {
 
     #[test]
     fn deterministic_and_checkpoint_resumes_identically() {
-        for twin in [false, true] {
+        for (twin, per) in [(false, false), (true, false), (false, true)] {
             let mut cfg = DdpgConfig::paper(4, 2);
+            cfg.priority = per.then(PriorityConfig::default);
             cfg.twin_critics = twin;
             cfg.target_smoothing = twin;
             cfg.policy_delay = if twin { 2 } else { 1 };
@@ -581,35 +614,40 @@ mod tests {
 
     #[test]
     fn critic_fits_a_known_q_and_actor_climbs_it() {
-        // done = 1 everywhere → y = r = −(a − 0.5)², so Q → −(a−0.5)² and the actor → 0.5.
-        let mut cfg = DdpgConfig::paper(2, 1);
-        cfg.batch_size = 64;
-        let mut rb = ReplayBuffer::new(2, 1, 2000, 1).unwrap();
-        let mut rng = ChaCha8Rng::seed_from_u64(9);
-        for _ in 0..2000 {
-            let s = [
-                rng.random_range(-1.0..1.0f32),
-                rng.random_range(-1.0..1.0f32),
-            ];
-            let a = [rng.random_range(-1.0..1.0f32)];
-            let r = -(a[0] - 0.5) * (a[0] - 0.5);
-            rb.push(Transition {
-                s: &s,
-                a: &a,
-                r,
-                s2: &s,
-                done: true,
-            })
-            .unwrap();
+        // done = 1 everywhere → y = r = −(a − 0.5)², so Q → −(a−0.5)² and the actor → 0.5;
+        // prioritised replay must get there too (its importance weights keep Q unbiased).
+        for priority in [None, Some(PriorityConfig::default())] {
+            let mut cfg = DdpgConfig::paper(2, 1);
+            cfg.batch_size = 64;
+            cfg.priority = priority;
+            let mut rb = ReplayBuffer::new(2, 1, 2000, 1).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(9);
+            for _ in 0..2000 {
+                let s = [
+                    rng.random_range(-1.0..1.0f32),
+                    rng.random_range(-1.0..1.0f32),
+                ];
+                let a = [rng.random_range(-1.0..1.0f32)];
+                let r = -(a[0] - 0.5) * (a[0] - 0.5);
+                rb.push(Transition {
+                    s: &s,
+                    a: &a,
+                    r,
+                    s2: &s,
+                    done: true,
+                })
+                .unwrap();
+            }
+            let mut d = Ddpg::new(cfg).unwrap();
+            let mut st = UpdateStats::default();
+            for _ in 0..3000 {
+                st = d.update(&mut rb).unwrap();
+            }
+            assert!(st.critic_loss < 2e-3, "critic loss {}", st.critic_loss);
+            let mut a = [0.0];
+            d.act(&[0.3, -0.2], &mut a).unwrap();
+            assert!((a[0] - 0.5).abs() < 0.1, "actor {}", a[0]);
+            assert_eq!(rb.prioritized(), priority.is_some());
         }
-        let mut d = Ddpg::new(cfg).unwrap();
-        let mut st = UpdateStats::default();
-        for _ in 0..3000 {
-            st = d.update(&mut rb).unwrap();
-        }
-        assert!(st.critic_loss < 2e-3, "critic loss {}", st.critic_loss);
-        let mut a = [0.0];
-        d.act(&[0.3, -0.2], &mut a).unwrap();
-        assert!((a[0] - 0.5).abs() < 0.1, "actor {}", a[0]);
     }
 }

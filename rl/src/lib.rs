@@ -4,6 +4,7 @@
 //!   single-sample forward for the robot's 0.1 s control tick.
 //! * [`adam`]: Adam (Kingma & Ba 2015) over the flat parameter vector.
 //! * [`replay`]: fixed-dimension ring buffer with the paper's weighted storage (Alg. 1 l.10 / eq. 10).
+//! * [`priority`]: the sum tree and constants of optional prioritised replay.
 //! * [`ddpg`]: DDPG as in the paper (eq. 4–7) with optional TD3 refinements, and
 //!   [`DdpgConfig`], the one home of the hyperparameters.
 //! * [`exploration`]: Gaussian exploration with decay (eq. 8–9), shared with the robot.
@@ -18,6 +19,7 @@ pub mod exploration;
 pub mod mlp;
 pub mod pendulum;
 pub mod policy;
+pub mod priority;
 pub mod replay;
 pub mod wire;
 

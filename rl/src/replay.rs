@@ -17,6 +17,7 @@
 //! v is in **cm/s** (the paper's units); callers with SI speeds multiply by 100. The
 //! magnitude |v| is used (reversing is as slow as driving forward slowly) and m ≥ 1 always.
 
+use crate::priority::{PriorityConfig, SumTree};
 use crate::{check_dim, RlError};
 use nalgebra::DMatrix;
 use rand::{Rng, SeedableRng};
@@ -97,6 +98,9 @@ pub struct ReplayBuffer {
     head: usize,
     len: usize,
     rng: ChaCha8Rng,
+    /// Prioritised replay's sum tree over the slots, when enabled.
+    #[serde(default)]
+    priorities: Option<SumTree>,
 }
 
 impl ReplayBuffer {
@@ -123,6 +127,7 @@ impl ReplayBuffer {
             head: 0,
             len: 0,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            priorities: None,
         })
     }
     pub fn len(&self) -> usize {
@@ -183,14 +188,49 @@ impl ReplayBuffer {
         self.s2[i * sd..(i + 1) * sd].copy_from_slice(t.s2);
         self.r[i] = t.r;
         self.done[i] = if t.done { 1.0 } else { 0.0 };
+        if let Some(t) = self.priorities.as_mut() {
+            t.set(i, t.max_priority());
+        }
         self.head = (self.head + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
     }
 
-    /// Uniform sample with replacement into `batch` (its column count is the batch size).
-    pub fn sample_into(&mut self, batch: &mut Batch) -> Result<(), RlError> {
-        let n = batch.size();
-        if self.len == 0 || self.len < n.min(1) {
+    /// Switch to prioritised sampling ([`crate::priority`]); stored slots start at the
+    /// top priority so each is replayed soon. Idempotent.
+    pub fn enable_priorities(&mut self) {
+        if self.priorities.is_none() {
+            let mut t = SumTree::new(self.capacity);
+            for i in 0..self.len {
+                t.set(i, t.max_priority());
+            }
+            self.priorities = Some(t);
+        }
+    }
+
+    pub fn prioritized(&self) -> bool {
+        self.priorities.is_some()
+    }
+
+    fn copy_slot(&self, i: usize, j: usize, batch: &mut Batch) {
+        let (sd, ad) = (self.state_dim, self.action_dim);
+        batch
+            .s
+            .column_mut(j)
+            .copy_from_slice(&self.s[i * sd..(i + 1) * sd]);
+        batch
+            .a
+            .column_mut(j)
+            .copy_from_slice(&self.a[i * ad..(i + 1) * ad]);
+        batch
+            .s2
+            .column_mut(j)
+            .copy_from_slice(&self.s2[i * sd..(i + 1) * sd]);
+        batch.r[(0, j)] = self.r[i];
+        batch.done[(0, j)] = self.done[i];
+    }
+
+    fn check_batch(&self, batch: &Batch) -> Result<(), RlError> {
+        if self.len == 0 {
             return Err(RlError::NotEnoughSamples {
                 have: self.len,
                 need: 1,
@@ -198,24 +238,71 @@ impl ReplayBuffer {
         }
         check_dim("batch s rows", self.state_dim, batch.s.nrows())?;
         check_dim("batch a rows", self.action_dim, batch.a.nrows())?;
-        check_dim("batch s' rows", self.state_dim, batch.s2.nrows())?;
-        let (sd, ad) = (self.state_dim, self.action_dim);
+        check_dim("batch s' rows", self.state_dim, batch.s2.nrows())
+    }
+
+    /// Proportional prioritised sample (stratified over the cumulative priority) into
+    /// `batch`; `slots[j]` is the slot of column j and `weights[j]` its importance weight
+    /// (N·P(i))^−β, divided by the batch's largest. Uniform (weights 1) when not enabled.
+    pub fn sample_prioritized_into(
+        &mut self,
+        batch: &mut Batch,
+        beta: f64,
+        slots: &mut [usize],
+        weights: &mut [f32],
+    ) -> Result<(), RlError> {
+        self.check_batch(batch)?;
+        let n = batch.size();
+        check_dim("priority slots", n, slots.len())?;
+        check_dim("priority weights", n, weights.len())?;
+        let total = self.priorities.as_ref().map_or(0.0, |t| t.total());
+        if total <= 0.0 || !total.is_finite() {
+            for j in 0..n {
+                slots[j] = self.rng.random_range(0..self.len);
+                weights[j] = 1.0;
+                self.copy_slot(slots[j], j, batch);
+            }
+            return Ok(());
+        }
+        let seg = total / n as f64;
+        let mut w_max = 0f64;
         for j in 0..n {
+            let u = (j as f64 + self.rng.random::<f64>()) * seg;
+            let (i, p) = match self.priorities.as_ref() {
+                Some(t) => {
+                    let i = t.find(u).min(self.len - 1);
+                    (i, t.get(i))
+                }
+                None => unreachable!("total > 0 needs the tree"),
+            };
+            let prob = (p / total).max(f64::MIN_POSITIVE);
+            let w = (self.len as f64 * prob).powf(-beta);
+            w_max = w_max.max(w);
+            slots[j] = i;
+            weights[j] = w as f32;
+            self.copy_slot(i, j, batch);
+        }
+        for w in weights.iter_mut() {
+            *w = (f64::from(*w) / w_max) as f32;
+        }
+        Ok(())
+    }
+
+    /// New priorities (|δ| + ε)^α for the slots of the last prioritised sample.
+    pub fn update_priorities(&mut self, slots: &[usize], td_abs: &[f32], cfg: &PriorityConfig) {
+        if let Some(t) = self.priorities.as_mut() {
+            for (&i, &d) in slots.iter().zip(td_abs) {
+                t.set(i, (f64::from(d).abs() + cfg.eps).powf(cfg.alpha));
+            }
+        }
+    }
+
+    /// Uniform sample with replacement into `batch` (its column count is the batch size).
+    pub fn sample_into(&mut self, batch: &mut Batch) -> Result<(), RlError> {
+        self.check_batch(batch)?;
+        for j in 0..batch.size() {
             let i = self.rng.random_range(0..self.len);
-            batch
-                .s
-                .column_mut(j)
-                .copy_from_slice(&self.s[i * sd..(i + 1) * sd]);
-            batch
-                .a
-                .column_mut(j)
-                .copy_from_slice(&self.a[i * ad..(i + 1) * ad]);
-            batch
-                .s2
-                .column_mut(j)
-                .copy_from_slice(&self.s2[i * sd..(i + 1) * sd]);
-            batch.r[(0, j)] = self.r[i];
-            batch.done[(0, j)] = self.done[i];
+            self.copy_slot(i, j, batch);
         }
         Ok(())
     }
@@ -315,5 +402,83 @@ mod tests {
         };
         assert_eq!(fill(3), fill(3));
         assert_ne!(fill(3), fill(4));
+    }
+
+    #[test]
+    fn prioritised_sampling_follows_priorities_and_weights_undo_it() {
+        let mut rb = ReplayBuffer::new(1, 1, 4, 9).unwrap();
+        for i in 0..4 {
+            let x = [i as f32];
+            rb.push(Transition {
+                s: &x,
+                a: &x,
+                r: 0.0,
+                s2: &x,
+                done: false,
+            })
+            .unwrap();
+        }
+        rb.enable_priorities();
+        let cfg = PriorityConfig {
+            alpha: 1.0,
+            eps: 0.0,
+            ..PriorityConfig::default()
+        };
+        // |δ| 1, 1, 1, 7: slot 3 holds 70 % of the mass.
+        rb.update_priorities(&[0, 1, 2, 3], &[1.0, -1.0, 1.0, 7.0], &cfg);
+        let n = 64;
+        let mut b = Batch::new(1, 1, n);
+        let (mut slots, mut w) = (vec![0; n], vec![0.0; n]);
+        let mut hits = [0usize; 4];
+        for _ in 0..100 {
+            rb.sample_prioritized_into(&mut b, 1.0, &mut slots, &mut w)
+                .unwrap();
+            for j in 0..n {
+                assert_eq!(b.s[(0, j)], slots[j] as f32, "column j holds slot j's data");
+                hits[slots[j]] += 1;
+            }
+        }
+        let f3 = hits[3] as f64 / 6400.0;
+        assert!((f3 - 0.7).abs() < 0.03, "slot 3 drawn {f3}, want 0.7");
+        assert!(hits[..3].iter().all(|&h| h > 500), "{hits:?}");
+        // β = 1: w ∝ 1/P, normalised by the largest (a 0.1-probability slot): 0.1/0.7.
+        let j3 = slots.iter().position(|&s| s == 3).unwrap();
+        let j0 = slots.iter().position(|&s| s != 3).unwrap();
+        assert!((w[j3] - 1.0 / 7.0).abs() < 1e-6, "{}", w[j3]);
+        assert_eq!(w[j0], 1.0);
+        // A new transition enters at the top priority seen (7), and a plain buffer ignores
+        // priority updates and samples with weight 1.
+        rb.push(Transition {
+            s: &[9.0],
+            a: &[9.0],
+            r: 0.0,
+            s2: &[9.0],
+            done: false,
+        })
+        .unwrap();
+        let tree = rb.priorities.as_ref().unwrap();
+        assert_eq!(
+            (tree.get(0), tree.total()),
+            (7.0, 16.0),
+            "the ring overwrote slot 0"
+        );
+        let mut plain = ReplayBuffer::new(1, 1, 4, 9).unwrap();
+        plain
+            .push(Transition {
+                s: &[1.0],
+                a: &[1.0],
+                r: 0.0,
+                s2: &[1.0],
+                done: false,
+            })
+            .unwrap();
+        plain.update_priorities(&[0], &[5.0], &cfg);
+        plain
+            .sample_prioritized_into(&mut b, 0.4, &mut slots, &mut w)
+            .unwrap();
+        assert!(w.iter().all(|&x| x == 1.0) && slots.iter().all(|&s| s == 0));
+        assert!(rb
+            .sample_prioritized_into(&mut b, 1.0, &mut slots[..3], &mut w)
+            .is_err());
     }
 }

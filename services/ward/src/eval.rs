@@ -234,8 +234,10 @@ fn train_per_seed(cfg: &EvalConfig, tc: &TrainConfig, what: &str) -> anyhow::Res
         t.seed = seed;
         if cfg.progress {
             eprintln!(
-                "training ddpg ({what}, training seed {seed}) online for {} episodes, weighting {:?}, sigma0 {:.4}, xi {} ...",
-                t.episodes, t.learner.weighting, t.learner.ddpg.noise.sigma0, t.learner.ddpg.noise.decay
+                "training ddpg ({what}, training seed {seed}) online for {} episodes, weighting {:?}{}, sigma0 {:.4}, xi {} ...",
+                t.episodes, t.learner.weighting,
+                if t.learner.ddpg.priority.is_some() { " (prioritised)" } else { "" },
+                t.learner.ddpg.noise.sigma0, t.learner.ddpg.noise.decay
             );
         }
         let (report, policy) = crate::train::train(&t)?;

@@ -110,6 +110,8 @@ pub struct TrainReport {
     /// Initial exploration std σ₀, action units.
     pub noise_sigma0: f64,
     pub weighting: String,
+    /// Trained with prioritised replay (`--per`) instead of uniform sampling.
+    pub prioritized_replay: bool,
     pub collisions: u32,
 }
 
@@ -220,6 +222,7 @@ fn run(
         noise_decay: cfg.learner.ddpg.noise.decay,
         noise_sigma0: cfg.learner.ddpg.noise.sigma0,
         weighting: format!("{:?}", cfg.learner.weighting),
+        prioritized_replay: cfg.learner.ddpg.priority.is_some(),
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
         episodes,
     };
@@ -232,8 +235,8 @@ pub fn table(r: &TrainReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}, sigma0 {:.4}, xi {}, collisions {}",
-        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, r.noise_sigma0, r.noise_decay, r.collisions
+        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}{}, sigma0 {:.4}, xi {}, collisions {}",
+        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.noise_decay, r.collisions
     );
     let _ = writeln!(
         s,

@@ -145,6 +145,9 @@ fn main() -> anyhow::Result<()> {
                 if let Some(s0) = a.sigma0 {
                     t.learner.ddpg.noise.sigma0 = s0;
                 }
+                if a.per {
+                    t.learner.ddpg.priority = Some(Default::default());
+                }
                 t.progress = true;
                 t
             });
@@ -194,6 +197,9 @@ fn main() -> anyhow::Result<()> {
             cfg.learner.ddpg.noise.decay = a.noise_decay;
             if let Some(s0) = a.sigma0 {
                 cfg.learner.ddpg.noise.sigma0 = s0;
+            }
+            if a.per {
+                cfg.learner.ddpg.priority = Some(Default::default());
             }
             cfg.learner.weighting = a.weighting;
             cfg.learner.ddpg.updates_per_transition = a.updates_per_transition;

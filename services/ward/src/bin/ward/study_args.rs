@@ -57,6 +57,9 @@ pub(crate) struct EvalArgs {
     /// Initial exploration std σ₀ in action units while training (paper: √40/100 ≈ 0.063)
     #[arg(long)]
     pub(crate) sigma0: Option<f64>,
+    /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
+    #[arg(long)]
+    pub(crate) per: bool,
     /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
     #[arg(long)]
     pub(crate) replay_study: bool,
@@ -89,6 +92,9 @@ pub(crate) struct TrainArgs {
     /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
     #[arg(long)]
     pub(crate) sigma0: Option<f64>,
+    /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
+    #[arg(long)]
+    pub(crate) per: bool,
     /// Replay weighting: algorithm1, eq10 or none.
     #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
     pub(crate) weighting: ward_rl::Weighting,
