@@ -70,7 +70,9 @@ pub struct DdpgConfig {
     pub batch_size: usize,
     /// Replay capacity (transitions, counting weighted copies). Not given: our choice.
     pub replay_capacity: usize,
-    /// Environment steps of uniform-random actions before learning starts. Our choice.
+    /// Environment steps before learning starts. Our choice. The pendulum loop acts
+    /// uniformly at random meanwhile; the robot agent drives SPID (action 0, no noise) until
+    /// the learner's first policy arrives.
     pub learning_starts: usize,
     /// Gradient updates per received transition (the replay ratio). Not given by the
     /// paper: [`UPDATES_PER_TRANSITION`].
