@@ -449,12 +449,8 @@ impl Ddpg {
                 let e = q[(0, j)] - ws.y[(0, j)];
                 loss += e * e;
                 sum_q += q[(0, j)];
-                let w = if cfg.priority.is_some() {
-                    ws.is_w[j]
-                } else {
-                    1.0
-                };
-                ws.dq[(0, j)] = 2.0 * w * e / bsz as f32;
+                // 1 unless prioritised sampling set it.
+                ws.dq[(0, j)] = 2.0 * ws.is_w[j] * e / bsz as f32;
                 if k == 0 {
                     ws.td_abs[j] = e.abs();
                 }

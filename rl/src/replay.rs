@@ -381,20 +381,25 @@ mod tests {
         assert!(rb.push(Transition { r: f32::NAN, ..t }).is_err());
     }
 
+    /// A one-dimensional transition whose every field is `x`.
+    fn push_x(rb: &mut ReplayBuffer, x: f32) {
+        let x = [x];
+        rb.push(Transition {
+            s: &x,
+            a: &x,
+            r: 0.0,
+            s2: &x,
+            done: false,
+        })
+        .unwrap();
+    }
+
     #[test]
     fn sampling_is_deterministic_for_a_seed() {
         let fill = |seed| {
             let mut rb = ReplayBuffer::new(1, 1, 100, seed).unwrap();
             for i in 0..100 {
-                let x = [i as f32];
-                rb.push(Transition {
-                    s: &x,
-                    a: &x,
-                    r: 0.0,
-                    s2: &x,
-                    done: false,
-                })
-                .unwrap();
+                push_x(&mut rb, i as f32);
             }
             let mut b = Batch::new(1, 1, 16);
             rb.sample_into(&mut b).unwrap();
@@ -408,15 +413,7 @@ mod tests {
     fn prioritised_sampling_follows_priorities_and_weights_undo_it() {
         let mut rb = ReplayBuffer::new(1, 1, 4, 9).unwrap();
         for i in 0..4 {
-            let x = [i as f32];
-            rb.push(Transition {
-                s: &x,
-                a: &x,
-                r: 0.0,
-                s2: &x,
-                done: false,
-            })
-            .unwrap();
+            push_x(&mut rb, i as f32);
         }
         rb.enable_priorities();
         let cfg = PriorityConfig {
@@ -448,14 +445,7 @@ mod tests {
         assert_eq!(w[j0], 1.0);
         // A new transition enters at the top priority seen (7), and a plain buffer ignores
         // priority updates and samples with weight 1.
-        rb.push(Transition {
-            s: &[9.0],
-            a: &[9.0],
-            r: 0.0,
-            s2: &[9.0],
-            done: false,
-        })
-        .unwrap();
+        push_x(&mut rb, 9.0);
         let tree = rb.priorities.as_ref().unwrap();
         assert_eq!(
             (tree.get(0), tree.total()),
@@ -463,15 +453,7 @@ mod tests {
             "the ring overwrote slot 0"
         );
         let mut plain = ReplayBuffer::new(1, 1, 4, 9).unwrap();
-        plain
-            .push(Transition {
-                s: &[1.0],
-                a: &[1.0],
-                r: 0.0,
-                s2: &[1.0],
-                done: false,
-            })
-            .unwrap();
+        push_x(&mut plain, 1.0);
         plain.update_priorities(&[0], &[5.0], &cfg);
         plain
             .sample_prioritized_into(&mut b, 0.4, &mut slots, &mut w)
