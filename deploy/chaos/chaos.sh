@@ -369,11 +369,16 @@ while true; do
     driven="$(awk -v d="$driven" -v p="$prev" -v c="$cur" 'BEGIN{split(p,a," "); split(c,b," "); if (a[1]!="" && b[1]!="") d+=sqrt((b[1]-a[1])^2+(b[2]-a[2])^2); printf "%.2f", d}')"
     prev="$cur"
     b="$(json_num "$w" b_arrivals)"
+    # The restarted gateway has matched an ack of its own commands. That takes
+    # a round trip of both link delays (most of a minute late in the ramp), and
+    # its first commands were in flight while the ops node was paused.
+    st="$(dash state 2>/dev/null || true)"
+    matched="$(json_num "${st// /}" acks_matched)"
     # Reached B, 30 s past the heal, and 5 m driven since (arriving at B just
     # then means a 20 s dwell and a turn before it moves again: wait for it),
-    # and a policy version the learner sent after the heal is in use.
+    # a policy version the learner sent after the heal is in use, and acks flow.
     [[ "${b:-0}" -ge 1 ]] && (( SECONDS - since >= 30 )) && awk "BEGIN{exit !($driven >= 5.0)}" \
-        && [[ -n "$(versions_after_heal)" ]] && break
+        && [[ -n "$(versions_after_heal)" ]] && (( ${matched:-0} > 0 )) && break
     (( SECONDS < deadline )) || break
 done
 tel2="$(g -o '"tel":{[^}]*}' <<<"$w")"
