@@ -5,8 +5,8 @@
 //! * [`adam`]: Adam (Kingma & Ba 2015) over the flat parameter vector.
 //! * [`replay`]: fixed-dimension ring buffer with the paper's weighted storage (Alg. 1 l.10 / eq. 10).
 //! * [`priority`]: the sum tree and constants of optional prioritised replay.
-//! * [`ddpg`]: DDPG as in the paper (eq. 4–7) with optional TD3 refinements, and
-//!   [`DdpgConfig`], the one home of the hyperparameters.
+//! * [`ddpg`]: DDPG as in the paper (eq. 4–7) with optional TD3 refinements.
+//! * [`config`]: [`DdpgConfig`], the one home of the hyperparameters, and its presets.
 //! * [`exploration`]: Gaussian exploration with decay (eq. 8–9), shared with the robot.
 //! * [`policy`]: the validated weight message the learner streams to robots (SPEC §7).
 //! * [`pendulum`]: a faithful port of Gymnasium `Pendulum-v1`, the sanity benchmark.
@@ -14,6 +14,7 @@
 
 pub mod adam;
 pub mod bench;
+pub mod config;
 pub mod ddpg;
 pub mod exploration;
 pub mod mlp;

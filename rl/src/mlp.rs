@@ -319,7 +319,7 @@ impl Mlp {
 
     /// All-zero network of the given shape (`sizes` = [n_in, h1, ..., n_out]).
     pub fn zeros(sizes: &[usize], acts: &[Activation]) -> Result<Self, RlError> {
-        if sizes.len() < 2 || sizes.iter().any(|&s| s == 0) {
+        if sizes.len() < 2 || sizes.contains(&0) {
             return Err(RlError::Config(format!(
                 "layer sizes {sizes:?}: need ≥ 2 non-zero sizes"
             )));
