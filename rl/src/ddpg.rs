@@ -1,8 +1,8 @@
 //! DDPG (Lillicrap et al. 2016) exactly as the paper uses it (SPEC §4; paper §3, eq. 4–9,
 //! Algorithm 1, Table 1), with TD3 refinements (Fujimoto et al. 2018) behind flags.
 //!
-//! [`DdpgConfig`] is the one place for the hyperparameters: the learner, the robot's
-//! exploration and `ward train` all read it, and each field names its source.
+//! [`DdpgConfig`] ([`crate::config`]) is the one place for the hyperparameters: the learner,
+//! the robot's exploration and `ward train` all read it, and each field names its source.
 //!
 //! Actions are **normalised to [−1, 1]** (the actor's tanh range); the robot agent scales
 //! them to physical units. The paper's exploration variance σ²₀ = 40 is "in the paper's
