@@ -20,6 +20,12 @@ pub const PAPER_NOISE_DECAY: f64 = 0.9996;
 /// cheap, so the learner reuses each transition several times (BENCHMARKS.md gives the
 /// comparison this value came from).
 pub const UPDATES_PER_TRANSITION: f32 = 8.0;
+/// Initial std of the exploration in the first seconds after a standstill, normalised
+/// units (one σ: gain 1 ± 0.4). Our choice, not the paper's: see [`DdpgConfig::start_noise`].
+pub const START_SIGMA0: f64 = 0.4;
+/// Its decay per start-phase step: ~6 such steps a departure, so σ halves every ~23
+/// departures and is ≈ 0.07 after 60 training episodes.
+pub const START_NOISE_DECAY: f64 = 0.995;
 
 /// Every hyperparameter of the learner, with its source.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -56,6 +62,15 @@ pub struct DdpgConfig {
     /// Exploration, normalised units: σ₀ = √σ²₀ / action_scale (Table 1, eq. 8), decay
     /// ξ = 0.9996 per environment step (Table 1, eq. 9), floor σ_min = 0 (the paper has none).
     pub noise: NoiseSchedule,
+    /// Exploration in the first seconds after the robot leaves a standstill (the robot
+    /// agent says how long), instead of [`DdpgConfig::noise`]; `None`: `noise` there too.
+    /// Our choice, not the paper's. The paper finds the errors in the start and stop
+    /// phases and replays low-speed transitions more (Algorithm 1); this explores them
+    /// more. Around gain 1 with the paper's σ₀ the start's reward is flat in the action
+    /// (any gain above ≈ 0.83 accelerates at the robot's limit), so the critic only sees
+    /// the slope towards the operator's soft start where the noise reaches far below it.
+    #[serde(default)]
+    pub start_noise: Option<NoiseSchedule>,
     /// TD3: two critics, targets use min(Q'₁, Q'₂).
     pub twin_critics: bool,
     /// TD3: target policy smoothing a' = clip(X'(s') + clip(N(0, σ_t), ±c), ±1).
@@ -106,6 +121,11 @@ impl DdpgConfig {
                 decay: PAPER_NOISE_DECAY,
                 sigma_min: 0.0,
             },
+            start_noise: Some(NoiseSchedule {
+                sigma0: START_SIGMA0,
+                decay: START_NOISE_DECAY,
+                sigma_min: 0.0,
+            }),
             twin_critics: false,
             target_smoothing: false,
             target_noise_sigma: 0.2,
@@ -154,6 +174,7 @@ impl DdpgConfig {
                 decay: 1.0,
                 sigma_min: 0.0,
             },
+            start_noise: None,
             twin_critics: true,
             target_smoothing: true,
             policy_delay: 2,
@@ -177,9 +198,11 @@ impl DdpgConfig {
         if pos.iter().any(|x| !x.is_finite() || *x <= 0.0) {
             return bad("learning rates and action_scale must be > 0");
         }
-        let n = &self.noise;
-        if !(n.decay.is_finite() && n.decay > 0.0 && n.sigma0 >= 0.0 && n.sigma_min >= 0.0) {
-            return bad("noise decay must be > 0, sigma0 and sigma_min ≥ 0");
+        for n in std::iter::once(&self.noise).chain(&self.start_noise) {
+            let ok = n.decay.is_finite() && n.decay > 0.0 && n.sigma0 >= 0.0 && n.sigma_min >= 0.0;
+            if !(ok && n.sigma0.is_finite() && n.sigma_min.is_finite()) {
+                return bad("noise decay must be > 0, sigma0 and sigma_min finite and ≥ 0");
+            }
         }
         if !self.updates_per_transition.is_finite() || self.updates_per_transition < 0.0 {
             return bad("updates_per_transition must be finite and ≥ 0");

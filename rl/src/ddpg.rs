@@ -366,6 +366,26 @@ mod tests {
     }
 
     #[test]
+    fn the_start_phase_schedule_is_ours_and_checked() {
+        let c = DdpgConfig::paper(8, 1);
+        let s = c
+            .start_noise
+            .expect("the default explores the start more widely");
+        assert_eq!((s.sigma0, s.decay), (0.4, 0.995));
+        assert_eq!(DdpgConfig::pendulum().start_noise, None);
+        for bad in [f64::NAN, -0.1, f64::INFINITY] {
+            let mut c = c.clone();
+            c.start_noise = Some(crate::NoiseSchedule { sigma0: bad, ..s });
+            assert!(Ddpg::new(c).is_err(), "start sigma0 {bad} accepted");
+        }
+        // A config written before the start phase existed reads as without it.
+        let mut v = serde_json::to_value(DdpgConfig::paper(8, 1)).unwrap();
+        v.as_object_mut().unwrap().remove("start_noise");
+        let old: DdpgConfig = serde_json::from_value(v).unwrap();
+        assert_eq!(old.start_noise, None);
+    }
+
+    #[test]
     fn noise_decays_per_step_as_eq9() {
         let mut d = Ddpg::new(DdpgConfig::paper(2, 1)).unwrap();
         let s0 = d.sigma();

@@ -109,6 +109,8 @@ pub struct TrainReport {
     pub noise_decay: f64,
     /// Initial exploration std σ₀, action units.
     pub noise_sigma0: f64,
+    /// Initial exploration std in the start phase (none: σ₀ there too), action units.
+    pub start_noise_sigma0: Option<f64>,
     pub weighting: String,
     /// Trained with prioritised replay (`--per`) instead of uniform sampling.
     pub prioritized_replay: bool,
@@ -180,7 +182,11 @@ fn run(
     sc.duration_s = Some(f64::from(cfg.episodes) * 600.0);
     sc.stop_after_goals = Some(cfg.episodes);
     sc.spid = cfg.spid.clone();
-    sc.explore = Some(cfg.learner.ddpg.noise);
+    sc.explore = Some(ward_robot_agent::ddpg::Explore {
+        noise: cfg.learner.ddpg.noise,
+        start_noise: cfg.learner.ddpg.start_noise,
+        seed: 0,
+    });
     let mut lc = cfg.learner.clone();
     if cfg.td3 {
         lc.ddpg = lc.ddpg.with_td3();
@@ -221,6 +227,7 @@ fn run(
         wall_s: started.elapsed().as_secs_f64(),
         noise_decay: cfg.learner.ddpg.noise.decay,
         noise_sigma0: cfg.learner.ddpg.noise.sigma0,
+        start_noise_sigma0: cfg.learner.ddpg.start_noise.map(|n| n.sigma0),
         weighting: format!("{:?}", cfg.learner.weighting),
         prioritized_replay: cfg.learner.ddpg.priority.is_some(),
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
@@ -235,8 +242,8 @@ pub fn table(r: &TrainReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}{}, sigma0 {:.4}, xi {}, collisions {}",
-        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.noise_decay, r.collisions
+        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}{}, sigma0 {:.4} (start phase {}), xi {}, collisions {}",
+        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.start_noise_sigma0.map_or("off".to_string(), |s| format!("{s:.2}")), r.noise_decay, r.collisions
     );
     let _ = writeln!(
         s,

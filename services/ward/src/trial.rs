@@ -37,8 +37,8 @@ pub struct Trial {
     pub learner_seed: Option<std::sync::Arc<[u8]>>,
     /// `ddpg`: start from this policy (evaluation of a trained policy).
     pub policy: Option<ward_proto::PolicyUpdate>,
-    /// `ddpg`: explore around the actor, for training.
-    pub explore: Option<ward_rl::NoiseSchedule>,
+    /// `ddpg`: explore around the actor, for training (the seed is the trial's).
+    pub explore: Option<ward_robot_agent::ddpg::Explore>,
     /// Serve the operator dashboard from the teleop gateway (real-time runs only).
     pub dashboard: Option<ward_teleop_gateway::DashboardConfig>,
     /// The learner's configuration (default: the paper's preset for the robot's observation).
@@ -175,9 +175,9 @@ impl Trial {
             acfg.policy_store = Some(d.join("policy.json"));
             acfg.experience_spool = Some(d.join("experience"));
         }
-        acfg.explore = self.explore.map(|noise| ward_robot_agent::ddpg::Explore {
-            noise,
+        acfg.explore = self.explore.map(|x| ward_robot_agent::ddpg::Explore {
             seed: self.seed ^ 0x5eed,
+            ..x
         });
         if self.lockstep {
             acfg.lockstep_upstreams = Some(vec![

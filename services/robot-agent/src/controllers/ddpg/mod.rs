@@ -1,7 +1,7 @@
 //! `ddpg` (SPEC §3): the learned speed controller. Every
 //! [`RL_STEP_TICKS`] control ticks while driving, the actor maps what the
 //! robot knows now ([`observation`]) to a gain on the planned speed; in
-//! training, [`ward_rl::Exploration`] perturbs it. Each step is experience:
+//! training, the [`explore`]r perturbs it. Each step is experience:
 //! batched, numbered and kept by the [`experience`] outbox until the learner
 //! has it durably, and closed at the end of every leg (an episode). New
 //! weights from the learner wait in the [`policy_slot`] for the start of a
@@ -12,11 +12,13 @@
 //! SPID does is still experience (SPEC §7).
 
 pub mod experience;
+pub mod explore;
 pub mod observation;
 pub mod policy_slot;
 pub mod stall;
 
 pub use experience::ExperienceOutbox;
+pub use explore::{Explore, Explorer, START_EXPLORE_S};
 pub use observation::{action_to_gain, gain_to_action, Observation, ACTION_DIM, STATE_DIM};
 pub use policy_slot::{PolicyRejected, PolicySlot};
 pub use stall::{StallGuard, STALL_FALLBACK_S};
@@ -25,7 +27,6 @@ use ward_proto::{
     decode, CommandSample, ControllerKind, ExperienceAck, ExperienceBatch, ExperienceStep, Id,
     Keys, Mode, PolicyUpdate, RejectReason,
 };
-use ward_rl::{Exploration, NoiseSchedule};
 use ward_runtime::{Outbox, Rejections};
 
 use super::{SpeedController, TickContext, TickOutcome};
@@ -41,14 +42,6 @@ const PLAN_REACH_MIN_MPS: f64 = 0.3;
 /// Speeds recorded in experience are clamped to this, m/s (the wire's range).
 const EXPERIENCE_SPEED_MAX_MPS: f64 = 5.0;
 
-/// Exploring around the actor while training: the schedule (the learner's
-/// [`ward_rl::DdpgConfig::noise`]) and the seed of this robot's noise.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Explore {
-    pub noise: NoiseSchedule,
-    pub seed: u64,
-}
-
 pub struct DdpgController {
     robot: Id,
     k_policy: String,
@@ -56,7 +49,7 @@ pub struct DdpgController {
     k_learner_ack: String,
     rejections: Rejections,
     policy: PolicySlot,
-    exploration: Option<Exploration>,
+    exploration: Option<Explorer>,
     stall: StallGuard,
     /// Gain on the planned speed chosen at the last RL step.
     gain: f64,
@@ -105,7 +98,7 @@ impl DdpgController {
             k_experience: keys.robot_experience(&cfg.robot),
             k_learner_ack: keys.learner_ack(&cfg.robot),
             rejections,
-            exploration: cfg.explore.map(|x| Exploration::new(x.noise, x.seed)),
+            exploration: cfg.explore.as_ref().map(Explorer::new),
             stall: StallGuard::resume(policy.benched()),
             policy,
             gain: 1.0,
@@ -164,7 +157,7 @@ impl DdpgController {
             // No policy: SPID drives, which is action 0 (gain 1).
             a = [0.0; ACTION_DIM];
         } else if let Some(x) = self.exploration.as_mut() {
-            x.perturb(&mut a);
+            x.perturb(tick.hw.t_s, &mut a);
         }
         self.gain = action_to_gain(a[0]);
         let t = tick.hw.t_s;
@@ -276,6 +269,9 @@ impl SpeedController for DdpgController {
         }
         self.flush_experience(t_s, out);
         self.episode += 1;
+        if let Some(x) = self.exploration.as_mut() {
+            x.on_leg_end();
+        }
         self.experience.note_episode(self.episode);
         self.step_index = 0;
     }
@@ -283,6 +279,9 @@ impl SpeedController for DdpgController {
     fn reference(&mut self, tick: &TickContext, out: &mut Outbox) -> f64 {
         // The policy shapes the speed while driving; departures keep the
         // mission's dwell schedule, as with `spid`.
+        if let Some(x) = self.exploration.as_mut() {
+            x.on_tick(tick.dwelling, tick.hw.t_s);
+        }
         if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
             self.rl_step(tick, out);
         }

@@ -145,6 +145,7 @@ fn main() -> anyhow::Result<()> {
                 if let Some(s0) = a.sigma0 {
                     t.learner.ddpg.noise.sigma0 = s0;
                 }
+                set_start_sigma0(&mut t.learner.ddpg, a.start_sigma0);
                 if a.per {
                     t.learner.ddpg.priority = Some(Default::default());
                 }
@@ -198,6 +199,7 @@ fn main() -> anyhow::Result<()> {
             if let Some(s0) = a.sigma0 {
                 cfg.learner.ddpg.noise.sigma0 = s0;
             }
+            set_start_sigma0(&mut cfg.learner.ddpg, a.start_sigma0);
             if a.per {
                 cfg.learner.ddpg.priority = Some(Default::default());
             }
@@ -406,5 +408,21 @@ mod tests {
                 }
             }
         }
+    }
+}
+
+/// `--start-sigma0`: the start phase's initial std; 0 turns its own schedule off.
+fn set_start_sigma0(ddpg: &mut ward_rl::DdpgConfig, s0: Option<f64>) {
+    match s0 {
+        Some(s0) if s0 <= 0.0 => ddpg.start_noise = None,
+        Some(s0) => {
+            let n = ddpg.start_noise.get_or_insert(ward_rl::NoiseSchedule {
+                sigma0: s0,
+                decay: ward_rl::config::START_NOISE_DECAY,
+                sigma_min: 0.0,
+            });
+            n.sigma0 = s0;
+        }
+        None => {}
     }
 }

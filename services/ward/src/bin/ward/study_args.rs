@@ -57,6 +57,10 @@ pub(crate) struct EvalArgs {
     /// Initial exploration std σ₀ in action units while training (paper: √40/100 ≈ 0.063)
     #[arg(long)]
     pub(crate) sigma0: Option<f64>,
+    /// Initial exploration std in the start phase after each departure, action units
+    /// (default 0.4; 0: the main schedule there too, as the paper)
+    #[arg(long)]
+    pub(crate) start_sigma0: Option<f64>,
     /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
     #[arg(long)]
     pub(crate) per: bool,
@@ -92,6 +96,10 @@ pub(crate) struct TrainArgs {
     /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
     #[arg(long)]
     pub(crate) sigma0: Option<f64>,
+    /// Initial exploration std in the start phase after each departure, action units
+    /// (default 0.4; 0: the main schedule there too, as the paper).
+    #[arg(long)]
+    pub(crate) start_sigma0: Option<f64>,
     /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
     #[arg(long)]
     pub(crate) per: bool,
