@@ -1,7 +1,7 @@
 //! `ddpg` (SPEC §3): the learned speed controller. Every
 //! [`RL_STEP_TICKS`] control ticks while driving, the actor maps what the
 //! robot knows now ([`observation`]) to a gain on the planned speed; in
-//! training, the [`explore`]r perturbs it. Each step is experience:
+//! training, an [`Explorer`] perturbs it. Each step is experience:
 //! batched, numbered and kept by the [`experience`] outbox until the learner
 //! has it durably, and closed at the end of every leg (an episode). New
 //! weights from the learner wait in the [`policy_slot`] for the start of a

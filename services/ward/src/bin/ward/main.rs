@@ -311,6 +311,22 @@ fn main() -> anyhow::Result<()> {
     }
 }
 
+/// `--start-sigma0`: the start phase's initial std; 0 turns its own schedule off.
+fn set_start_sigma0(ddpg: &mut ward_rl::DdpgConfig, s0: Option<f64>) {
+    match s0 {
+        Some(s0) if s0 <= 0.0 => ddpg.start_noise = None,
+        Some(s0) => {
+            let n = ddpg.start_noise.get_or_insert(ward_rl::NoiseSchedule {
+                sigma0: s0,
+                decay: ward_rl::config::START_NOISE_DECAY,
+                sigma_min: 0.0,
+            });
+            n.sigma0 = s0;
+        }
+        None => {}
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -408,21 +424,5 @@ mod tests {
                 }
             }
         }
-    }
-}
-
-/// `--start-sigma0`: the start phase's initial std; 0 turns its own schedule off.
-fn set_start_sigma0(ddpg: &mut ward_rl::DdpgConfig, s0: Option<f64>) {
-    match s0 {
-        Some(s0) if s0 <= 0.0 => ddpg.start_noise = None,
-        Some(s0) => {
-            let n = ddpg.start_noise.get_or_insert(ward_rl::NoiseSchedule {
-                sigma0: s0,
-                decay: ward_rl::config::START_NOISE_DECAY,
-                sigma_min: 0.0,
-            });
-            n.sigma0 = s0;
-        }
-        None => {}
     }
 }
