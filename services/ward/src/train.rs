@@ -21,13 +21,18 @@ use ward_sim::{DelayProfile, ScenarioId};
 use crate::metrics::episode_metrics;
 use crate::trial::Trial;
 
-/// The learner for the robot's observation: the paper's preset
-/// ([`ward_rl::DdpgConfig::paper`]), the one set of hyperparameters.
+/// The learner for the robot's observation, the one set of hyperparameters: the
+/// paper's preset ([`ward_rl::DdpgConfig::paper`]) with twin critics, TD3's clipped
+/// double Q (Fujimoto et al. 2018), ours and not the paper's. The critic must tell
+/// gains 1 % apart; one critic's overestimation leaves the policy at a constant
+/// offset from the operator in the cruise (BENCHMARKS.md gives the comparison).
 pub fn learner_config() -> LearnerConfig {
-    LearnerConfig::paper(
+    let mut lc = LearnerConfig::paper(
         ward_robot_agent::ddpg::STATE_DIM,
         ward_robot_agent::ddpg::ACTION_DIM,
-    )
+    );
+    lc.ddpg.twin_critics = true;
+    lc
 }
 
 /// The world seed of a single training run (evaluation seeds are 1–15, tuning 1001–1006).
@@ -111,6 +116,8 @@ pub struct TrainReport {
     pub noise_sigma0: f64,
     /// Initial exploration std in the start phase (none: σ₀ there too), action units.
     pub start_noise_sigma0: Option<f64>,
+    /// Critics the learner trained (2: TD3's clipped double Q; 1: the paper's).
+    pub critics: usize,
     pub weighting: String,
     /// Trained with prioritised replay (`--per`) instead of uniform sampling.
     pub prioritized_replay: bool,
@@ -191,6 +198,7 @@ fn run(
     if cfg.td3 {
         lc.ddpg = lc.ddpg.with_td3();
     }
+    let critics = if lc.ddpg.twin_critics { 2 } else { 1 };
     sc.learner_cfg = Some(lc);
     sc.progress = cfg.progress;
     let trained = sc.train_inproc(cfg.world.mission())?;
@@ -228,6 +236,7 @@ fn run(
         noise_decay: cfg.learner.ddpg.noise.decay,
         noise_sigma0: cfg.learner.ddpg.noise.sigma0,
         start_noise_sigma0: cfg.learner.ddpg.start_noise.map(|n| n.sigma0),
+        critics,
         weighting: format!("{:?}", cfg.learner.weighting),
         prioritized_replay: cfg.learner.ddpg.priority.is_some(),
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
@@ -242,8 +251,8 @@ pub fn table(r: &TrainReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, weighting {}{}, sigma0 {:.4} (start phase {}), xi {}, collisions {}",
-        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.start_noise_sigma0.map_or("off".to_string(), |s| format!("{s:.2}")), r.noise_decay, r.collisions
+        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, {} critic(s), weighting {}{}, sigma0 {:.4} (start phase {}), xi {}, collisions {}",
+        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.critics, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.start_noise_sigma0.map_or("off".to_string(), |s| format!("{s:.2}")), r.noise_decay, r.collisions
     );
     let _ = writeln!(
         s,

@@ -78,17 +78,15 @@ impl Trial {
         }
     }
 
-    /// The learner service with the paper's DDPG preset sized for the robot's observation.
+    /// The learner service, with [`crate::train::learner_config`] unless set.
     pub fn learner(&self) -> anyhow::Result<ward_learner::LearnerTask> {
         ward_learner::LearnerTask::new(ward_learner::LearnerTaskConfig {
             site: self.site.clone(),
             instance: main_id(),
-            learner: self.learner_cfg.clone().unwrap_or_else(|| {
-                ward_learner::LearnerConfig::paper(
-                    ward_robot_agent::ddpg::STATE_DIM,
-                    ward_robot_agent::ddpg::ACTION_DIM,
-                )
-            }),
+            learner: self
+                .learner_cfg
+                .clone()
+                .unwrap_or_else(crate::train::learner_config),
             checkpoint: self.learner_checkpoint.clone(),
             seed: self.learner_seed.clone(),
             checkpoint_every_updates: 1000,

@@ -149,6 +149,12 @@ fn main() -> anyhow::Result<()> {
                 if a.per {
                     t.learner.ddpg.priority = Some(Default::default());
                 }
+                if a.td3 {
+                    t.learner.ddpg = t.learner.ddpg.clone().with_td3();
+                }
+                if a.single_critic {
+                    t.learner.ddpg.twin_critics = false;
+                }
                 t.progress = true;
                 t
             });
@@ -202,6 +208,9 @@ fn main() -> anyhow::Result<()> {
             set_start_sigma0(&mut cfg.learner.ddpg, a.start_sigma0);
             if a.per {
                 cfg.learner.ddpg.priority = Some(Default::default());
+            }
+            if a.single_critic {
+                cfg.learner.ddpg.twin_critics = false;
             }
             cfg.learner.weighting = a.weighting;
             cfg.learner.ddpg.updates_per_transition = a.updates_per_transition;

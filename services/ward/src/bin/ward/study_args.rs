@@ -64,6 +64,12 @@ pub(crate) struct EvalArgs {
     /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
     #[arg(long)]
     pub(crate) per: bool,
+    /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
+    #[arg(long)]
+    pub(crate) single_critic: bool,
+    /// TD3 options on top of DDPG while training (twin critics, target smoothing, delayed actor).
+    #[arg(long)]
+    pub(crate) td3: bool,
     /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
     #[arg(long)]
     pub(crate) replay_study: bool,
@@ -103,6 +109,9 @@ pub(crate) struct TrainArgs {
     /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
     #[arg(long)]
     pub(crate) per: bool,
+    /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
+    #[arg(long)]
+    pub(crate) single_critic: bool,
     /// Replay weighting: algorithm1, eq10 or none.
     #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
     pub(crate) weighting: ward_rl::Weighting,
