@@ -40,6 +40,9 @@ pub struct AgentConfig {
     /// `ddpg`: folder where experience batches wait until the learner has
     /// checkpointed them (survives a restart of the agent); none: in memory only.
     pub experience_spool: Option<std::path::PathBuf>,
+    /// `ddpg`: the gain scales the plan times this operator's pace, identified from
+    /// the late commands ([`crate::operator_pace`]); off: the plan itself.
+    pub operator_pace: bool,
 }
 
 impl AgentConfig {
@@ -61,6 +64,7 @@ impl AgentConfig {
             experience_every_steps: 10,
             initial_policy: None,
             experience_spool: None,
+            operator_pace: true,
         }
     }
 }

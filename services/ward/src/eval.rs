@@ -394,6 +394,9 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         sc.duration_s = Some(cfg.duration_s);
         sc.spid = cfg.spid.clone();
         sc.policy = arm.policy.clone();
+        if let Some(t) = &cfg.train {
+            sc.operator_pace = t.operator_pace;
+        }
         let trace = sc
             .run_inproc(Arc::clone(&mission))
             .map_err(|e| format!("{label} seed {seed}: {e:#}"))?;

@@ -56,6 +56,9 @@ pub struct TrainConfig {
     pub learner: LearnerConfig,
     /// TD3's three changes (twin critics, target smoothing, delayed actor) on top of DDPG.
     pub td3: bool,
+    /// The robot scales the plan by the operator's pace read from the late commands
+    /// (training, and the evaluation of what it trained).
+    pub operator_pace: bool,
     /// Print a line per published policy on stderr.
     pub progress: bool,
 }
@@ -72,6 +75,7 @@ impl TrainConfig {
             spid: ward_robot_agent::tuned_spid_gains(),
             learner: learner_config(),
             td3: false,
+            operator_pace: true,
             progress: false,
         }
     }
@@ -121,6 +125,8 @@ pub struct TrainReport {
     pub weighting: String,
     /// Trained with prioritised replay (`--per`) instead of uniform sampling.
     pub prioritized_replay: bool,
+    /// The robot scaled the plan by the operator's pace (`--operator-pace`).
+    pub operator_pace: bool,
     pub collisions: u32,
 }
 
@@ -189,6 +195,7 @@ fn run(
     sc.duration_s = Some(f64::from(cfg.episodes) * 600.0);
     sc.stop_after_goals = Some(cfg.episodes);
     sc.spid = cfg.spid.clone();
+    sc.operator_pace = cfg.operator_pace;
     sc.explore = Some(ward_robot_agent::ddpg::Explore {
         noise: cfg.learner.ddpg.noise,
         start_noise: cfg.learner.ddpg.start_noise,
@@ -239,6 +246,7 @@ fn run(
         critics,
         weighting: format!("{:?}", cfg.learner.weighting),
         prioritized_replay: cfg.learner.ddpg.priority.is_some(),
+        operator_pace: cfg.operator_pace,
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
         episodes,
     };
@@ -251,8 +259,8 @@ pub fn table(r: &TrainReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, {} critic(s), weighting {}{}, sigma0 {:.4} (start phase {}), xi {}, collisions {}",
-        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.critics, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.start_noise_sigma0.map_or("off".to_string(), |s| format!("{s:.2}")), r.noise_decay, r.collisions
+        "ddpg training: {} episodes, {:.0} simulated s in {:.1} s wall, {} updates, {} transitions, {} policies, {} batches lost, {} critic(s), operator pace {}, weighting {}{}, sigma0 {:.4} (start phase {}), xi {}, collisions {}",
+        r.training_episodes, r.simulated_s, r.wall_s, r.updates, r.transitions, r.policies_published, r.lost_batches, r.critics, if r.operator_pace { "on" } else { "off" }, r.weighting, if r.prioritized_replay { " (prioritised)" } else { "" }, r.noise_sigma0, r.start_noise_sigma0.map_or("off".to_string(), |s| format!("{s:.2}")), r.noise_decay, r.collisions
     );
     let _ = writeln!(
         s,

@@ -7,8 +7,13 @@
 //! weights from the learner wait in the [`policy_slot`] for the start of a
 //! tick; the [`stall`] guard benches a policy that holds the robot still.
 //!
+//! The gain scales the plan times this operator's pace, identified from the
+//! late commands ([`crate::operator_pace`]), so the policy learns around this
+//! operator rather than around the plan; with `AgentConfig::operator_pace`
+//! off it scales the plan itself.
+//!
 //! Without a usable policy (none received yet, or the one in use benched)
-//! SPID drives: the reference is the plan itself, which is action 0, so what
+//! SPID drives: the reference is that base itself, which is action 0, so what
 //! SPID does is still experience (SPEC §7).
 
 pub mod experience;
@@ -32,6 +37,7 @@ use ward_runtime::{Outbox, Rejections};
 use super::{SpeedController, TickContext, TickOutcome};
 use crate::agent::SERVICE;
 use crate::config::AgentConfig;
+use crate::operator_pace::OperatorPace;
 use crate::progress::PLAN_LOOKAHEAD_M;
 
 /// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
@@ -65,6 +71,8 @@ pub struct DdpgController {
     cmd_samples: Vec<CommandSample>,
     /// The open batch a killed run left in the spool, sent at the first tick.
     reopened: Option<ExperienceBatch>,
+    /// This operator's pace on the plan: the base the gain scales (`None`: the plan itself).
+    pace: Option<OperatorPace>,
 }
 
 impl DdpgController {
@@ -111,6 +119,7 @@ impl DdpgController {
             steps: Vec::new(),
             cmd_samples: Vec::new(),
             reopened,
+            pace: cfg.operator_pace.then(OperatorPace::default),
         }
     }
 
@@ -243,6 +252,9 @@ impl SpeedController for DdpgController {
     fn on_speed_command(&mut self, cmd: CommandSample) {
         // The learner pairs each late command with the steps the robot drove
         // when it was issued: that is the reward (SPEC §3).
+        if let Some(p) = self.pace.as_mut() {
+            p.on_command(cmd.issued_at_s, cmd.v_mps);
+        }
         self.cmd_samples.push(cmd);
     }
 
@@ -285,10 +297,17 @@ impl SpeedController for DdpgController {
         if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
             self.rl_step(tick, out);
         }
+        let base = match self.pace.as_mut() {
+            Some(p) => {
+                p.record(tick.hw.t_s, tick.v_plan_mps);
+                p.pace() * tick.v_plan_mps
+            }
+            None => tick.v_plan_mps,
+        };
         if self.policy_active() {
-            self.gain * tick.v_plan_mps
+            self.gain * base
         } else {
-            tick.v_plan_mps
+            base
         }
     }
 

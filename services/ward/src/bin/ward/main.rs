@@ -155,6 +155,7 @@ fn main() -> anyhow::Result<()> {
                 if a.single_critic {
                     t.learner.ddpg.twin_critics = false;
                 }
+                t.operator_pace = !a.no_operator_pace;
                 t.progress = true;
                 t
             });
@@ -212,6 +213,7 @@ fn main() -> anyhow::Result<()> {
             if a.single_critic {
                 cfg.learner.ddpg.twin_critics = false;
             }
+            cfg.operator_pace = !a.no_operator_pace;
             cfg.learner.weighting = a.weighting;
             cfg.learner.ddpg.updates_per_transition = a.updates_per_transition;
             cfg.td3 = a.td3;

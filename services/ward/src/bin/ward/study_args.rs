@@ -67,6 +67,10 @@ pub(crate) struct EvalArgs {
     /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
     #[arg(long)]
     pub(crate) single_critic: bool,
+    /// The gain scales the plan itself (default: the plan times the operator's pace,
+    /// identified from the late commands and the robot's own log of the plan).
+    #[arg(long)]
+    pub(crate) no_operator_pace: bool,
     /// TD3 options on top of DDPG while training (twin critics, target smoothing, delayed actor).
     #[arg(long)]
     pub(crate) td3: bool,
@@ -112,6 +116,10 @@ pub(crate) struct TrainArgs {
     /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
     #[arg(long)]
     pub(crate) single_critic: bool,
+    /// The gain scales the plan itself (default: the plan times the operator's pace,
+    /// identified from the late commands and the robot's own log of the plan).
+    #[arg(long)]
+    pub(crate) no_operator_pace: bool,
     /// Replay weighting: algorithm1, eq10 or none.
     #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
     pub(crate) weighting: ward_rl::Weighting,
