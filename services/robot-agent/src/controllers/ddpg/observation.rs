@@ -7,18 +7,22 @@
 //! corridor beacons, zone occupancy).
 //!
 //! Its action is a *gain on the planned speed*: the tracker follows
-//! `gain · v_plan`, recomputed every control tick from the gain of the last
-//! RL step. Action 0 is gain 1, i.e. exactly what `spid` does, so an untrained
-//! actor (output ≈ 0) already drives the route, exploration perturbs a
-//! sensible behaviour instead of a standstill, and the SPID fallback's
-//! experience (before the first policy arrives) is on-policy data for
-//! action 0. What is learnt is where the operator departs from the plan:
-//! slowing for people and closed doors, pauses, their personal pace.
+//! `gain · pace · v_plan`, recomputed every control tick from the gain of the
+//! last RL step, where `pace` is the operator's own fraction of the plan read
+//! from the late commands (`crate::operator_pace`; 1 with it off). Action 0
+//! is gain 1, SPID's reference scaled by that pace, so an untrained actor
+//! (output ≈ 0) already drives the route, exploration perturbs a sensible
+//! behaviour instead of a standstill, and the SPID fallback's experience
+//! (before the first policy arrives) is on-policy data for action 0. What is
+//! learnt is where the operator departs from it: the soft start, slowing for
+//! people and closed doors, pauses.
 //!
-//! The late operator commands are not inputs (SPEC §3): 30 s old, they say
-//! little about now, and a policy that reads them learns to wait for them.
-//! The learner turns them into the reward instead. Time since arrival is not
-//! an input either: it describes one world's timetable, not the ward ahead.
+//! The late operator commands are not inputs of the actor (SPEC §3): 30 s
+//! old, they say little about now, and a policy that reads them learns to
+//! wait for them. The learner turns them into the reward instead; the pace is
+//! the one thing the robot takes from them directly, and it holds all trial,
+//! so their lateness does not matter to it. Time since arrival is not an
+//! input either: it describes one world's timetable, not the ward ahead.
 
 /// Observation size; see [`Observation::to_vec`] for the order.
 pub const STATE_DIM: usize = 13;
