@@ -81,6 +81,7 @@ pub fn tune(
                     noise_study: Vec::new(),
                     plots_dir: None,
                     policy: None,
+                    operator_pace: true,
                 })?;
                 let c = r
                     .controllers

@@ -183,6 +183,7 @@ fn main() -> anyhow::Result<()> {
                     Some(p) => Some(load_policy(p)?),
                     None => None,
                 },
+                operator_pace: !a.no_operator_pace,
             })?;
             if let Some(path) = &a.json_out {
                 std::fs::write(path, serde_json::to_vec_pretty(&report)?)
