@@ -117,10 +117,8 @@ impl OperatorPace {
         }
         let mut plan = None;
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for &(t, v) in &self.log {
-            if t < t_s - PACE_STEADY_S {
-                continue;
-            }
+        let from = self.log.partition_point(|&(t, _)| t < t_s - PACE_STEADY_S);
+        for &(t, v) in self.log.range(from..) {
             if t > t_s + PACE_STEADY_S {
                 break;
             }

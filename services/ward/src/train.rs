@@ -57,7 +57,7 @@ pub struct TrainConfig {
     /// TD3's three changes (twin critics, target smoothing, delayed actor) on top of DDPG.
     pub td3: bool,
     /// The robot scales the plan by the operator's pace read from the late commands
-    /// (training, and the evaluation of what it trained).
+    /// while training (an evaluation has its own, `EvalConfig::operator_pace`).
     pub operator_pace: bool,
     /// Print a line per published policy on stderr.
     pub progress: bool,
