@@ -141,21 +141,7 @@ fn main() -> anyhow::Result<()> {
             let mut train = a.train_episodes.map(|n| {
                 let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
                 t.world = world.clone();
-                t.learner.ddpg.updates_per_transition = a.updates_per_transition;
-                if let Some(s0) = a.sigma0 {
-                    t.learner.ddpg.noise.sigma0 = s0;
-                }
-                set_start_sigma0(&mut t.learner.ddpg, a.start_sigma0);
-                if a.per {
-                    t.learner.ddpg.priority = Some(Default::default());
-                }
-                if a.td3 {
-                    t.learner.ddpg = t.learner.ddpg.clone().with_td3();
-                }
-                if a.single_critic {
-                    t.learner.ddpg.twin_critics = false;
-                }
-                t.operator_pace = !a.no_operator_pace;
+                a.learner.apply(&mut t);
                 t.progress = true;
                 t
             });
@@ -183,7 +169,7 @@ fn main() -> anyhow::Result<()> {
                     Some(p) => Some(load_policy(p)?),
                     None => None,
                 },
-                operator_pace: !a.no_operator_pace,
+                operator_pace: !a.learner.no_operator_pace,
             })?;
             if let Some(path) = &a.json_out {
                 std::fs::write(path, serde_json::to_vec_pretty(&report)?)
@@ -204,20 +190,8 @@ fn main() -> anyhow::Result<()> {
             cfg.seed = a.seed;
             cfg.spid = spid_gains(&a.spid_gains, &cfg.world)?;
             cfg.learner.ddpg.noise.decay = a.noise_decay;
-            if let Some(s0) = a.sigma0 {
-                cfg.learner.ddpg.noise.sigma0 = s0;
-            }
-            set_start_sigma0(&mut cfg.learner.ddpg, a.start_sigma0);
-            if a.per {
-                cfg.learner.ddpg.priority = Some(Default::default());
-            }
-            if a.single_critic {
-                cfg.learner.ddpg.twin_critics = false;
-            }
-            cfg.operator_pace = !a.no_operator_pace;
+            a.learner.apply(&mut cfg);
             cfg.learner.weighting = a.weighting;
-            cfg.learner.ddpg.updates_per_transition = a.updates_per_transition;
-            cfg.td3 = a.td3;
             cfg.progress = true;
             let (report, policy) = match &a.learner_out {
                 Some(path) => {
@@ -320,22 +294,6 @@ fn main() -> anyhow::Result<()> {
                 }
             })
         }
-    }
-}
-
-/// `--start-sigma0`: the start phase's initial std; 0 turns its own schedule off.
-fn set_start_sigma0(ddpg: &mut ward_rl::DdpgConfig, s0: Option<f64>) {
-    match s0 {
-        Some(s0) if s0 <= 0.0 => ddpg.start_noise = None,
-        Some(s0) => {
-            let n = ddpg.start_noise.get_or_insert(ward_rl::NoiseSchedule {
-                sigma0: s0,
-                decay: ward_rl::config::START_NOISE_DECAY,
-                sigma_min: 0.0,
-            });
-            n.sigma0 = s0;
-        }
-        None => {}
     }
 }
 

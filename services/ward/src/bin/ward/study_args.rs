@@ -51,29 +51,8 @@ pub(crate) struct EvalArgs {
     /// on every trial, and reported as the mean (and min-max) over them.
     #[arg(long, value_delimiter = ',', default_values_t = ward::train::TRAIN_SEEDS)]
     pub(crate) train_seeds: Vec<u64>,
-    /// Gradient updates per transition while training.
-    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
-    pub(crate) updates_per_transition: f32,
-    /// Initial exploration std σ₀ in action units while training (paper: √40/100 ≈ 0.063)
-    #[arg(long)]
-    pub(crate) sigma0: Option<f64>,
-    /// Initial exploration std in the start phase after each departure, action units
-    /// (default 0.4; 0: the main schedule there too, as the paper)
-    #[arg(long)]
-    pub(crate) start_sigma0: Option<f64>,
-    /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
-    #[arg(long)]
-    pub(crate) per: bool,
-    /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
-    #[arg(long)]
-    pub(crate) single_critic: bool,
-    /// The gain scales the plan itself (default: the plan times the operator's pace,
-    /// identified from the late commands and the robot's own log of the plan).
-    #[arg(long)]
-    pub(crate) no_operator_pace: bool,
-    /// TD3 options on top of DDPG while training (twin critics, target smoothing, delayed actor).
-    #[arg(long)]
-    pub(crate) td3: bool,
+    #[command(flatten)]
+    pub(crate) learner: LearnerArgs,
     /// Table 2: also train with plain replay and evaluate it as `ddpg-plain`.
     #[arg(long)]
     pub(crate) replay_study: bool,
@@ -103,32 +82,11 @@ pub(crate) struct TrainArgs {
     /// Per-RL-step decay ξ of the exploration std (paper: 0.9996).
     #[arg(long, default_value_t = ward_rl::ddpg::PAPER_NOISE_DECAY)]
     pub(crate) noise_decay: f64,
-    /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
-    #[arg(long)]
-    pub(crate) sigma0: Option<f64>,
-    /// Initial exploration std in the start phase after each departure, action units
-    /// (default 0.4; 0: the main schedule there too, as the paper).
-    #[arg(long)]
-    pub(crate) start_sigma0: Option<f64>,
-    /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
-    #[arg(long)]
-    pub(crate) per: bool,
-    /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
-    #[arg(long)]
-    pub(crate) single_critic: bool,
-    /// The gain scales the plan itself (default: the plan times the operator's pace,
-    /// identified from the late commands and the robot's own log of the plan).
-    #[arg(long)]
-    pub(crate) no_operator_pace: bool,
+    #[command(flatten)]
+    pub(crate) learner: LearnerArgs,
     /// Replay weighting: algorithm1, eq10 or none.
     #[arg(long, default_value = "algorithm1", value_parser = parse_weighting)]
     pub(crate) weighting: ward_rl::Weighting,
-    /// Gradient updates per transition.
-    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
-    pub(crate) updates_per_transition: f32,
-    /// TD3 options on top of DDPG (twin critics, target smoothing, delayed actor).
-    #[arg(long)]
-    pub(crate) td3: bool,
     /// One JSON object on stdout instead of the table.
     #[arg(long)]
     pub(crate) json: bool,
@@ -143,6 +101,67 @@ pub(crate) struct TrainArgs {
     pub(crate) learner_out: Option<std::path::PathBuf>,
     #[arg(long)]
     pub(crate) spid_gains: Option<std::path::PathBuf>,
+}
+
+/// The learner's settings `ward eval` (for its training) and `ward train` share.
+#[derive(clap::Args, Debug)]
+pub(crate) struct LearnerArgs {
+    /// Gradient updates per transition while training.
+    #[arg(long, default_value_t = ward_rl::ddpg::UPDATES_PER_TRANSITION)]
+    pub(crate) updates_per_transition: f32,
+    /// Initial exploration std σ₀ in action units (paper: √40/100 ≈ 0.063).
+    #[arg(long)]
+    pub(crate) sigma0: Option<f64>,
+    /// Initial exploration std in the start phase after each departure, action units
+    /// (default 0.4; 0: the main schedule there too, as the paper).
+    #[arg(long)]
+    pub(crate) start_sigma0: Option<f64>,
+    /// Prioritised replay (Schaul et al. 2016: α 0.6, β 0.4 → 1) instead of uniform.
+    #[arg(long)]
+    pub(crate) per: bool,
+    /// TD3 options on top of DDPG (twin critics, target smoothing, delayed actor).
+    #[arg(long)]
+    pub(crate) td3: bool,
+    /// One critic, as the paper (default: twin critics, TD3's clipped double Q).
+    #[arg(long)]
+    pub(crate) single_critic: bool,
+    /// The gain scales the plan itself (default: the plan times the operator's pace,
+    /// identified from the late commands and the robot's own log of the plan).
+    #[arg(long)]
+    pub(crate) no_operator_pace: bool,
+}
+
+impl LearnerArgs {
+    /// Sets these on a training run, the same way for both commands.
+    pub(crate) fn apply(&self, t: &mut ward::train::TrainConfig) {
+        let d = &mut t.learner.ddpg;
+        d.updates_per_transition = self.updates_per_transition;
+        if let Some(s0) = self.sigma0 {
+            d.noise.sigma0 = s0;
+        }
+        match self.start_sigma0 {
+            Some(s0) if s0 <= 0.0 => d.start_noise = None,
+            Some(s0) => {
+                let n = d.start_noise.get_or_insert(ward_rl::NoiseSchedule {
+                    sigma0: s0,
+                    decay: ward_rl::config::START_NOISE_DECAY,
+                    sigma_min: 0.0,
+                });
+                n.sigma0 = s0;
+            }
+            None => {}
+        }
+        if self.per {
+            d.priority = Some(Default::default());
+        }
+        if self.td3 {
+            *d = d.clone().with_td3();
+        }
+        if self.single_critic {
+            d.twin_critics = false;
+        }
+        t.operator_pace = !self.no_operator_pace;
+    }
 }
 
 /// A policy file (`PolicyWeights` JSON), checked like a received policy.
