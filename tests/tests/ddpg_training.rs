@@ -44,7 +44,7 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
         noise_study: Vec::new(),
         plots_dir: None,
         policy: Some(policy),
-        operator_pace: true,
+        operator: Default::default(),
     })
     .expect("evaluation runs");
     let spid = &r.controllers["spid"];

@@ -40,9 +40,30 @@ pub struct AgentConfig {
     /// `ddpg`: folder where experience batches wait until the learner has
     /// checkpointed them (survives a restart of the agent); none: in memory only.
     pub experience_spool: Option<std::path::PathBuf>,
-    /// `ddpg`: the gain scales the plan times this operator's pace, identified from
-    /// the late commands ([`crate::operator_pace`]); off: the plan itself.
-    pub operator_pace: bool,
+    /// `ddpg`: what the controller identifies of this operator from the late commands.
+    pub operator: OperatorModel,
+}
+
+/// The parts of the operator model (identified online from the late commands)
+/// the `ddpg` controller drives with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct OperatorModel {
+    /// The gain scales the plan times this operator's pace
+    /// ([`crate::operator_pace`]); off: the plan itself.
+    pub pace: bool,
+    /// Once a departure has been seen, later departures rise as this operator
+    /// leaves a standstill ([`crate::operator_start`]), unless exploring; off:
+    /// at the policy's gain.
+    pub start: bool,
+}
+
+impl Default for OperatorModel {
+    fn default() -> Self {
+        OperatorModel {
+            pace: true,
+            start: true,
+        }
+    }
 }
 
 impl AgentConfig {
@@ -64,7 +85,7 @@ impl AgentConfig {
             experience_every_steps: 10,
             initial_policy: None,
             experience_spool: None,
-            operator_pace: true,
+            operator: OperatorModel::default(),
         }
     }
 }

@@ -16,6 +16,7 @@ pub mod motion;
 pub mod odometry;
 pub mod operator;
 pub mod operator_pace;
+pub mod operator_start;
 pub mod progress;
 pub mod pursuit;
 pub mod safety;

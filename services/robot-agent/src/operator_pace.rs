@@ -108,6 +108,16 @@ impl OperatorPace {
         self.accepted += 1;
     }
 
+    /// The plan the robot tracked at `t_s`, if the log covers it.
+    pub fn plan_at(&self, t_s: f64) -> Option<f64> {
+        let (first, last) = (self.log.front()?.0, self.log.back()?.0);
+        if !(first..=last).contains(&t_s) {
+            return None;
+        }
+        let i = self.log.partition_point(|&(t, _)| t <= t_s);
+        self.log.get(i.checked_sub(1)?).map(|&(_, v)| v)
+    }
+
     /// The plan at `t_s` if it held within tolerance for [`PACE_STEADY_S`] either side
     /// and the log covers that whole window.
     fn steady_plan_at(&self, t_s: f64) -> Option<f64> {

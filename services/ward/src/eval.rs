@@ -45,9 +45,9 @@ pub struct EvalConfig {
     pub plots_dir: Option<std::path::PathBuf>,
     /// Evaluate `ddpg` with this policy (instead of training one).
     pub policy: Option<ward_proto::PolicyUpdate>,
-    /// `ddpg` scales the plan by the operator's pace (the robot agent's default);
-    /// a training run has its own setting (`TrainConfig::operator_pace`).
-    pub operator_pace: bool,
+    /// What `ddpg` identifies of the operator (the robot agent's default: all);
+    /// a training run has its own setting (`TrainConfig::operator`).
+    pub operator: ward_robot_agent::config::OperatorModel,
 }
 
 /// `t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,v_plan_mps,collisions,clearance_m,goals_reached` per tick.
@@ -397,7 +397,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         sc.duration_s = Some(cfg.duration_s);
         sc.spid = cfg.spid.clone();
         sc.policy = arm.policy.clone();
-        sc.operator_pace = cfg.operator_pace;
+        sc.operator = cfg.operator;
         let trace = sc
             .run_inproc(Arc::clone(&mission))
             .map_err(|e| format!("{label} seed {seed}: {e:#}"))?;

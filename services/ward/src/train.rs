@@ -56,9 +56,10 @@ pub struct TrainConfig {
     pub learner: LearnerConfig,
     /// TD3's three changes (twin critics, target smoothing, delayed actor) on top of DDPG.
     pub td3: bool,
-    /// The robot scales the plan by the operator's pace read from the late commands
-    /// while training (an evaluation has its own, `EvalConfig::operator_pace`).
-    pub operator_pace: bool,
+    /// What the robot identifies of the operator from the late commands while
+    /// training (an evaluation has its own, `EvalConfig::operator`). The start
+    /// model never drives a departure while exploring, so only the pace counts here.
+    pub operator: ward_robot_agent::config::OperatorModel,
     /// Print a line per published policy on stderr.
     pub progress: bool,
 }
@@ -75,7 +76,7 @@ impl TrainConfig {
             spid: ward_robot_agent::tuned_spid_gains(),
             learner: learner_config(),
             td3: false,
-            operator_pace: true,
+            operator: Default::default(),
             progress: false,
         }
     }
@@ -125,7 +126,7 @@ pub struct TrainReport {
     pub weighting: String,
     /// Trained with prioritised replay (`--per`) instead of uniform sampling.
     pub prioritized_replay: bool,
-    /// The robot scaled the plan by the operator's pace (`--operator-pace`).
+    /// The robot scaled the plan by the operator's pace (off: `--no-operator-pace`).
     pub operator_pace: bool,
     pub collisions: u32,
 }
@@ -195,7 +196,7 @@ fn run(
     sc.duration_s = Some(f64::from(cfg.episodes) * 600.0);
     sc.stop_after_goals = Some(cfg.episodes);
     sc.spid = cfg.spid.clone();
-    sc.operator_pace = cfg.operator_pace;
+    sc.operator = cfg.operator;
     sc.explore = Some(ward_robot_agent::ddpg::Explore {
         noise: cfg.learner.ddpg.noise,
         start_noise: cfg.learner.ddpg.start_noise,
@@ -246,7 +247,7 @@ fn run(
         critics,
         weighting: format!("{:?}", cfg.learner.weighting),
         prioritized_replay: cfg.learner.ddpg.priority.is_some(),
-        operator_pace: cfg.operator_pace,
+        operator_pace: cfg.operator.pace,
         collisions: trained.trace.last().map_or(0, |r| r.collisions),
         episodes,
     };

@@ -50,8 +50,8 @@ pub struct Trial {
     /// The robot agent's own state folder (last good policy, experience spool),
     /// kept across restarts of the agent; none: nothing kept.
     pub agent_state_dir: Option<std::path::PathBuf>,
-    /// `ddpg`: scale the plan by the operator's pace read from the late commands (default on).
-    pub operator_pace: bool,
+    /// `ddpg`: what it identifies of the operator from the late commands (default: all).
+    pub operator: ward_robot_agent::config::OperatorModel,
 }
 
 impl Trial {
@@ -77,7 +77,7 @@ impl Trial {
             progress: false,
             policy_store: None,
             agent_state_dir: None,
-            operator_pace: true,
+            operator: Default::default(),
         }
     }
 
@@ -172,7 +172,7 @@ impl Trial {
         acfg.spid = self.spid.clone();
         acfg.initial_policy = self.policy.clone();
         acfg.policy_store = self.policy_store.clone();
-        acfg.operator_pace = self.operator_pace;
+        acfg.operator = self.operator;
         if let Some(d) = &self.agent_state_dir {
             acfg.policy_store = Some(d.join("policy.json"));
             acfg.experience_spool = Some(d.join("experience"));

@@ -81,7 +81,7 @@ pub fn tune(
                     noise_study: Vec::new(),
                     plots_dir: None,
                     policy: None,
-                    operator_pace: true,
+                    operator: Default::default(),
                 })?;
                 let c = r
                     .controllers

@@ -9,8 +9,13 @@
 //!
 //! The gain scales the plan times this operator's pace, identified from the
 //! late commands ([`crate::operator_pace`]), so the policy learns around this
-//! operator rather than around the plan; with `AgentConfig::operator_pace`
-//! off it scales the plan itself.
+//! operator rather than around the plan; with `OperatorModel::pace` off it
+//! scales the plan itself. Once the late commands have shown how this
+//! operator leaves a standstill ([`crate::operator_start`]), each departure
+//! rises as they do until it reaches that base; the steps meanwhile record
+//! the gain the rise amounts to, so the experience is what was driven. While
+//! exploring (training) the policy drives every departure instead: it must
+//! learn the first one, which no model covers.
 //!
 //! Without a usable policy (none received yet, or the one in use benched)
 //! SPID drives: the reference is that base itself, which is action 0, so what
@@ -38,6 +43,7 @@ use super::{SpeedController, TickContext, TickOutcome};
 use crate::agent::SERVICE;
 use crate::config::AgentConfig;
 use crate::operator_pace::OperatorPace;
+use crate::operator_start::StartModel;
 use crate::progress::PLAN_LOOKAHEAD_M;
 
 /// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
@@ -71,8 +77,12 @@ pub struct DdpgController {
     cmd_samples: Vec<CommandSample>,
     /// The open batch a killed run left in the spool, sent at the first tick.
     reopened: Option<ExperienceBatch>,
-    /// This operator's pace on the plan: the base the gain scales (`None`: the plan itself).
-    pace: Option<OperatorPace>,
+    /// This operator's pace on the plan, and the robot's log of the plan.
+    pace: OperatorPace,
+    /// The pace scales the base the gain scales (off: the plan itself).
+    use_pace: bool,
+    /// How this operator leaves a standstill (`None`: not used).
+    start: Option<StartModel>,
 }
 
 impl DdpgController {
@@ -119,7 +129,9 @@ impl DdpgController {
             steps: Vec::new(),
             cmd_samples: Vec::new(),
             reopened,
-            pace: cfg.operator_pace.then(OperatorPace::default),
+            pace: OperatorPace::default(),
+            use_pace: cfg.operator.pace,
+            start: cfg.operator.start.then(StartModel::default),
         }
     }
 
@@ -153,8 +165,8 @@ impl DdpgController {
         }
     }
 
-    /// One RL step: act, record, stream.
-    fn rl_step(&mut self, tick: &TickContext, out: &mut Outbox) {
+    /// One RL step: act, record, stream. `base` is what gain 1 asks for now.
+    fn rl_step(&mut self, tick: &TickContext, base: f64, out: &mut Outbox) {
         let obs = self.observe(tick).to_vec();
         self.person_range_prev_m = tick.hw.person_range_m;
         let mut a = [0f32; ACTION_DIM];
@@ -162,7 +174,14 @@ impl DdpgController {
             Some(actor) if self.policy_active() => actor.forward_one(&obs, &mut a).is_ok(),
             _ => false,
         };
-        if !acted {
+        let t_next = tick.hw.t_s + RL_STEP_TICKS as f64 * tick.dt_s;
+        let model = self.start.as_ref().and_then(|m| m.expected_at(t_next));
+        if let Some(v) = model.filter(|_| base > 0.0) {
+            // The operator model drives this step: record the gain it amounts
+            // to at the step's end, which is where a held gain would have the
+            // robot by then.
+            a = [gain_to_action((v / base).min(1.0))];
+        } else if !acted {
             // No policy: SPID drives, which is action 0 (gain 1).
             a = [0.0; ACTION_DIM];
         } else if let Some(x) = self.exploration.as_mut() {
@@ -252,8 +271,11 @@ impl SpeedController for DdpgController {
     fn on_speed_command(&mut self, cmd: CommandSample) {
         // The learner pairs each late command with the steps the robot drove
         // when it was issued: that is the reward (SPEC §3).
-        if let Some(p) = self.pace.as_mut() {
-            p.on_command(cmd.issued_at_s, cmd.v_mps);
+        self.pace.on_command(cmd.issued_at_s, cmd.v_mps);
+        if let Some(s) = self.start.as_mut() {
+            let pace = if self.use_pace { self.pace.pace() } else { 1.0 };
+            let going_to = self.pace.plan_at(cmd.issued_at_s).map(|p| pace * p);
+            s.operator.on_command(cmd.issued_at_s, cmd.v_mps, going_to);
         }
         self.cmd_samples.push(cmd);
     }
@@ -294,16 +316,29 @@ impl SpeedController for DdpgController {
         if let Some(x) = self.exploration.as_mut() {
             x.on_tick(tick.dwelling, tick.hw.t_s);
         }
-        if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
-            self.rl_step(tick, out);
-        }
-        let base = match self.pace.as_mut() {
-            Some(p) => {
-                p.record(tick.hw.t_s, tick.v_plan_mps);
-                p.pace() * tick.v_plan_mps
-            }
-            None => tick.v_plan_mps,
+        let t = tick.hw.t_s;
+        self.pace.record(t, tick.v_plan_mps);
+        let base = if self.use_pace {
+            self.pace.pace() * tick.v_plan_mps
+        } else {
+            tick.v_plan_mps
         };
+        // While exploring, the policy drives every start: it must learn the
+        // first one, which no model covers.
+        let exploring = self.exploration.is_some();
+        if let Some(m) = self.start.as_mut() {
+            m.on_tick(tick.dwelling, t, !exploring);
+        }
+        if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
+            self.rl_step(tick, base, out);
+        }
+        if let Some(v) = self
+            .start
+            .as_mut()
+            .and_then(|m| m.reference(t, base, tick.v_mps))
+        {
+            return v;
+        }
         if self.policy_active() {
             self.gain * base
         } else {

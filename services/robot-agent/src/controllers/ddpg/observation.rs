@@ -15,13 +15,15 @@
 //! behaviour instead of a standstill, and the SPID fallback's experience
 //! (before the first policy arrives) is on-policy data for action 0. What is
 //! learnt is where the operator departs from it: the soft start, slowing for
-//! people and closed doors, pauses.
+//! people and closed doors, pauses. Once the robot has seen how this operator
+//! leaves a standstill (`crate::operator_start`), its later departures rise
+//! on that model instead, and their steps record the gain it amounts to.
 //!
 //! The late operator commands are not inputs of the actor (SPEC §3): 30 s
 //! old, they say little about now, and a policy that reads them learns to
 //! wait for them. The learner turns them into the reward instead; the pace is
-//! the one thing the robot takes from them directly, and it holds all trial,
-//! so their lateness does not matter to it. Time since arrival is not an
+//! and the rate off the mark are what the robot takes from them directly;
+//! both hold all trial, so their lateness does not matter to them. Time since arrival is not an
 //! input either: it describes one world's timetable, not the ward ahead.
 
 /// Observation size; see [`Observation::to_vec`] for the order.

@@ -169,7 +169,7 @@ fn main() -> anyhow::Result<()> {
                     Some(p) => Some(load_policy(p)?),
                     None => None,
                 },
-                operator_pace: !a.learner.no_operator_pace,
+                operator: a.learner.operator(),
             })?;
             if let Some(path) = &a.json_out {
                 std::fs::write(path, serde_json::to_vec_pretty(&report)?)

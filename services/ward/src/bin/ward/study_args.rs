@@ -129,9 +129,21 @@ pub(crate) struct LearnerArgs {
     /// identified from the late commands and the robot's own log of the plan).
     #[arg(long)]
     pub(crate) no_operator_pace: bool,
+    /// Departures rise at the policy's gain (default: once the late commands have
+    /// shown a departure, later ones rise at this operator's rate off the mark).
+    #[arg(long)]
+    pub(crate) no_operator_start: bool,
 }
 
 impl LearnerArgs {
+    /// The operator model these flags leave on.
+    pub(crate) fn operator(&self) -> ward_robot_agent::config::OperatorModel {
+        ward_robot_agent::config::OperatorModel {
+            pace: !self.no_operator_pace,
+            start: !self.no_operator_start,
+        }
+    }
+
     /// Sets these on a training run, the same way for both commands.
     pub(crate) fn apply(&self, t: &mut ward::train::TrainConfig) {
         let d = &mut t.learner.ddpg;
@@ -160,7 +172,7 @@ impl LearnerArgs {
         if self.single_critic {
             d.twin_critics = false;
         }
-        t.operator_pace = !self.no_operator_pace;
+        t.operator = self.operator();
     }
 }
 
