@@ -40,7 +40,7 @@ const RISE_SETBACK_MPS: f64 = 0.02;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Hand {
-    /// Holding still since this issue time.
+    /// Holding still.
     Still,
     /// Rising: the first command at or above [`RISE_FROM_MPS`] (issue time,
     /// speed), and the highest command since, m/s.
@@ -49,7 +49,7 @@ enum Hand {
     Moving,
 }
 
-/// Online estimate of the operator's departure rate (the mean over departures seen).
+/// Online estimate of the operator's departure rate and offset (the means over the departures seen).
 #[derive(Debug, Clone)]
 pub struct OperatorStart {
     departures: VecDeque<f64>,
@@ -226,7 +226,7 @@ impl StartModel {
 
     /// The reference while the model drives this departure (below `base_mps`,
     /// what gain 1 asks): the operator's expected speed, plus as much again as
-    /// a robot at `v_mps` lags it (one still turning catches up). `None` once
+    /// a robot at `v_mps` lags it (one that left after the operator catches up). `None` once
     /// the rise reaches the base, which ends it for this departure.
     pub fn reference(&mut self, t_s: f64, base_mps: f64, v_mps: f64) -> Option<f64> {
         let v = self.expected_at(t_s)?;
