@@ -67,14 +67,18 @@ pub enum ControllerKind {
     Spid,
     Ddpg,
     Oracle,
+    /// The model-based compensator: an operator model identified online, the
+    /// newest command's deviation from it weighed by its age.
+    Predictor,
 }
 
 impl ControllerKind {
-    pub const ALL: [ControllerKind; 4] = [
+    pub const ALL: [ControllerKind; 5] = [
         ControllerKind::Naive,
         ControllerKind::Spid,
         ControllerKind::Ddpg,
         ControllerKind::Oracle,
+        ControllerKind::Predictor,
     ];
     pub fn as_str(self) -> &'static str {
         match self {
@@ -82,6 +86,7 @@ impl ControllerKind {
             ControllerKind::Spid => "spid",
             ControllerKind::Ddpg => "ddpg",
             ControllerKind::Oracle => "oracle",
+            ControllerKind::Predictor => "predictor",
         }
     }
 }
@@ -92,7 +97,9 @@ impl std::str::FromStr for ControllerKind {
         ControllerKind::ALL
             .into_iter()
             .find(|c| c.as_str() == s)
-            .ok_or_else(|| format!("unknown controller `{s}` (naive, spid, ddpg, oracle)"))
+            .ok_or_else(|| {
+                format!("unknown controller `{s}` (naive, spid, ddpg, oracle, predictor)")
+            })
     }
 }
 
@@ -323,6 +330,20 @@ pub struct LastCommand {
     pub age_s: f64,
 }
 
+/// Who a controller that shares control with the operator follows now, and
+/// why: over the last two minutes of this operator's commands, how often
+/// each guess of what they wanted missed by more than 10 cm/s — their
+/// command as late as the link makes it now, or the controller's own model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Arbitration {
+    /// The operator's newest command is what the robot tracks now.
+    pub operator_drives: bool,
+    /// Share of samples (0…1) the late command missed; none: too little history yet.
+    pub command_miss: Option<f64>,
+    /// Share of samples (0…1) the model missed.
+    pub model_miss: Option<f64>,
+}
+
 /// Which safety rule, if any, is holding the controller's output back.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -366,6 +387,10 @@ pub struct Telemetry {
     pub cmd_gaps: u64,
     /// Messages this robot agent rejected so far.
     pub rejected: u64,
+    /// Shared control (`predictor`, `ddpg`): who drives and why; none for
+    /// the controllers that always or never follow the operator.
+    #[serde(default)]
+    pub arbitration: Option<Arbitration>,
 }
 
 impl Message for Telemetry {
@@ -387,6 +412,16 @@ impl Message for Telemetry {
             check::range("last_cmd.v_mps", c.v_mps, 0.0, MAX_SPEED_MPS)?;
             check::range("last_cmd.issued_at_s", c.issued_at_s, 0.0, MAX_TIME_S)?;
             check::range("last_cmd.age_s", c.age_s, -1.0, MAX_TIME_S)?;
+        }
+        if let Some(a) = &self.arbitration {
+            for (field, x) in [
+                ("arbitration.command_miss", a.command_miss),
+                ("arbitration.model_miss", a.model_miss),
+            ] {
+                if let Some(x) = x {
+                    check::range(field, x, 0.0, 1.0)?;
+                }
+            }
         }
         Ok(())
     }

@@ -176,6 +176,7 @@ fn nan_payload(keys: &Keys, key: &str) -> Vec<u8> {
                 policy_version: None,
                 cmd_gaps: 0,
                 rejected: 0,
+                arbitration: None,
             },
         )
     }

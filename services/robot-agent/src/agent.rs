@@ -84,6 +84,8 @@ pub struct RobotAgent {
     pub rejections: Rejections,
     gate: Gate,
     pub ticks: u64,
+    /// The tracker has the gains for the operator's steps (else SPID's).
+    tracks_operator: bool,
 }
 
 impl RobotAgent {
@@ -96,7 +98,8 @@ impl RobotAgent {
         };
         let rejections = Rejections::default();
         let controller = controllers::build(&cfg, &keys, id.src(), &rejections);
-        let gains = if controller.follows_operator() {
+        let tracks_operator = controller.follows_operator();
+        let gains = if tracks_operator {
             cfg.tracker.clone()
         } else {
             cfg.spid.clone()
@@ -125,6 +128,7 @@ impl RobotAgent {
             rejections,
             gate: Gate::default(),
             ticks: 0,
+            tracks_operator,
             cfg,
         })
     }
@@ -284,6 +288,16 @@ impl RobotAgent {
             Mode::Assisted => r,
         };
         let motion = Motion::plan(&self.cfg, &tick, &route, v_ref);
+        let tracks_operator = self.controller.tracks_operator_now();
+        if tracks_operator != self.tracks_operator {
+            self.tracks_operator = tracks_operator;
+            let g = if tracks_operator {
+                &self.cfg.tracker
+            } else {
+                &self.cfg.spid
+            };
+            self.drive.tracker.set_gains(g);
+        }
         let safety = self.safety_input(&hw, &est);
         let DriveOut { safe, v_track_mps } =
             self.drive.apply(&self.cfg, &hw, &est, &motion, &safety);
@@ -347,6 +361,7 @@ impl RobotAgent {
                 policy_version: self.controller.policy_version(),
                 cmd_gaps: self.operator.gaps(),
                 rejected: self.rejections.total(),
+                arbitration: self.controller.arbitration(),
             },
         );
     }

@@ -5,7 +5,7 @@
 //!
 //! Pure logic lives in [`controllers`] (one module per speed controller behind
 //! one trait), [`progress`], [`odometry`], [`operator`], [`surroundings`],
-//! [`motion`], [`drive_model`], [`pursuit`], [`spid`] and [`safety`]; [`agent`] is the
+//! [`motion`], [`shared_control`], [`drive_model`], [`pursuit`], [`spid`] and [`safety`]; [`agent`] is the
 //! task that wires them to the bus.
 
 pub mod agent;
@@ -20,6 +20,7 @@ pub mod operator_start;
 pub mod progress;
 pub mod pursuit;
 pub mod safety;
+pub mod shared_control;
 pub mod spid;
 pub mod surroundings;
 

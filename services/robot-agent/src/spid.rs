@@ -188,6 +188,12 @@ impl Spid {
         &self.model
     }
 
+    /// Track with other gains from the next step on, keeping the loop's state
+    /// (a reference that changes hands mid-drive must not kick the duty).
+    pub fn set_gains(&mut self, gains: &SpidGains) {
+        self.gains.clone_from(gains);
+    }
+
     pub fn segment(&self) -> Segment {
         self.segment
     }

@@ -365,9 +365,11 @@ pub fn lateness(
         || "no controller reported yet".to_string(),
         |t| {
             format!(
-                "controller {} ({}) is driving",
+                "controller {} ({}) is driving{}",
                 t.controller.as_str(),
-                crate::control::mode_str(t.mode)
+                crate::control::mode_str(t.mode),
+                t.arbitration
+                    .map_or_else(String::new, |a| arbitration_str(&a))
             )
         },
     );
@@ -409,6 +411,23 @@ pub fn lateness(
         unacked_s,
         telemetry_age_s,
         message: parts.join("; "),
+    }
+}
+
+/// Who a shared controller follows and why, for the banner.
+fn arbitration_str(a: &ward_proto::Arbitration) -> String {
+    let who = if a.operator_drives {
+        "on the operator's newest command"
+    } else {
+        "on its own prediction"
+    };
+    match (a.command_miss, a.model_miss) {
+        (Some(c), Some(m)) => format!(
+            " {who} (over the last 2 min of commands, the command as late as now missed by > 10 cm/s {:.0} % of the time, the prediction {:.0} %)",
+            100.0 * c,
+            100.0 * m
+        ),
+        _ => format!(" {who} (too few commands yet to judge: the newest drives while at most 1 s old)"),
     }
 }
 
@@ -630,7 +649,54 @@ mod tests {
             policy_version: None,
             cmd_gaps: 0,
             rejected: 0,
+            arbitration: None,
         }
+    }
+
+    #[test]
+    fn banner_says_which_guess_drives_and_why() {
+        let mut t = tel(Some(30.0));
+        t.controller = ControllerKind::Ddpg;
+        t.arbitration = Some(ward_proto::Arbitration {
+            operator_drives: false,
+            command_miss: Some(0.66),
+            model_miss: Some(0.32),
+        });
+        let l = lateness(
+            Some(&t),
+            Some(30.0),
+            Some(30.0),
+            None,
+            Some(40.0),
+            &Driver::Script,
+        );
+        assert!(
+            l.message
+                .contains("controller ddpg (assisted) is driving on its own prediction")
+                && l.message.contains("66 %")
+                && l.message.contains("prediction 32 %"),
+            "{}",
+            l.message
+        );
+        t.arbitration = Some(ward_proto::Arbitration {
+            operator_drives: true,
+            command_miss: None,
+            model_miss: None,
+        });
+        let l = lateness(
+            Some(&t),
+            Some(0.5),
+            Some(0.5),
+            None,
+            Some(40.0),
+            &Driver::Script,
+        );
+        assert!(
+            l.message
+                .contains("on the operator's newest command (too few commands yet"),
+            "{}",
+            l.message
+        );
     }
 
     #[test]

@@ -332,52 +332,95 @@ fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> ControllerReport {
     mean
 }
 
-/// Runs every (controller, seed) trial and summarises them.
-pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
+/// The policies an evaluation runs: trained here (once per training seed),
+/// or none (then `ddpg` drives `cfg.policy`).
+pub struct Training {
+    trained: Vec<Trained>,
+    trained_plain: Vec<Trained>,
+    noise_study: Vec<TrainReport>,
+}
+
+impl Training {
+    /// Trains what `cfg` asks for (nothing unless `ddpg` is evaluated and
+    /// `cfg.train` is set), at the training run's own delay.
+    pub fn prepare(cfg: &EvalConfig) -> anyhow::Result<Self> {
+        let mut t = Training {
+            trained: Vec::new(),
+            trained_plain: Vec::new(),
+            noise_study: Vec::new(),
+        };
+        let wants_ddpg = cfg.controllers.contains(&ControllerKind::Ddpg);
+        if let (Some(tc), true) = (&cfg.train, wants_ddpg) {
+            t.trained = train_per_seed(cfg, tc, "weighted replay")?;
+            if cfg.replay_study {
+                let mut plain = tc.clone();
+                plain.learner.weighting = ward_rl::Weighting::None;
+                t.trained_plain = train_per_seed(cfg, &plain, "plain replay")?;
+            }
+            for &xi in &cfg.noise_study {
+                let mut tn = tc.clone();
+                tn.learner.ddpg.noise.decay = xi;
+                tn.progress = false;
+                let runs = train_per_seed(cfg, &tn, &format!("noise study xi {xi}"))?;
+                t.noise_study.extend(runs.into_iter().map(|r| r.report));
+            }
+        }
+        Ok(t)
+    }
+
+    /// The training curves of the evaluated `ddpg` policies, one per seed.
+    pub fn reports(&self) -> Vec<TrainReport> {
+        self.trained.iter().map(|t| t.report.clone()).collect()
+    }
+
+    /// One arm per controller, a learned one once per trained policy.
+    fn arms(&self, cfg: &EvalConfig) -> Vec<Arm> {
+        let mut arms: Vec<Arm> = Vec::new();
+        for &c in &cfg.controllers {
+            if c == ControllerKind::Ddpg && !self.trained.is_empty() {
+                arms.extend(self.trained.iter().map(|t| Arm {
+                    label: c.as_str().to_string(),
+                    controller: c,
+                    policy: t.policy.clone(),
+                    train_seed: Some(t.train_seed),
+                }));
+            } else {
+                arms.push(Arm {
+                    label: c.as_str().to_string(),
+                    controller: c,
+                    policy: cfg.policy.clone(),
+                    train_seed: None,
+                });
+            }
+        }
+        arms.extend(self.trained_plain.iter().map(|t| Arm {
+            label: "ddpg-plain".into(),
+            controller: ControllerKind::Ddpg,
+            policy: t.policy.clone(),
+            train_seed: Some(t.train_seed),
+        }));
+        arms
+    }
+}
+
+/// Every arm's trials at one delay, summarised per controller.
+pub struct Evaluated {
+    pub controllers: BTreeMap<String, ControllerReport>,
+    pub wall_s: f64,
+    pub simulated_s: f64,
+    pub threads: usize,
+    /// The first trial of the (first) `ddpg` arm, for Fig. 7.
+    pub fig7: Option<Vec<ward_sim_service::TickRecord>>,
+}
+
+/// Runs every (arm, evaluation seed) trial at `delay`.
+pub fn evaluate(
+    cfg: &EvalConfig,
+    training: &Training,
+    delay: &DelayProfile,
+) -> anyhow::Result<Evaluated> {
     let mission = cfg.world.mission();
-    let wants_ddpg = cfg.controllers.contains(&ControllerKind::Ddpg);
-    let mut trained = Vec::new();
-    let mut trained_plain = Vec::new();
-    let mut noise_study = Vec::new();
-    if let (Some(tc), true) = (&cfg.train, wants_ddpg) {
-        trained = train_per_seed(cfg, tc, "weighted replay")?;
-        if cfg.replay_study {
-            let mut plain = tc.clone();
-            plain.learner.weighting = ward_rl::Weighting::None;
-            trained_plain = train_per_seed(cfg, &plain, "plain replay")?;
-        }
-        for &xi in &cfg.noise_study {
-            let mut t = tc.clone();
-            t.learner.ddpg.noise.decay = xi;
-            t.progress = false;
-            let runs = train_per_seed(cfg, &t, &format!("noise study xi {xi}"))?;
-            noise_study.extend(runs.into_iter().map(|r| r.report));
-        }
-    }
-    let mut arms: Vec<Arm> = Vec::new();
-    for &c in &cfg.controllers {
-        if c == ControllerKind::Ddpg && !trained.is_empty() {
-            arms.extend(trained.iter().map(|t| Arm {
-                label: c.as_str().to_string(),
-                controller: c,
-                policy: t.policy.clone(),
-                train_seed: Some(t.train_seed),
-            }));
-        } else {
-            arms.push(Arm {
-                label: c.as_str().to_string(),
-                controller: c,
-                policy: cfg.policy.clone(),
-                train_seed: None,
-            });
-        }
-    }
-    arms.extend(trained_plain.iter().map(|t| Arm {
-        label: "ddpg-plain".into(),
-        controller: ControllerKind::Ddpg,
-        policy: t.policy.clone(),
-        train_seed: Some(t.train_seed),
-    }));
+    let arms = training.arms(cfg);
     let jobs: Vec<(usize, u64)> = (0..arms.len())
         .flat_map(|a| (0..cfg.trials as u64).map(move |i| (a, cfg.first_seed + i)))
         .collect();
@@ -392,7 +435,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
             Some(ts) => format!("{}@{ts}", arm.label),
             None => arm.label.clone(),
         };
-        let mut sc = Trial::new(seed, arm.controller, cfg.delay.clone());
+        let mut sc = Trial::new(seed, arm.controller, delay.clone());
         sc.world = cfg.world.clone();
         sc.duration_s = Some(cfg.duration_s);
         sc.spid = cfg.spid.clone();
@@ -400,7 +443,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         sc.operator = cfg.operator;
         let trace = sc
             .run_inproc(Arc::clone(&mission))
-            .map_err(|e| format!("{label} seed {seed}: {e:#}"))?;
+            .map_err(|e| format!("{label} seed {seed} delay {delay}: {e:#}"))?;
         if let Some(dir) = &cfg.trace_dir {
             let path = dir.join(format!("trace-{label}-seed{seed}.csv"));
             if let Err(e) =
@@ -418,7 +461,7 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         let n = done.fetch_add(1, Ordering::Relaxed) + 1;
         if cfg.progress {
             eprintln!(
-                "[{n:>3}/{}] {:<15} seed {seed:<4} n_error {:>3} mean {:>5.2} cm/s collisions {} goals {} ({:.1} s)",
+                "[{n:>3}/{}] {:<15} seed {seed:<4} delay {delay}: n_error {:>3} mean {:>5.2} cm/s collisions {} goals {} ({:.1} s)",
                 jobs.len(),
                 label,
                 m.n_error,
@@ -465,12 +508,30 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
             (k, r)
         })
         .collect();
-    let simulated_s = jobs.len() as f64 * cfg.duration_s;
-    let fig7 = fig7.into_inner().unwrap_or_default();
+    Ok(Evaluated {
+        controllers,
+        wall_s,
+        simulated_s: jobs.len() as f64 * cfg.duration_s,
+        threads,
+        fig7: fig7.into_inner().unwrap_or_default(),
+    })
+}
+
+/// Trains what `cfg` asks for, runs every (controller, seed) trial at
+/// `cfg.delay` and summarises them.
+pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
+    let mission = cfg.world.mission();
+    let prepared = Training::prepare(cfg)?;
+    let ev = evaluate(cfg, &prepared, &cfg.delay)?;
+    let Training {
+        trained,
+        trained_plain,
+        noise_study,
+    } = prepared;
     let training: Vec<TrainReport> = trained.into_iter().map(|t| t.report).collect();
     let training_plain: Vec<TrainReport> = trained_plain.into_iter().map(|t| t.report).collect();
     let plots = match &cfg.plots_dir {
-        Some(dir) => crate::figures::write_all(dir, &training, &noise_study, fig7.as_deref())?,
+        Some(dir) => crate::figures::write_all(dir, &training, &noise_study, ev.fig7.as_deref())?,
         None => Vec::new(),
     };
     let converge: Vec<Option<u32>> = training.iter().map(|t| t.episodes_to_converge).collect();
@@ -481,11 +542,11 @@ pub fn run(cfg: &EvalConfig) -> anyhow::Result<EvalReport> {
         delay_profile: cfg.delay.to_string(),
         trials: cfg.trials,
         trial_duration_s: cfg.duration_s,
-        controllers,
-        wall_s,
-        simulated_s,
-        real_time_factor: simulated_s / wall_s.max(1e-9),
-        threads,
+        controllers: ev.controllers,
+        wall_s: ev.wall_s,
+        simulated_s: ev.simulated_s,
+        real_time_factor: ev.simulated_s / ev.wall_s.max(1e-9),
+        threads: ev.threads,
         training_s: training.iter().map(|t| t.simulated_s).sum(),
         train_seeds: if training.is_empty() {
             Vec::new()

@@ -55,6 +55,7 @@ pub fn write_all(
                 title: "Fig. 5: average reward per episode",
                 x_label: "episode",
                 y_label: "average reward",
+                log_x: false,
                 series: curves(|e| e.avg_reward),
             },
         )?;
@@ -64,6 +65,7 @@ pub fn write_all(
                 title: "Fig. 6: average Q per episode",
                 x_label: "episode",
                 y_label: "average Q(s, a)",
+                log_x: false,
                 series: curves(|e| e.avg_q),
             },
         )?;
@@ -73,6 +75,7 @@ pub fn write_all(
                 title: "Mean |v - v_ref| per training episode",
                 x_label: "episode",
                 y_label: "mean |v - v_ref| (cm/s)",
+                log_x: false,
                 series: curves(|e| e.mean_abs_diff),
             },
         )?;
@@ -108,6 +111,7 @@ pub fn write_all(
                 title: "Noise-decay study: average reward per episode (mean over training seeds)",
                 x_label: "episode",
                 y_label: "average reward",
+                log_x: false,
                 series: series(|e| e.avg_reward),
             },
         )?;
@@ -117,6 +121,7 @@ pub fn write_all(
                 title: "Noise-decay study: mean |v - v_ref| per episode (mean over training seeds)",
                 x_label: "episode",
                 y_label: "mean |v - v_ref| (cm/s)",
+                log_x: false,
                 series: series(|e| e.mean_abs_diff),
             },
         )?;
@@ -130,6 +135,7 @@ pub fn write_all(
                 title: "Fig. 7: speed response of ddpg at 30 s delay",
                 x_label: "t (s)",
                 y_label: "speed (m/s)",
+                log_x: false,
                 series: vec![
                     Series {
                         name: "v (robot)",

@@ -3,6 +3,7 @@
 //! - [`trial`]: one trial's configuration (world scenario, seed, controller, delay) and its tasks;
 //! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
 //! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics, the paper's tables;
+//! - [`sweep`]: `ward eval --delay-sweep`, every controller at every delay;
 //! - [`figures`]: the paper's figures from an evaluation;
 //! - [`metrics`]: the paper's metrics over a recorded trace (pure);
 //! - [`tables`]: `ward eval`'s human-readable table and the paper's Tables 2–4;
@@ -23,6 +24,7 @@ pub mod plots;
 pub mod probe;
 pub mod router;
 pub mod shipped;
+pub mod sweep;
 pub mod tables;
 pub mod train;
 pub mod trial;

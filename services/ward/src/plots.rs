@@ -21,6 +21,8 @@ pub struct Chart<'a> {
     pub x_label: &'a str,
     pub y_label: &'a str,
     pub series: Vec<Series<'a>>,
+    /// Draw x on a log10 axis (points with x ≤ 0 are left out).
+    pub log_x: bool,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -77,12 +79,19 @@ const COLOURS: [RGBColor; 6] = [
     RGBColor(23, 190, 207),
 ];
 
-fn bounds(chart: &Chart) -> Option<((f64, f64), (f64, f64))> {
-    let pts = chart
-        .series
+/// A series' points as drawn: finite, and x as log10(x) on a log axis.
+fn drawn(chart: &Chart, s: &Series) -> Vec<(f64, f64)> {
+    s.points
         .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite());
+        .filter(|p| !chart.log_x || p.0 > 0.0)
+        .map(|&(x, y)| (if chart.log_x { x.log10() } else { x }, y))
+        .filter(|p| p.0.is_finite() && p.1.is_finite())
+        .collect()
+}
+
+fn bounds(chart: &Chart) -> Option<((f64, f64), (f64, f64))> {
+    let all: Vec<(f64, f64)> = chart.series.iter().flat_map(|s| drawn(chart, s)).collect();
+    let pts = all.iter();
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
     let mut any = false;
     for &(x, y) in pts {
@@ -115,7 +124,22 @@ fn draw<DB: DrawingBackend>(
         .y_label_area_size(60)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| e.to_string())?;
+    let log_label = |v: &f64| {
+        let x = 10f64.powf(*v);
+        if x >= 1.0 {
+            format!("{x:.0}")
+        } else {
+            format!("{x:.2}")
+        }
+    };
+    let plain_label = |v: &f64| format!("{v}");
+    let x_fmt: &dyn Fn(&f64) -> String = if chart.log_x {
+        &log_label
+    } else {
+        &plain_label
+    };
     c.configure_mesh()
+        .x_label_formatter(x_fmt)
         .x_desc(chart.x_label)
         .y_desc(chart.y_label)
         .label_style(("sans-serif", 14))
@@ -123,12 +147,7 @@ fn draw<DB: DrawingBackend>(
         .map_err(|e| e.to_string())?;
     for (i, s) in chart.series.iter().enumerate() {
         let colour = COLOURS[i % COLOURS.len()];
-        let pts: Vec<(f64, f64)> = s
-            .points
-            .iter()
-            .copied()
-            .filter(|p| p.0.is_finite() && p.1.is_finite())
-            .collect();
+        let pts = drawn(chart, s);
         c.draw_series(LineSeries::new(pts, colour.stroke_width(2)))
             .map_err(|e| e.to_string())?
             .label(s.name)
@@ -194,6 +213,7 @@ mod tests {
                     points: vec![(0.0, 1.0), (9.0, f64::NAN), (5.0, 3.0)],
                 },
             ],
+            log_x: false,
         };
         let [svg, png] = write_chart(&dir.join("fig"), &chart).expect("plots written");
         let text = std::fs::read_to_string(&svg).expect("svg");
@@ -211,6 +231,7 @@ mod tests {
                 name: "nan",
                 points: vec![(f64::NAN, 1.0)],
             }],
+            log_x: false,
         };
         assert!(matches!(
             write_chart(&dir.join("e"), &empty),

@@ -1,5 +1,6 @@
 //! The speed controllers (SPEC §3), one module each behind [`SpeedController`]:
-//! [`naive`], [`spid`], [`oracle`] and the learned [`ddpg`]. The agent calls
+//! [`naive`], [`spid`], [`oracle`], the model-based [`predictor`] and the
+//! learned [`ddpg`]. The agent calls
 //! [`SpeedController::reference`] once per control tick with what the robot
 //! knows at that tick ([`TickContext`]) and tracks the speed it returns with
 //! the SPID loop; the safety layer comes after, whatever the controller.
@@ -15,6 +16,7 @@
 pub mod ddpg;
 pub mod naive;
 pub mod oracle;
+pub mod predictor;
 pub mod spid;
 
 use ward_nav::Leg;
@@ -110,6 +112,12 @@ pub trait SpeedController: Send {
         None
     }
 
+    /// Who drives and why, for a controller that shares control with the
+    /// operator ([`crate::shared_control`]).
+    fn arbitration(&self) -> Option<ward_proto::Arbitration> {
+        None
+    }
+
     /// The learned controller's policy slot (for benchmarks and inspection).
     fn policy(&self) -> Option<&ddpg::PolicySlot> {
         None
@@ -118,6 +126,13 @@ pub trait SpeedController: Send {
     /// Does the reference follow the operator (see [`SpeedController::operator_speed_mps`])?
     fn follows_operator(&self) -> bool {
         self.operator_speed_mps(0.0).is_some()
+    }
+
+    /// Is this tick's reference the operator's own (then it is tracked with
+    /// the gains for steps, else with SPID's)? Asked at every tick's start;
+    /// a controller that hands over to a fresh command changes its answer.
+    fn tracks_operator_now(&self) -> bool {
+        self.follows_operator()
     }
 }
 
@@ -136,6 +151,7 @@ pub fn build(
             keys.sim_operator(&cfg.robot),
             rejections.clone(),
         )),
+        ControllerKind::Predictor => Box::new(predictor::PredictorController::default()),
         ControllerKind::Ddpg => Box::new(ddpg::DdpgController::new(
             cfg,
             keys,

@@ -17,6 +17,12 @@
 //! exploring (training) the policy drives every departure instead: it must
 //! learn the first one, which no model covers.
 //!
+//! Outside training, where this operator's own commands show that their
+//! newest command, as late as the link makes it now, is the better guess of
+//! what they want, the command drives instead, departures included
+//! ([`crate::shared_control`]); the steps meanwhile record the gain it
+//! amounts to.
+//!
 //! Without a usable policy (none received yet, or the one in use benched)
 //! SPID drives: the reference is that base itself, which is action 0, so what
 //! SPID does is still experience (SPEC §7).
@@ -45,6 +51,7 @@ use crate::config::AgentConfig;
 use crate::operator_pace::OperatorPace;
 use crate::operator_start::StartModel;
 use crate::progress::PLAN_LOOKAHEAD_M;
+use crate::shared_control::SharedControl;
 
 /// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
 pub const RL_STEP_TICKS: u64 = 5;
@@ -83,6 +90,8 @@ pub struct DdpgController {
     use_pace: bool,
     /// How this operator leaves a standstill (`None`: not used).
     start: Option<StartModel>,
+    /// Who drives: the operator's newest command or this controller (not while exploring).
+    shared: SharedControl,
 }
 
 impl DdpgController {
@@ -132,12 +141,19 @@ impl DdpgController {
             pace: OperatorPace::default(),
             use_pace: cfg.operator.pace,
             start: cfg.operator.start.then(StartModel::default),
+            shared: SharedControl::default(),
         }
     }
 
     /// Experience sent but not yet durable at the learner.
     pub fn experience(&self) -> &ExperienceOutbox {
         &self.experience
+    }
+
+    /// The operator's newest command drives (never while exploring: the
+    /// policy is what is being learnt).
+    fn operator_drives(&self) -> bool {
+        self.exploration.is_none() && self.shared.follows()
     }
 
     /// A policy is loaded and not benched by the stall guard.
@@ -188,6 +204,12 @@ impl DdpgController {
             x.perturb(tick.hw.t_s, &mut a);
         }
         self.gain = action_to_gain(a[0]);
+        let operator = self.shared.command_driving();
+        if let Some(v) = operator.filter(|_| base > 0.0 && self.operator_drives()) {
+            // The operator's command drives this step: record its gain (only
+            // the record: the policy's own gain stays for when it drives again).
+            a = [gain_to_action(v / base)];
+        }
         let t = tick.hw.t_s;
         self.steps.push(ExperienceStep {
             index: self.step_index,
@@ -268,6 +290,12 @@ impl SpeedController for DdpgController {
         true
     }
 
+    fn arbitration(&self) -> Option<ward_proto::Arbitration> {
+        self.exploration
+            .is_none()
+            .then(|| self.shared.arbitration())
+    }
+
     fn on_speed_command(&mut self, cmd: CommandSample) {
         // The learner pairs each late command with the steps the robot drove
         // when it was issued: that is the reward (SPEC §3).
@@ -277,10 +305,27 @@ impl SpeedController for DdpgController {
             let going_to = self.pace.plan_at(cmd.issued_at_s).map(|p| pace * p);
             s.operator.on_command(cmd.issued_at_s, cmd.v_mps, going_to);
         }
+        self.shared.on_command(cmd);
         self.cmd_samples.push(cmd);
     }
 
+    /// The operator says when to leave while their command drives.
+    fn operator_speed_mps(&self, command_mps: f64) -> Option<f64> {
+        self.operator_drives().then_some(command_mps)
+    }
+
+    /// Built with SPID's tracker: the reference is shaped from the plan.
+    fn follows_operator(&self) -> bool {
+        false
+    }
+
+    /// The command drives: tracked as the operator's steps.
+    fn tracks_operator_now(&self) -> bool {
+        self.operator_drives()
+    }
+
     fn on_tick_start(&mut self, t_s: f64, out: &mut Outbox) {
+        self.shared.on_tick_start(t_s);
         // New weights go in between ticks, never in the middle of one.
         if let Some(v) = self.policy.swap() {
             tracing::info!(version = v, "policy in use");
@@ -332,17 +377,19 @@ impl SpeedController for DdpgController {
         if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
             self.rl_step(tick, base, out);
         }
-        if let Some(v) = self
+        let own = match self
             .start
             .as_mut()
             .and_then(|m| m.reference(t, base, tick.v_mps))
         {
-            return v;
-        }
-        if self.policy_active() {
-            self.gain * base
+            Some(v) => v,
+            None if self.policy_active() => self.gain * base,
+            None => base,
+        };
+        if exploring {
+            own
         } else {
-            base
+            self.shared.reference(t, own)
         }
     }
 

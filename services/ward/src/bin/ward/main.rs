@@ -139,7 +139,8 @@ fn main() -> anyhow::Result<()> {
         Cmd::Eval(a) => {
             let world = load_world(&a.scenario)?;
             let mut train = a.train_episodes.map(|n| {
-                let mut t = ward::train::TrainConfig::paper(n, a.delay.clone());
+                let delay = a.train_delay.clone().unwrap_or_else(|| a.delay.clone());
+                let mut t = ward::train::TrainConfig::paper(n, delay);
                 t.world = world.clone();
                 a.learner.apply(&mut t);
                 t.progress = true;
@@ -149,7 +150,7 @@ fn main() -> anyhow::Result<()> {
             if let Some(t) = train.as_mut() {
                 t.spid = spid.clone();
             }
-            let report = eval::run(&EvalConfig {
+            let cfg = EvalConfig {
                 trials: a.trials.unwrap_or(world.trial.trials),
                 world: world.clone(),
                 first_seed: a.seed,
@@ -170,7 +171,21 @@ fn main() -> anyhow::Result<()> {
                     None => None,
                 },
                 operator: a.learner.operator(),
-            })?;
+            };
+            if !a.delay_sweep.is_empty() {
+                let report = ward::sweep::sweep(&cfg, &a.delay_sweep)?;
+                if let Some(path) = &a.json_out {
+                    std::fs::write(path, serde_json::to_vec_pretty(&report)?)
+                        .with_context(|| format!("write {}", path.display()))?;
+                }
+                if a.json {
+                    println!("{}", serde_json::to_string(&report)?);
+                } else {
+                    print!("{}", ward::sweep::table(&report));
+                }
+                return Ok(());
+            }
+            let report = eval::run(&cfg)?;
             if let Some(path) = &a.json_out {
                 std::fs::write(path, serde_json::to_vec_pretty(&report)?)
                     .with_context(|| format!("write {}", path.display()))?;

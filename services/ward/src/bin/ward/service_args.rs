@@ -102,7 +102,8 @@ pub(crate) struct Common {
     #[arg(long, env = "WARD_SEED", default_value_t = 1)]
     pub(crate) seed: u64,
     /// Speed controller: ddpg (the learned one, from the policy shipped for
-    /// the scenario), spid (the baseline), naive or oracle.
+    /// the scenario), spid (the baseline), predictor (the model-based
+    /// compensator), naive or oracle.
     #[arg(long, env = "WARD_CONTROLLER", default_value = "ddpg")]
     pub(crate) controller: ControllerKind,
     /// Uplink/downlink delay profile, e.g. `30`, `ramp:0:30:600,jitter:0.5,loss:0.2`.

@@ -20,6 +20,14 @@ pub(crate) struct EvalArgs {
     /// Delay profile of uplink and downlink (see `ward up --help`).
     #[arg(long, default_value = "30")]
     pub(crate) delay: DelayProfile,
+    /// The delay `ddpg` is trained at with `--train-episodes` (default: `--delay`).
+    #[arg(long)]
+    pub(crate) train_delay: Option<DelayProfile>,
+    /// Instead of one delay: every controller at each of these constant
+    /// delays (s), on the same seeds; `ddpg` is trained once before, at
+    /// `--train-delay` or else `--delay`.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) delay_sweep: Vec<f64>,
     /// Comma-separated controllers.
     #[arg(long, value_delimiter = ',', default_value = "naive,spid,oracle")]
     pub(crate) controllers: Vec<ControllerKind>,

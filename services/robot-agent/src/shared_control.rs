@@ -1,0 +1,307 @@
+//! Shared control across the delay: who drives, the operator's newest
+//! command or the controller's own model, judged online from this
+//! operator's own commands at the delay the link has now.
+//!
+//! A command issued d seconds ago is what the operator wanted then. Whether
+//! it beats the model as a guess of what they want now depends on the delay
+//! and on the operator: a hand that follows people and doors the robot
+//! cannot see stays closer to its own value of d seconds ago than to any
+//! plan when d is small, and drifts away from it as d grows. The robot can
+//! measure that. It logs the reference its model gave at every tick and
+//! keeps the commands it received, so over the last [`JUDGE_WINDOW_S`] of
+//! issue time it knows, sample by sample, what the operator asked (the
+//! truth), what the model said then, and what following the command d
+//! seconds older would have given. The candidate that more often came within
+//! the metric's 10 cm/s ([`ERROR_MPS`]) drives; until there is enough
+//! history, the newest command drives while it is at most [`FRESH_GO_S`]
+//! old. (Counting the metric's own error runs instead was tried: over two
+//! minutes there are too few of them, and who drives flips on noise.)
+//!
+//! A controller that hands over to the operator also lets the operator end
+//! a dwell (their go), and tracks with the gains for steps. The delay is
+//! measured per command as now minus its issue time, both on the robot's
+//! clock (commands are stamped in it, SPEC §4).
+
+use std::collections::VecDeque;
+
+use ward_proto::CommandSample;
+
+/// Until the judgement has [`JUDGE_MIN_SAMPLES`]: the newest command drives
+/// when at most this old, s.
+pub const FRESH_GO_S: f64 = 1.0;
+/// Issue time judged over, s.
+pub const JUDGE_WINDOW_S: f64 = 120.0;
+/// The judgement's sampling period, s (the metrics' own).
+pub const JUDGE_SAMPLE_S: f64 = 0.5;
+/// Samples needed before the judgement is trusted over [`FRESH_GO_S`].
+pub const JUDGE_MIN_SAMPLES: usize = 40;
+/// The judgement is redone this often, s of robot time.
+pub const JUDGE_EVERY_S: f64 = 1.0;
+/// A guess further than this from the operator's command is an error, m/s.
+pub const ERROR_MPS: f64 = 0.1;
+/// What is kept: the window plus the longest delay judged, s.
+const KEEP_S: f64 = JUDGE_WINDOW_S + 60.0;
+
+/// The outcome of the last judgement: the share of samples each candidate
+/// missed by more than [`ERROR_MPS`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Judgement {
+    /// The delay judged at, s.
+    pub delay_s: f64,
+    /// Share of samples following the command this late would have missed.
+    pub follow_miss: f64,
+    /// Share of samples the model missed.
+    pub model_miss: f64,
+    pub samples: usize,
+}
+
+/// The other candidate must miss less by this share of samples to take over
+/// (a near tie does not flip who drives from one second to the next).
+pub const HYSTERESIS: f64 = 0.01;
+
+/// The newest commands, the model's log, and who drives.
+#[derive(Debug, Clone, Default)]
+pub struct SharedControl {
+    /// (robot time, the model's reference) per tick, oldest first.
+    log: VecDeque<(f64, f64)>,
+    /// Commands received, by issue time.
+    commands: VecDeque<CommandSample>,
+    now_s: Option<f64>,
+    follow: bool,
+    next_judge_s: f64,
+    judged: Option<Judgement>,
+}
+
+impl SharedControl {
+    /// A command received (the agent drops stale and out-of-order ones).
+    pub fn on_command(&mut self, cmd: CommandSample) {
+        if !(cmd.issued_at_s.is_finite() && cmd.v_mps.is_finite()) {
+            return;
+        }
+        if self
+            .commands
+            .back()
+            .is_some_and(|n| cmd.issued_at_s < n.issued_at_s)
+        {
+            return;
+        }
+        self.commands.push_back(cmd);
+        while self
+            .commands
+            .front()
+            .is_some_and(|c| c.issued_at_s < cmd.issued_at_s - KEEP_S)
+        {
+            self.commands.pop_front();
+        }
+    }
+
+    /// Age of the newest command at `t_s` (none received: none), s.
+    pub fn delay_s(&self, t_s: f64) -> Option<f64> {
+        self.commands.back().map(|c| (t_s - c.issued_at_s).max(0.0))
+    }
+
+    /// The newest command drives this tick.
+    pub fn follows(&self) -> bool {
+        self.follow
+    }
+
+    /// The newest command's speed while it drives, m/s.
+    pub fn command_driving(&self) -> Option<f64> {
+        self.commands
+            .back()
+            .filter(|_| self.follow)
+            .map(|c| c.v_mps.max(0.0))
+    }
+
+    /// Who drives and why, as telemetry reports it.
+    pub fn arbitration(&self) -> ward_proto::Arbitration {
+        let j = self.judged.filter(|j| j.samples >= JUDGE_MIN_SAMPLES);
+        ward_proto::Arbitration {
+            operator_drives: self.follow,
+            command_miss: j.map(|j| j.follow_miss),
+            model_miss: j.map(|j| j.model_miss),
+        }
+    }
+
+    /// The last judgement (none: not enough history yet).
+    pub fn judgement(&self) -> Option<Judgement> {
+        self.judged
+    }
+
+    /// The clock of the coming tick: decides who drives it.
+    pub fn on_tick_start(&mut self, t_s: f64) {
+        if !t_s.is_finite() {
+            return;
+        }
+        if self.now_s.is_some_and(|n| t_s < n) {
+            // The clock went back (a new world): another timeline.
+            *self = SharedControl::default();
+        }
+        self.now_s = Some(t_s);
+        let Some(d) = self.delay_s(t_s) else {
+            self.follow = false;
+            return;
+        };
+        if t_s >= self.next_judge_s {
+            self.next_judge_s = t_s + JUDGE_EVERY_S;
+            self.judged = self.judge(d);
+        }
+        self.follow = match self.judged {
+            Some(j) if j.samples >= JUDGE_MIN_SAMPLES => {
+                if self.follow {
+                    j.follow_miss <= j.model_miss + HYSTERESIS
+                } else {
+                    j.follow_miss + HYSTERESIS < j.model_miss
+                }
+            }
+            _ => d <= FRESH_GO_S,
+        };
+    }
+
+    /// The command in effect at `t_s` (the newest issued by then).
+    fn command_at(&self, t_s: f64) -> Option<f64> {
+        let i = self.commands.partition_point(|c| c.issued_at_s <= t_s);
+        self.commands.get(i.checked_sub(1)?).map(|c| c.v_mps)
+    }
+
+    /// The model's reference at `t_s` as logged, if the log covers it.
+    fn model_at(&self, t_s: f64) -> Option<f64> {
+        let (first, last) = (self.log.front()?.0, self.log.back()?.0);
+        if !(first..=last).contains(&t_s) {
+            return None;
+        }
+        let i = self.log.partition_point(|&(t, _)| t <= t_s);
+        self.log.get(i.checked_sub(1)?).map(|&(_, v)| v)
+    }
+
+    /// Both candidates over the window of issue time, at delay `d_s`.
+    fn judge(&self, d_s: f64) -> Option<Judgement> {
+        let newest = self.commands.back()?.issued_at_s;
+        let (mut follow, mut model, mut n) = (0usize, 0usize, 0usize);
+        let mut s = newest;
+        while s >= newest - JUDGE_WINDOW_S {
+            if let (Some(truth), Some(m), Some(late)) = (
+                self.command_at(s),
+                self.model_at(s),
+                self.command_at(s - d_s),
+            ) {
+                n += 1;
+                follow += usize::from((late - truth).abs() > ERROR_MPS);
+                model += usize::from((m - truth).abs() > ERROR_MPS);
+            }
+            s -= JUDGE_SAMPLE_S;
+        }
+        (n > 0).then(|| Judgement {
+            delay_s: d_s,
+            follow_miss: follow as f64 / n as f64,
+            model_miss: model as f64 / n as f64,
+            samples: n,
+        })
+    }
+
+    /// Logs the model's reference `model_mps` at `t_s` and returns what to
+    /// drive: the newest command while it drives, else the model.
+    pub fn reference(&mut self, t_s: f64, model_mps: f64) -> f64 {
+        if t_s.is_finite() && model_mps.is_finite() {
+            self.log.push_back((t_s, model_mps));
+            while self.log.front().is_some_and(|&(t, _)| t < t_s - KEEP_S) {
+                self.log.pop_front();
+            }
+        }
+        self.command_driving().unwrap_or(model_mps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cmd(issued_at_s: f64, v_mps: f64) -> CommandSample {
+        CommandSample { issued_at_s, v_mps }
+    }
+
+    /// `ticks` of 0.1 s from `t0`: the model says `model(t)`, the operator
+    /// asks `hand(t)`, received `delay_s` late.
+    fn drive(
+        s: &mut SharedControl,
+        t0: f64,
+        ticks: u32,
+        delay_s: f64,
+        model: impl Fn(f64) -> f64,
+        hand: impl Fn(f64) -> f64,
+    ) -> Vec<f64> {
+        let mut out = Vec::new();
+        let mut sent = t0 - delay_s;
+        for k in 0..ticks {
+            let t = t0 + f64::from(k) * 0.1;
+            while sent <= t - delay_s + 1e-9 {
+                s.on_command(cmd(sent, hand(sent)));
+                sent += 0.1;
+            }
+            s.on_tick_start(t);
+            out.push(s.reference(t, model(t)));
+        }
+        out
+    }
+
+    /// A hand that wanders slowly around the plan (reactions the robot cannot see).
+    fn wandering(t: f64) -> f64 {
+        0.6 + 0.25 * (t / 7.0).sin()
+    }
+
+    #[test]
+    fn a_slowly_wandering_hand_is_followed_when_fresh_and_left_when_late() {
+        let mut fresh = SharedControl::default();
+        let v = drive(&mut fresh, 0.0, 2000, 0.3, |_| 0.6, wandering);
+        let j = fresh.judgement().expect("judged");
+        assert!(j.samples >= JUDGE_MIN_SAMPLES, "{j:?}");
+        assert!(j.follow_miss < j.model_miss, "{j:?}");
+        assert!(fresh.follows());
+        let t = 199.9;
+        assert!(
+            (v[1999] - wandering(t - 0.3)).abs() < 0.011,
+            "the command drives: {}",
+            v[1999]
+        );
+        // At 20 s the same hand is better guessed by the model.
+        let mut late = SharedControl::default();
+        let v = drive(&mut late, 0.0, 2000, 20.0, |_| 0.6, wandering);
+        let j = late.judgement().expect("judged");
+        assert!(j.model_miss < j.follow_miss, "{j:?}");
+        assert!(!late.follows());
+        assert_eq!(v[1999], 0.6, "the model drives");
+    }
+
+    #[test]
+    fn without_history_a_fresh_command_drives_and_a_late_one_does_not() {
+        let mut s = SharedControl::default();
+        s.on_tick_start(0.0);
+        assert!(!s.follows(), "no command: the model");
+        assert_eq!(s.reference(0.0, 0.4), 0.4);
+        s.on_command(cmd(0.0, 0.2));
+        s.on_tick_start(0.5);
+        assert!(s.follows() && s.judgement().is_none_or(|j| j.samples < JUDGE_MIN_SAMPLES));
+        assert_eq!(s.reference(0.5, 0.4), 0.2);
+        s.on_tick_start(5.0);
+        assert!(!s.follows(), "5 s old: the model");
+        assert_eq!(s.reference(5.0, 0.4), 0.4);
+    }
+
+    #[test]
+    fn old_bad_and_backward_input_changes_nothing() {
+        let mut s = SharedControl::default();
+        s.on_command(cmd(1.0, 0.3));
+        s.on_command(cmd(0.5, 5.0));
+        s.on_command(cmd(f64::NAN, 5.0));
+        s.on_command(cmd(2.0, f64::INFINITY));
+        assert_eq!(s.delay_s(1.5), Some(0.5), "the newest is still 1.0");
+        s.on_tick_start(1.5);
+        assert_eq!(s.reference(1.5, 0.4), 0.3);
+        s.on_tick_start(f64::NAN);
+        assert!(s.follows());
+        // A clock that goes back is a new world.
+        s.on_tick_start(0.0);
+        assert_eq!(s.delay_s(0.0), None);
+        assert!(!s.follows());
+    }
+}
