@@ -3,6 +3,7 @@
 //! - [`trial`]: one trial's configuration (world scenario, seed, controller, delay) and its tasks;
 //! - [`embedded`]: `ward up`, every service in one process, each on its own Zenoh session;
 //! - [`eval`]: `ward eval`, many lockstep trials in-process, the §5 metrics, the paper's tables;
+//! - [`summary`]: a controller's summary over its trials (and over training seeds);
 //! - [`sweep`]: `ward eval --delay-sweep`, every controller at every delay;
 //! - [`figures`]: the paper's figures from an evaluation;
 //! - [`metrics`]: the paper's metrics over a recorded trace (pure);
@@ -24,6 +25,7 @@ pub mod plots;
 pub mod probe;
 pub mod router;
 pub mod shipped;
+pub mod summary;
 pub mod sweep;
 pub mod tables;
 pub mod train;
