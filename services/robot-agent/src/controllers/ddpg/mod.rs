@@ -394,11 +394,13 @@ impl SpeedController for DdpgController {
     }
 
     fn on_tick_end(&mut self, tick: &TickContext, outcome: &TickOutcome) {
-        // A standstill the safety layer, a turn, an E-stop or the operator's
-        // mode explains is not the policy's.
+        // A standstill the safety layer, a turn, an E-stop, the operator's
+        // mode or the operator's own command (driving now) explains is not
+        // the policy's.
         if tick.mode == Mode::Assisted && !tick.dwelling && self.policy_active() {
             if let Some(ver) = self.policy.version() {
-                let other = self.limited || outcome.rotating || tick.estop;
+                let other =
+                    self.limited || outcome.rotating || tick.estop || self.operator_drives();
                 if self.stall.observe(
                     ver,
                     tick.dt_s,
