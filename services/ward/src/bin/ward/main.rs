@@ -172,30 +172,13 @@ fn main() -> anyhow::Result<()> {
                 },
                 operator: a.learner.operator(),
             };
-            if !a.delay_sweep.is_empty() {
-                let report = ward::sweep::sweep(&cfg, &a.delay_sweep)?;
-                if let Some(path) = &a.json_out {
-                    std::fs::write(path, serde_json::to_vec_pretty(&report)?)
-                        .with_context(|| format!("write {}", path.display()))?;
-                }
-                if a.json {
-                    println!("{}", serde_json::to_string(&report)?);
-                } else {
-                    print!("{}", ward::sweep::table(&report));
-                }
-                return Ok(());
-            }
-            let report = eval::run(&cfg)?;
-            if let Some(path) = &a.json_out {
-                std::fs::write(path, serde_json::to_vec_pretty(&report)?)
-                    .with_context(|| format!("write {}", path.display()))?;
-            }
-            if a.json {
-                println!("{}", serde_json::to_string(&report)?);
+            if a.delay_sweep.is_empty() {
+                let report = eval::run(&cfg)?;
+                emit(&report, &a.json_out, a.json, ward::tables::table)
             } else {
-                print!("{}", ward::tables::table(&report));
+                let report = ward::sweep::sweep(&cfg, &a.delay_sweep)?;
+                emit(&report, &a.json_out, a.json, ward::sweep::table)
             }
-            Ok(())
         }
         Cmd::User(a) => user_cmd(a),
         Cmd::Audit(a) => audit_cmd(a),
@@ -410,4 +393,24 @@ mod tests {
             }
         }
     }
+}
+
+/// A study's report: pretty JSON to `json_out` if asked, then one JSON line
+/// on stdout (`json`) or the table for people.
+fn emit<R: serde::Serialize>(
+    report: &R,
+    json_out: &Option<std::path::PathBuf>,
+    json: bool,
+    table: impl FnOnce(&R) -> String,
+) -> anyhow::Result<()> {
+    if let Some(path) = json_out {
+        std::fs::write(path, serde_json::to_vec_pretty(report)?)
+            .with_context(|| format!("write {}", path.display()))?;
+    }
+    if json {
+        println!("{}", serde_json::to_string(report)?);
+    } else {
+        print!("{}", table(report));
+    }
+    Ok(())
 }
