@@ -29,6 +29,17 @@ const PACE_STEADY_S: f64 = 1.0;
 /// Ratios outside this are reactions, not a pace; the estimate also stays inside it.
 pub const PACE_RANGE: [f64; 2] = [0.9, 1.1];
 
+/// The value a per-tick log `(time, value)`, oldest first, held at `t_s`
+/// (the last entry at or before it), if the log covers `t_s`.
+pub fn value_at(log: &VecDeque<(f64, f64)>, t_s: f64) -> Option<f64> {
+    let (first, last) = (log.front()?.0, log.back()?.0);
+    if !(first..=last).contains(&t_s) {
+        return None;
+    }
+    let i = log.partition_point(|&(t, _)| t <= t_s);
+    log.get(i.checked_sub(1)?).map(|&(_, v)| v)
+}
+
 /// Online estimate of the operator's pace (command ÷ plan at issue time).
 #[derive(Debug, Clone)]
 pub struct OperatorPace {
@@ -110,12 +121,7 @@ impl OperatorPace {
 
     /// The plan the robot tracked at `t_s`, if the log covers it.
     pub fn plan_at(&self, t_s: f64) -> Option<f64> {
-        let (first, last) = (self.log.front()?.0, self.log.back()?.0);
-        if !(first..=last).contains(&t_s) {
-            return None;
-        }
-        let i = self.log.partition_point(|&(t, _)| t <= t_s);
-        self.log.get(i.checked_sub(1)?).map(|&(_, v)| v)
+        value_at(&self.log, t_s)
     }
 
     /// The plan at `t_s` if it held within tolerance for [`PACE_STEADY_S`] either side

@@ -166,12 +166,7 @@ impl SharedControl {
 
     /// The model's reference at `t_s` as logged, if the log covers it.
     fn model_at(&self, t_s: f64) -> Option<f64> {
-        let (first, last) = (self.log.front()?.0, self.log.back()?.0);
-        if !(first..=last).contains(&t_s) {
-            return None;
-        }
-        let i = self.log.partition_point(|&(t, _)| t <= t_s);
-        self.log.get(i.checked_sub(1)?).map(|&(_, v)| v)
+        crate::operator_pace::value_at(&self.log, t_s)
     }
 
     /// Both candidates over the window of issue time, at delay `d_s`.
