@@ -643,11 +643,18 @@ pub struct CommandSample {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExperienceBatch {
     pub robot: Id,
+    /// The observation layout the steps' `state` is in (see [`PolicyUpdate::obs_layout`]);
+    /// empty from robots older than named layouts.
+    #[serde(default)]
+    pub obs_layout: String,
     pub episode: u64,
     pub steps: Vec<ExperienceStep>,
     /// Operator speed commands received since the previous batch.
     pub commands: Vec<CommandSample>,
 }
+
+/// Longest observation layout name, bytes.
+pub const MAX_LAYOUT_NAME: usize = 64;
 
 fn finite32(field: &'static str, xs: &[f32]) -> Result<(), Invalid> {
     check::len(field, xs.len(), MAX_RL_DIM)?;
@@ -661,6 +668,7 @@ impl Message for ExperienceBatch {
     const KIND: &'static str = "experience_batch";
     const MAX_BYTES: usize = 512 * 1024;
     fn validate(&self) -> Result<(), Invalid> {
+        check::len("obs_layout", self.obs_layout.len(), MAX_LAYOUT_NAME)?;
         check::len("steps", self.steps.len(), MAX_BATCH_STEPS)?;
         check::len("commands", self.commands.len(), MAX_BATCH_STEPS * 10)?;
         for s in &self.steps {
@@ -741,6 +749,11 @@ pub struct TrainingStats {
 pub struct PolicyUpdate {
     /// Strictly increasing per learner.
     pub version: u64,
+    /// The observation layout the actor reads (order and scaling of its input, e.g.
+    /// `ward-obs-v1`); a robot refuses weights for a layout other than its own. Empty
+    /// from learners older than named layouts.
+    #[serde(default)]
+    pub obs_layout: String,
     /// Widths from input to output, e.g. `[16, 40, 40, 1]`.
     pub layer_sizes: Vec<u32>,
     /// One per weight layer: `"relu"`, `"tanh"` or `"identity"`.
@@ -757,6 +770,7 @@ impl Message for PolicyUpdate {
     const KIND: &'static str = "policy_update";
     const MAX_BYTES: usize = 1024 * 1024;
     fn validate(&self) -> Result<(), Invalid> {
+        check::len("obs_layout", self.obs_layout.len(), MAX_LAYOUT_NAME)?;
         check::len("layer_sizes", self.layer_sizes.len(), 16)?;
         if self.layer_sizes.len() < 2 || self.activations.len() + 1 != self.layer_sizes.len() {
             return Err(Invalid::Bad {

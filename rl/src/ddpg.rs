@@ -184,9 +184,10 @@ impl Ddpg {
         self.env_steps += 1;
     }
 
-    /// The actor as the message the learner streams to robots.
-    pub fn policy_weights(&self, version: u64) -> PolicyWeights {
-        PolicyWeights::from_mlp(version, &self.actor)
+    /// The actor as the message the learner streams to robots, naming the
+    /// observation layout it reads.
+    pub fn policy_weights(&self, version: u64, obs_layout: &str) -> PolicyWeights {
+        PolicyWeights::from_mlp(version, obs_layout, &self.actor)
     }
 
     /// One gradient update from a minibatch of `replay` (steps 1–5 of the module doc).

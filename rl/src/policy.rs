@@ -3,9 +3,14 @@
 //! A robot must never run weights it has not checked: [`PolicyWeights::validate`] verifies
 //! the shape against the declared layer sizes, that every parameter is finite, and a
 //! SHA-256 checksum over a canonical byte encoding, each failure with its own error.
-//! Checksum input (little-endian): version u64, #sizes u64, each size u64, each activation
-//! code u8 (Relu 0, Tanh 1, Identity 2), each parameter f32 — so a client in another
-//! language can recompute it.
+//! Checksum input (little-endian): version u64, layout name length u64 and its UTF-8 bytes,
+//! #sizes u64, each size u64, each activation code u8 (Relu 0, Tanh 1, Identity 2), each
+//! parameter f32 — so a client in another language can recompute it.
+//!
+//! Weights name the observation layout they were trained on ([`PolicyWeights::obs_layout`]):
+//! a network of the right width reads a reordered or rescaled input without complaint, so
+//! the width alone cannot tell a robot that the weights are not for it. Files written
+//! before layouts were named decode with an empty layout and are refused by name.
 
 use crate::mlp::{Activation, Mlp};
 use serde::{Deserialize, Serialize};
@@ -16,6 +21,10 @@ use sha2::{Digest, Sha256};
 pub struct PolicyWeights {
     /// Monotonic policy version (the learner's deployment counter).
     pub version: u64,
+    /// The observation layout the actor reads (e.g. `ward-obs-v1`); empty in files
+    /// written before layouts were named.
+    #[serde(default)]
+    pub obs_layout: String,
     /// [n_in, h1, ..., n_out].
     pub layer_sizes: Vec<usize>,
     /// One activation per layer (layer_sizes.len() − 1).
@@ -42,9 +51,10 @@ pub enum PolicyError {
 }
 
 impl PolicyWeights {
-    pub fn from_mlp(version: u64, mlp: &Mlp) -> Self {
+    pub fn from_mlp(version: u64, obs_layout: &str, mlp: &Mlp) -> Self {
         let mut p = Self {
             version,
+            obs_layout: obs_layout.to_string(),
             layer_sizes: mlp.layer_sizes(),
             activations: mlp.activations(),
             params: mlp.params_flat(),
@@ -58,6 +68,8 @@ impl PolicyWeights {
     pub fn compute_checksum(&self) -> [u8; 32] {
         let mut h = Sha256::new();
         h.update(self.version.to_le_bytes());
+        h.update((self.obs_layout.len() as u64).to_le_bytes());
+        h.update(self.obs_layout.as_bytes());
         h.update((self.layer_sizes.len() as u64).to_le_bytes());
         for &s in &self.layer_sizes {
             h.update((s as u64).to_le_bytes());
@@ -126,7 +138,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let acts = [Activation::Relu, Activation::Relu, Activation::Tanh];
         let m = Mlp::new(&[5, 40, 40, 1], &acts, &mut rng).unwrap();
-        let p = PolicyWeights::from_mlp(7, &m);
+        let p = PolicyWeights::from_mlp(7, "test-obs-v1", &m);
         (m, p)
     }
 
@@ -174,5 +186,12 @@ mod tests {
         let mut q = p.clone();
         q.version += 1;
         assert_eq!(q.to_mlp(), Err(PolicyError::Checksum));
+        let mut q = p.clone();
+        q.obs_layout = "test-obs-v2".into();
+        assert_eq!(
+            q.validate(),
+            Err(PolicyError::Checksum),
+            "the layout's name is signed with the weights"
+        );
     }
 }

@@ -20,6 +20,7 @@ impl PolicyWeights {
     pub fn to_update(&self, stats: TrainingStats) -> PolicyUpdate {
         PolicyUpdate {
             version: self.version,
+            obs_layout: self.obs_layout.clone(),
             layer_sizes: self.layer_sizes.iter().map(|&s| s as u32).collect(),
             activations: self
                 .activations
@@ -55,6 +56,7 @@ impl PolicyWeights {
             .map_err(|_| PolicyError::Checksum)?;
         let w = PolicyWeights {
             version: u.version,
+            obs_layout: u.obs_layout.clone(),
             layer_sizes: u.layer_sizes.iter().map(|&s| s as usize).collect(),
             activations,
             params: u.params.clone(),
@@ -80,7 +82,7 @@ mod tests {
             &mut rng,
         )
         .expect("valid net");
-        let w = PolicyWeights::from_mlp(7, &mlp);
+        let w = PolicyWeights::from_mlp(7, "test-obs-v1", &mlp);
         let u = w.to_update(TrainingStats::default());
         assert_eq!(PolicyWeights::from_update(&u).expect("valid"), w);
         let mut bad = u.clone();
@@ -88,6 +90,9 @@ mod tests {
         assert_eq!(PolicyWeights::from_update(&bad), Err(PolicyError::Checksum));
         let mut bad = u.clone();
         bad.version += 1;
+        assert_eq!(PolicyWeights::from_update(&bad), Err(PolicyError::Checksum));
+        let mut bad = u.clone();
+        bad.obs_layout = "test-obs-v2".into();
         assert_eq!(PolicyWeights::from_update(&bad), Err(PolicyError::Checksum));
         let mut bad = u;
         bad.params.pop();

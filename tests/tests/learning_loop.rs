@@ -39,6 +39,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
     let sc = scenario(11, ControllerKind::Ddpg, 30.0, 240.0);
     let tasks = sc.build(mission).expect("tasks");
     let mut lc = LearnerConfig::paper(
+        ward_robot_agent::ddpg::OBS_LAYOUT,
         ward_robot_agent::ddpg::STATE_DIM,
         ward_robot_agent::ddpg::ACTION_DIM,
     );

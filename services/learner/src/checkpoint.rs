@@ -10,8 +10,9 @@
 //! pending steps are not saved: robots re-stream, and steps lost at a restart are counted
 //! there.
 //!
-//! File layout (little-endian), [`FORMAT_VERSION`] 2 (1 predates the shared exploration
-//! state and the replay ratio in `DdpgConfig`):
+//! File layout (little-endian), [`FORMAT_VERSION`] 3 (2 predates the observation layout's
+//! name in `LearnerConfig`, 1 the shared exploration state and the replay ratio in
+//! `DdpgConfig`; both are refused, with what to do):
 //!
 //! | offset | size | field |
 //! |---|---|---|
@@ -34,7 +35,7 @@ use std::path::{Path, PathBuf};
 use ward_rl::{Ddpg, ReplayBuffer};
 
 pub const MAGIC: [u8; 8] = *b"WARDLCKP";
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 pub const HEADER_LEN: usize = 56;
 const FLAG_REPLAY: u32 = 1;
 
@@ -44,7 +45,7 @@ pub enum CheckpointError {
     Io(#[from] std::io::Error),
     #[error("not a Ward learner checkpoint (bad magic)")]
     BadMagic,
-    #[error("checkpoint format version {found}, this build reads {supported}")]
+    #[error("checkpoint format version {found}, this build reads {supported}{}", older_hint(*found, *supported))]
     UnsupportedVersion { found: u32, supported: u32 },
     #[error("checkpoint truncated: need {expected} bytes, have {got}")]
     Truncated { expected: u64, got: u64 },
@@ -58,6 +59,14 @@ pub enum CheckpointError {
     Encode(String),
     #[error("checkpoint is inconsistent: {0}")]
     Inconsistent(String),
+}
+
+fn older_hint(found: u32, supported: u32) -> &'static str {
+    if found < supported {
+        " (written before the observation layout was named, so which input its networks read is unknown: start the learner without it)"
+    } else {
+        ""
+    }
 }
 
 /// What to put in a checkpoint.

@@ -12,12 +12,12 @@ use std::path::PathBuf;
 
 use std::collections::BTreeMap;
 
-use ward_proto::{decode, ExperienceAck, ExperienceBatch, Id, Keys, TrainingStats};
+use ward_proto::{decode, ExperienceAck, ExperienceBatch, Id, Keys, RejectReason, TrainingStats};
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::checkpoint;
 use crate::reward::RewardJoiner;
-use crate::trainer::{LearnerConfig, Trainer};
+use crate::trainer::{layout_mismatch, LearnerConfig, Trainer};
 use crate::types::{CommandSample, Ready, Step};
 
 pub const SERVICE: &str = "learner";
@@ -72,6 +72,9 @@ pub struct LearnerTask {
     pub out_of_order: Counter,
     /// Batches already held (resent after an ack was lost), ignored.
     pub duplicates: Counter,
+    /// Batches in an observation layout other than the learner's: acknowledged (the
+    /// robot cannot make them usable by resending) and not trained on.
+    pub wrong_layout: Counter,
     pub published: Counter,
     pub checkpoints: Counter,
     key_policy: String,
@@ -82,6 +85,13 @@ impl LearnerTask {
         let trainer = match &cfg.checkpoint {
             Some(p) if p.exists() => {
                 let t = checkpoint::load(p)?;
+                if t.config().obs_layout != cfg.learner.obs_layout {
+                    anyhow::bail!(
+                        "checkpoint {}: {}",
+                        p.display(),
+                        layout_mismatch(&t.config().obs_layout, &cfg.learner.obs_layout)
+                    );
+                }
                 tracing::info!(
                     path = %p.display(),
                     updates = t.total_updates(),
@@ -133,6 +143,7 @@ impl LearnerTask {
             lost_batches: Counter::default(),
             out_of_order: Counter::default(),
             duplicates: Counter::default(),
+            wrong_layout: Counter::default(),
             published: Counter::default(),
             checkpoints: Counter::default(),
             cfg,
@@ -279,6 +290,15 @@ impl Task for LearnerTask {
                         self.gap_seen.insert(env.src.clone(), expected);
                     }
                     self.out_of_order.inc();
+                } else if env.body.obs_layout != self.cfg.learner.obs_layout {
+                    self.trainer.streams.insert(env.src.clone(), expected + 1);
+                    self.wrong_layout.inc();
+                    let why = format!(
+                        "states in observation layout `{}`, this learner trains on `{}`",
+                        env.body.obs_layout, self.cfg.learner.obs_layout
+                    );
+                    self.rejections
+                        .reject_reason(SERVICE, key, RejectReason::WrongShape, &why);
                 } else {
                     self.trainer.streams.insert(env.src.clone(), expected + 1);
                     self.batches.inc();

@@ -20,6 +20,9 @@ use ward_rl::{Ddpg, DdpgConfig, PolicyWeights, ReplayBuffer, RlError, Transition
 /// publishes and reports.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LearnerConfig {
+    /// The observation layout the robots' states are in: stamped on every policy, and
+    /// experience in another layout is not trained on.
+    pub obs_layout: String,
     pub ddpg: DdpgConfig,
     /// Replay weighting (paper: Algorithm 1).
     pub weighting: Weighting,
@@ -36,8 +39,9 @@ pub struct LearnerConfig {
 impl LearnerConfig {
     /// Defaults around a DDPG config: Algorithm 1 weighting, its replay capacity, publish
     /// every 200 updates, warm-up = `ddpg.learning_starts`.
-    pub fn new(ddpg: DdpgConfig) -> Self {
+    pub fn new(obs_layout: &str, ddpg: DdpgConfig) -> Self {
         Self {
+            obs_layout: obs_layout.to_string(),
             weighting: Weighting::Algorithm1,
             replay_capacity: ddpg.replay_capacity,
             publish_every_updates: 200,
@@ -47,11 +51,14 @@ impl LearnerConfig {
         }
     }
     /// The paper's preset ([`DdpgConfig::paper`]) with the defaults of [`LearnerConfig::new`].
-    pub fn paper(state_dim: usize, action_dim: usize) -> Self {
-        Self::new(DdpgConfig::paper(state_dim, action_dim))
+    pub fn paper(obs_layout: &str, state_dim: usize, action_dim: usize) -> Self {
+        Self::new(obs_layout, DdpgConfig::paper(state_dim, action_dim))
     }
     fn validate(&self) -> Result<(), LearnerError> {
         let bad = |m: &str| Err(LearnerError::Config(m.into()));
+        if self.obs_layout.is_empty() || self.obs_layout.len() > ward_proto::MAX_LAYOUT_NAME {
+            return bad("obs_layout must name the observation layout (1 to 64 bytes)");
+        }
         if self.replay_capacity == 0 {
             return bad("replay_capacity must be > 0");
         }
@@ -124,6 +131,15 @@ pub struct Trainer {
     warmup_base: u64,
 }
 
+/// Why a saved run (checkpoint or seed) cannot go on in this learner.
+pub fn layout_mismatch(saved: &str, configured: &str) -> String {
+    if saved.is_empty() {
+        format!("the saved run names no observation layout (written before layouts were named); this learner trains on `{configured}`: start it without the saved run")
+    } else {
+        format!("the saved run was trained on observation layout `{saved}`; this learner trains on `{configured}`")
+    }
+}
+
 /// The replay buffer's seed, derived from the DDPG seed (same seed, same run).
 fn replay_seed(seed: u64) -> u64 {
     seed ^ 0x5EED_5EED_0BAD_CAFE
@@ -170,6 +186,12 @@ impl Trainer {
     /// period, statistics cap) over a seed's, keeping the seed's networks and
     /// hyperparameters; fails if `cfg` is for another observation or action.
     pub fn adopt_settings(&mut self, cfg: &LearnerConfig) -> Result<(), LearnerError> {
+        if self.cfg.obs_layout != cfg.obs_layout {
+            return Err(LearnerError::Config(layout_mismatch(
+                &self.cfg.obs_layout,
+                &cfg.obs_layout,
+            )));
+        }
         let (have, want) = (&self.cfg.ddpg, &cfg.ddpg);
         if (have.state_dim, have.action_dim) != (want.state_dim, want.action_dim) {
             return Err(LearnerError::Config(format!(
@@ -337,13 +359,13 @@ impl Trainer {
     pub fn publish_now(&mut self) -> PolicyWeights {
         self.version += 1;
         self.updates_since_publish = 0;
-        self.ddpg.policy_weights(self.version)
+        self.ddpg.policy_weights(self.version, &self.cfg.obs_layout)
     }
 
     /// The current actor, labelled with the last published version (0 before the first);
     /// use [`Trainer::due_policy`] / [`Trainer::publish_now`] to deploy.
     pub fn policy(&self) -> PolicyWeights {
-        self.ddpg.policy_weights(self.version)
+        self.ddpg.policy_weights(self.version, &self.cfg.obs_layout)
     }
 
     /// (episode, average reward, average Q, steps) per episode id, ascending; robots running

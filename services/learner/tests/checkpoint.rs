@@ -98,9 +98,15 @@ fn a_seed_keeps_the_networks_and_forgets_the_streams_and_the_buffer() {
         "version {v} not above the seed's {}",
         t.version()
     );
-    // A seed for another observation is refused.
-    let other = ward_learner::LearnerConfig::paper(5, 1);
+    // A seed for another observation is refused, by width or by layout name.
+    let other = ward_learner::LearnerConfig::paper(common::LAYOUT, 5, 1);
     assert!(s.adopt_settings(&other).is_err());
+    let mut renamed = common::small_cfg();
+    renamed.obs_layout = "test-obs-v2".into();
+    let e = s
+        .adopt_settings(&renamed)
+        .expect_err("another layout of the same width");
+    assert!(e.to_string().contains("test-obs-v2"), "{e}");
 }
 
 #[test]
@@ -187,6 +193,14 @@ fn corrupt_checkpoints_are_typed_errors() {
             supported: FORMAT_VERSION
         })
     ));
+    // A checkpoint from before the observation layout was named: refused, saying why.
+    let mut b = good.clone();
+    b[8..12].copy_from_slice(&2u32.to_le_bytes());
+    let e = from_bytes(&b).err().expect("format 2 is refused");
+    assert!(
+        e.to_string().contains("observation layout"),
+        "says why a format-2 checkpoint cannot be used: {e}"
+    );
     let mut b = good.clone();
     b[0] = b'X';
     assert!(matches!(from_bytes(&b), Err(CheckpointError::BadMagic)));

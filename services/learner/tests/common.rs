@@ -1,9 +1,12 @@
 #![allow(dead_code)]
 use ward_learner::{LearnerConfig, Ready};
 
+/// The observation layout the tests' learners train on.
+pub const LAYOUT: &str = "test-obs-v1";
+
 /// Small, fast learner config.
 pub fn small_cfg() -> LearnerConfig {
-    let mut c = LearnerConfig::paper(3, 1);
+    let mut c = LearnerConfig::paper(LAYOUT, 3, 1);
     c.ddpg.batch_size = 16;
     c.ddpg.seed = 42;
     c.ddpg.updates_per_transition = 1.0;

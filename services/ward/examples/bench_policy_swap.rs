@@ -178,7 +178,7 @@ async fn main() -> anyhow::Result<()> {
         c.seed = version;
         let d = ward_rl::Ddpg::new(c)?;
         let update = d
-            .policy_weights(version)
+            .policy_weights(version, ward_robot_agent::ddpg::OBS_LAYOUT)
             .to_update(TrainingStats::default());
         let payload = encode("learner/bench", version, 0.0, &update);
         if let Ok(mut l) = log.lock() {

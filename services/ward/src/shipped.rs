@@ -23,6 +23,8 @@ pub struct Manifest {
     pub train_seed: u64,
     pub episodes: u32,
     pub version: u64,
+    /// The observation layout the policy was trained on.
+    pub obs_layout: String,
     /// The command that made both files.
     pub command: String,
     pub policy_sha256: String,
@@ -41,9 +43,15 @@ pub fn files() -> (&'static [u8], &'static [u8]) {
     (POLICY_JSON, LEARNER_SEED)
 }
 
-/// The shipped policy, checked like a received one (checksum, finite, shape).
+/// The shipped policy, checked like a received one (layout, checksum, finite, shape).
 pub fn policy() -> anyhow::Result<PolicyUpdate> {
     let w: PolicyWeights = serde_json::from_slice(POLICY_JSON).context("shipped policy")?;
+    anyhow::ensure!(
+        w.obs_layout == ward_robot_agent::ddpg::OBS_LAYOUT,
+        "shipped policy was trained on observation layout `{}`, the robot reads `{}`: train it again (services/ward/policy/README.md)",
+        w.obs_layout,
+        ward_robot_agent::ddpg::OBS_LAYOUT
+    );
     w.validate().context("shipped policy")?;
     let m = w.to_mlp().context("shipped policy")?;
     anyhow::ensure!(

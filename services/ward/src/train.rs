@@ -28,6 +28,7 @@ use crate::trial::Trial;
 /// offset from the operator in the cruise (BENCHMARKS.md gives the comparison).
 pub fn learner_config() -> LearnerConfig {
     let mut lc = LearnerConfig::paper(
+        ward_robot_agent::ddpg::OBS_LAYOUT,
         ward_robot_agent::ddpg::STATE_DIM,
         ward_robot_agent::ddpg::ACTION_DIM,
     );

@@ -1,13 +1,14 @@
 //! The learned controller shipped in the binary matches what the robot and
 //! the learner run now: the files are those the manifest names (SHA-256),
-//! the policy passes the robot's own checks (checksum, finite, shape), the
-//! learner's seed holds the same actor and version, and the robot's
-//! observation has the order and scaling the policy was trained on (the
-//! probe below). When this fails after a change of the observation, train
+//! the policy passes the robot's own checks (layout, checksum, finite, shape),
+//! the learner's seed holds the same actor, version and layout, and the
+//! robot's observation has the order and scaling the policy was trained on
+//! (the probe below) under the same layout name. When this fails after a
+//! change of the observation, name the new layout (`OBS_LAYOUT`) and train
 //! again with the command in `services/ward/policy/README.md`.
 
 use sha2::{Digest, Sha256};
-use ward_robot_agent::ddpg::{Observation, ACTION_DIM, STATE_DIM};
+use ward_robot_agent::ddpg::{Observation, ACTION_DIM, OBS_LAYOUT, STATE_DIM};
 
 /// An observation with every feature away from its clamps and defaults.
 fn probe() -> Observation {
@@ -55,11 +56,19 @@ fn the_shipped_policy_is_the_manifests_and_fits_the_robot_of_today() {
         ),
         (Some(STATE_DIM as u32), Some(ACTION_DIM as u32))
     );
+    assert_eq!(p.obs_layout, m.obs_layout);
     let probe_now = probe().to_vec().to_vec();
+    assert!(
+        probe_now == m.observation_probe || OBS_LAYOUT != m.obs_layout,
+        "the robot's observation changed under the same layout name `{OBS_LAYOUT}`: a robot \
+         would misread every policy of the old layout; name the new layout (OBS_LAYOUT)"
+    );
     assert_eq!(
-        probe_now, m.observation_probe,
+        (OBS_LAYOUT, &probe_now),
+        (m.obs_layout.as_str(), &m.observation_probe),
         "the robot's observation changed since the shipped policy was trained: train it again \
-         (services/ward/policy/README.md) and record observation_probe = {probe_now:?}"
+         (services/ward/policy/README.md) and record obs_layout = {OBS_LAYOUT:?}, \
+         observation_probe = {probe_now:?}"
     );
 
     let t = ward_learner::checkpoint::from_bytes(seed).expect("the learner takes the seed");
@@ -68,6 +77,7 @@ fn the_shipped_policy_is_the_manifests_and_fits_the_robot_of_today() {
         m.version,
         "seed and policy from different runs"
     );
+    assert_eq!(t.config().obs_layout, m.obs_layout, "the seed's layout");
     let seed_actor = t.policy();
     assert_eq!(
         seed_actor.params, p.params,

@@ -328,6 +328,7 @@ mod tests {
     fn batch(episode: u64) -> ExperienceBatch {
         ExperienceBatch {
             robot: Id::new("r1").expect("id"),
+            obs_layout: String::new(),
             episode,
             steps: Vec::new(),
             commands: Vec::new(),

@@ -35,7 +35,9 @@ pub mod stall;
 
 pub use experience::ExperienceOutbox;
 pub use explore::{Explore, Explorer, START_EXPLORE_S};
-pub use observation::{action_to_gain, gain_to_action, Observation, ACTION_DIM, STATE_DIM};
+pub use observation::{
+    action_to_gain, gain_to_action, Observation, ACTION_DIM, OBS_LAYOUT, STATE_DIM,
+};
 pub use policy_slot::{PolicyRejected, PolicySlot};
 pub use stall::{StallGuard, STALL_FALLBACK_S};
 
@@ -227,6 +229,7 @@ impl DdpgController {
         } else {
             self.experience.keep_open(&ExperienceBatch {
                 robot: self.robot.clone(),
+                obs_layout: OBS_LAYOUT.to_string(),
                 episode: self.episode,
                 steps: self.steps.clone(),
                 commands: self.cmd_samples.clone(),
@@ -240,6 +243,7 @@ impl DdpgController {
         }
         let batch = ExperienceBatch {
             robot: self.robot.clone(),
+            obs_layout: OBS_LAYOUT.to_string(),
             episode: self.episode,
             steps: std::mem::take(&mut self.steps),
             commands: std::mem::take(&mut self.cmd_samples),
@@ -294,6 +298,11 @@ impl SpeedController for DdpgController {
         self.exploration
             .is_none()
             .then(|| self.shared.arbitration())
+    }
+
+    /// Shared control judges each operator's hand on its own.
+    fn on_new_operator(&mut self) {
+        self.shared.new_operator();
     }
 
     fn on_speed_command(&mut self, cmd: CommandSample) {

@@ -28,6 +28,11 @@
 
 /// Observation size; see [`Observation::to_vec`] for the order.
 pub const STATE_DIM: usize = 13;
+/// The name of [`Observation::to_vec`]'s order and scaling. Weights and experience carry
+/// it, and a robot drives only weights trained on its own layout: change the order, a
+/// feature or a normaliser and this name must change with it (the shipped policy's probe
+/// in `services/ward/tests/shipped_policy.rs` fails until both are done).
+pub const OBS_LAYOUT: &str = "ward-obs-v1";
 pub const ACTION_DIM: usize = 1;
 /// Gain on the planned speed that action +1 stands for (action 0: 1, action −1: standstill).
 pub const GAIN_MAX: f64 = 1.1;

@@ -1,6 +1,6 @@
 //! [`PolicySlot`]: the robot's policy, the one in use and one waiting to be
-//! swapped in between control ticks. A received policy is checked (version,
-//! shape, finite, checksum) before it may drive (SPEC §7), and the last good
+//! swapped in between control ticks. A received policy is checked (observation
+//! layout, version, shape, finite, checksum) before it may drive (SPEC §7), and the last good
 //! one is kept on disk, beside the version the stall guard benched, so a
 //! restarted agent goes on with it.
 
@@ -9,17 +9,37 @@ use std::path::PathBuf;
 use ward_proto::PolicyUpdate;
 use ward_rl::{Mlp, PolicyError, PolicyWeights};
 
-use super::observation::{ACTION_DIM, STATE_DIM};
+use super::observation::{ACTION_DIM, OBS_LAYOUT, STATE_DIM};
 
 /// Why a received policy was not taken.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PolicyRejected {
+    #[error("{}", layout_mismatch(got))]
+    Layout { got: String },
     #[error("invalid weights: {0}")]
     Invalid(#[from] PolicyError),
     #[error("network maps {got_in} → {got_out}, this robot needs {STATE_DIM} → {ACTION_DIM}")]
     Shape { got_in: usize, got_out: usize },
     #[error("version {got} is not newer than the one in use ({have})")]
     Old { got: u64, have: u64 },
+}
+
+fn layout_mismatch(got: &str) -> String {
+    if got.is_empty() {
+        format!("the weights name no observation layout (written before layouts were named); this robot reads `{OBS_LAYOUT}`: train the policy again")
+    } else {
+        format!("the weights were trained on observation layout `{got}`; this robot reads `{OBS_LAYOUT}`")
+    }
+}
+
+/// Refuses weights for an observation layout other than this robot's, before anything else
+/// is looked at: a network of the right width would read another layout without complaint.
+fn check_layout(got: &str) -> Result<(), PolicyRejected> {
+    if got == OBS_LAYOUT {
+        Ok(())
+    } else {
+        Err(PolicyRejected::Layout { got: got.into() })
+    }
 }
 
 /// The robot's policy: the one in use, and one waiting to be swapped in
@@ -51,6 +71,11 @@ impl PolicySlot {
         };
         match serde_json::from_slice::<PolicyWeights>(&text)
             .map_err(|e| e.to_string())
+            .and_then(|w| {
+                check_layout(&w.obs_layout)
+                    .map(|_| w)
+                    .map_err(|e| e.to_string())
+            })
             .and_then(|w| w.validate().map(|_| w).map_err(|e| e.to_string()))
             .and_then(|w| {
                 w.to_mlp()
@@ -108,6 +133,7 @@ impl PolicySlot {
     /// Checks a received policy; a good one waits for [`PolicySlot::swap`].
     pub fn offer(&mut self, u: &PolicyUpdate) -> Result<u64, PolicyRejected> {
         let res = (|| {
+            check_layout(&u.obs_layout)?;
             let w = PolicyWeights::from_update(u)?;
             let m = w.to_mlp()?;
             if m.input_dim() != STATE_DIM || m.output_dim() != ACTION_DIM {
@@ -180,6 +206,11 @@ pub(crate) mod tests {
 
     /// A checksummed policy update of the given layer sizes.
     pub(crate) fn update(version: u64, sizes: &[usize]) -> PolicyUpdate {
+        update_for(OBS_LAYOUT, version, sizes)
+    }
+
+    /// A checksummed policy update for the observation layout `layout`.
+    pub(crate) fn update_for(layout: &str, version: u64, sizes: &[usize]) -> PolicyUpdate {
         let mut rng = ChaCha8Rng::seed_from_u64(version);
         let acts: Vec<Activation> = (1..sizes.len())
             .map(|i| {
@@ -191,7 +222,7 @@ pub(crate) mod tests {
             })
             .collect();
         let mlp = Mlp::new(sizes, &acts, &mut rng).expect("net");
-        PolicyWeights::from_mlp(version, &mlp).to_update(TrainingStats::default())
+        PolicyWeights::from_mlp(version, layout, &mlp).to_update(TrainingStats::default())
     }
 
     #[test]
@@ -229,17 +260,44 @@ pub(crate) mod tests {
             slot.offer(&update(1, &[STATE_DIM, 40, 40, ACTION_DIM])),
             Err(PolicyRejected::Old { .. })
         ));
+        let other = slot.offer(&update_for(
+            "ward-obs-v0",
+            4,
+            &[STATE_DIM, 40, 40, ACTION_DIM],
+        ));
+        assert!(
+            matches!(&other, Err(PolicyRejected::Layout { got }) if got == "ward-obs-v0"),
+            "same width, another layout: {other:?}"
+        );
+        let unnamed = slot
+            .offer(&update_for("", 5, &[STATE_DIM, 40, 40, ACTION_DIM]))
+            .expect_err("a policy naming no layout");
+        assert!(
+            unnamed.to_string().contains("train the policy again"),
+            "{unnamed}"
+        );
         assert_eq!(slot.swap(), None);
         assert_eq!(
             slot.version(),
             Some(1),
             "rejections leave the good policy in use"
         );
-        assert_eq!(slot.rejected, 3);
+        assert_eq!(slot.rejected, 5);
 
         // After a restart the last good policy is back.
         let again = PolicySlot::new(Some(store.clone()));
         assert_eq!(again.version(), Some(1));
+
+        // A file kept by a robot of another layout is not driven after a restart.
+        let mut kept: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&store).expect("kept")).expect("json");
+        kept.as_object_mut().expect("object").remove("obs_layout");
+        std::fs::write(&store, serde_json::to_vec(&kept).expect("json")).expect("write");
+        assert_eq!(
+            PolicySlot::new(Some(store.clone())).version(),
+            None,
+            "an unnamed layout on disk is refused, not misread"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
