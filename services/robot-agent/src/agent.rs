@@ -160,7 +160,15 @@ impl RobotAgent {
         if key == self.k.cmd {
             match decode::<OperatorCommand>(key, payload) {
                 Ok(env) => match self.operator.on_command(key, env) {
-                    Applied::Speed(sample) => self.controller.on_speed_command(sample),
+                    Applied::Speed {
+                        sample,
+                        new_operator,
+                    } => {
+                        if new_operator {
+                            self.controller.on_new_operator();
+                        }
+                        self.controller.on_speed_command(sample)
+                    }
                     Applied::Goal(goal) => self.progress.set_goal(goal),
                     Applied::Nothing => {}
                 },

@@ -50,8 +50,12 @@ impl PendingAck {
 /// What an accepted command asks of the rest of the robot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Applied {
-    /// A speed command (the controller may learn from it).
-    Speed(CommandSample),
+    /// A speed command (the controller may learn from it); `new_operator`:
+    /// the first from this operator since another's (or the first at all).
+    Speed {
+        sample: CommandSample,
+        new_operator: bool,
+    },
     /// Drive to this end of the route.
     Goal(Goal),
     /// Taken in here (stop, mode) or rejected as stale.
@@ -72,6 +76,8 @@ pub struct OperatorLink {
     pub mode: Mode,
     pub estop: bool,
     last_cmd: Option<ReceivedCommand>,
+    /// Who issued the last speed command taken (the command's `operator`).
+    speed_operator: Option<String>,
     pending_acks: Vec<PendingAck>,
     seq: SeqTracker,
     /// Per (sender, key): when its commands were issued.
@@ -86,6 +92,7 @@ impl Default for OperatorLink {
             mode: Mode::Assisted,
             estop: false,
             last_cmd: None,
+            speed_operator: None,
             pending_acks: Vec::new(),
             seq: SeqTracker::default(),
             senders: HashMap::new(),
@@ -148,10 +155,18 @@ impl OperatorLink {
                             v_mps,
                             issued_at_s: cmd.issued_at_s,
                         });
-                        Applied::Speed(CommandSample {
-                            issued_at_s: cmd.issued_at_s,
-                            v_mps,
-                        })
+                        let new_operator =
+                            self.speed_operator.as_deref() != Some(cmd.operator.as_str());
+                        if new_operator {
+                            self.speed_operator = Some(cmd.operator.clone());
+                        }
+                        Applied::Speed {
+                            sample: CommandSample {
+                                issued_at_s: cmd.issued_at_s,
+                                v_mps,
+                            },
+                            new_operator,
+                        }
                     }
                     Action::Stop => {
                         self.last_cmd = Some(ReceivedCommand {
@@ -221,7 +236,7 @@ mod tests {
     }
 
     fn taken(a: Applied) -> bool {
-        matches!(a, Applied::Speed(_))
+        matches!(a, Applied::Speed { .. })
     }
 
     #[test]

@@ -13,22 +13,34 @@
 //! truth), what the model said then, and what following the command d
 //! seconds older would have given. The candidate that more often came within
 //! the metric's 10 cm/s ([`ERROR_MPS`]) drives; until there is enough
-//! history, the newest command drives while it is at most [`FRESH_GO_S`]
-//! old. (Counting the metric's own error runs instead was tried: over two
-//! minutes there are too few of them, and who drives flips on noise.)
+//! history, the newest command drives when it arrived at most
+//! [`FRESH_GO_S`] late. (Share of samples, not the metric's own error runs:
+//! two minutes hold too few runs to judge by.)
 //!
 //! A controller that hands over to the operator also lets the operator end
-//! a dwell (their go), and tracks with the gains for steps. The delay is
-//! measured per command as now minus its issue time, both on the robot's
-//! clock (commands are stamped in it, SPEC §4).
+//! a dwell (their go), and tracks with the gains for steps. Two delays are
+//! measured, both on the robot's clock (commands are stamped in it, SPEC §4):
+//! the uplink delay, how late the newest command was when it arrived, and
+//! the newest command's age now. The judgement is made at the age, so a
+//! link gone silent (an outage) counts as late. Without enough history, and
+//! whatever the judgement, only the uplink delay decides whether a command
+//! may drive: a dashboard user sets a speed and holds it, so a held setpoint
+//! ages while the link stays fast. A command that arrived more than
+//! [`MAX_FOLLOW_DELAY_S`] late never drives. A new operator (another name on
+//! the commands) starts a new judgement: it is this operator's hand that is
+//! judged.
 
 use std::collections::VecDeque;
 
 use ward_proto::CommandSample;
 
 /// Until the judgement has [`JUDGE_MIN_SAMPLES`]: the newest command drives
-/// when at most this old, s.
-pub const FRESH_GO_S: f64 = 1.0;
+/// when it arrived at most this late, s. Between the delays where following
+/// beats the model on the busy ward (0.5 s) and where it does not (1 s).
+pub const FRESH_GO_S: f64 = 0.75;
+/// A command that arrived later than this never drives, whatever the
+/// judgement says of the hand's past, s.
+pub const MAX_FOLLOW_DELAY_S: f64 = 5.0;
 /// Issue time judged over, s.
 pub const JUDGE_WINDOW_S: f64 = 120.0;
 /// The judgement's sampling period, s (the metrics' own).
@@ -67,6 +79,10 @@ pub struct SharedControl {
     /// Commands received, by issue time.
     commands: VecDeque<CommandSample>,
     now_s: Option<f64>,
+    /// How late the newest command was at the first tick after it arrived, s.
+    uplink_s: Option<f64>,
+    /// A command arrived since the last tick.
+    arrived: bool,
     follow: bool,
     next_judge_s: f64,
     judged: Option<Judgement>,
@@ -86,6 +102,7 @@ impl SharedControl {
             return;
         }
         self.commands.push_back(cmd);
+        self.arrived = true;
         while self
             .commands
             .front()
@@ -98,6 +115,22 @@ impl SharedControl {
     /// Age of the newest command at `t_s` (none received: none), s.
     pub fn delay_s(&self, t_s: f64) -> Option<f64> {
         self.commands.back().map(|c| (t_s - c.issued_at_s).max(0.0))
+    }
+
+    /// How late the newest command was when it arrived, s.
+    pub fn uplink_s(&self) -> Option<f64> {
+        self.uplink_s
+    }
+
+    /// Commands from now on are another operator's: their hand is judged
+    /// afresh (the model's log, the robot's own, is kept).
+    pub fn new_operator(&mut self) {
+        self.commands.clear();
+        self.uplink_s = None;
+        self.arrived = false;
+        self.follow = false;
+        self.judged = None;
+        self.next_judge_s = 0.0;
     }
 
     /// The newest command drives this tick.
@@ -142,20 +175,25 @@ impl SharedControl {
             self.follow = false;
             return;
         };
+        if std::mem::take(&mut self.arrived) {
+            self.uplink_s = Some(d);
+        }
+        let uplink = self.uplink_s.unwrap_or(d);
         if t_s >= self.next_judge_s {
             self.next_judge_s = t_s + JUDGE_EVERY_S;
             self.judged = self.judge(d);
         }
-        self.follow = match self.judged {
-            Some(j) if j.samples >= JUDGE_MIN_SAMPLES => {
-                if self.follow {
-                    j.follow_miss <= j.model_miss + HYSTERESIS
-                } else {
-                    j.follow_miss + HYSTERESIS < j.model_miss
+        self.follow = uplink <= MAX_FOLLOW_DELAY_S
+            && match self.judged {
+                Some(j) if j.samples >= JUDGE_MIN_SAMPLES => {
+                    if self.follow {
+                        j.follow_miss <= j.model_miss + HYSTERESIS
+                    } else {
+                        j.follow_miss + HYSTERESIS < j.model_miss
+                    }
                 }
-            }
-            _ => d <= FRESH_GO_S,
-        };
+                _ => uplink <= FRESH_GO_S,
+            };
     }
 
     /// The command in effect at `t_s` (the newest issued by then).
@@ -277,9 +315,60 @@ mod tests {
         s.on_tick_start(0.5);
         assert!(s.follows() && s.judgement().is_none_or(|j| j.samples < JUDGE_MIN_SAMPLES));
         assert_eq!(s.reference(0.5, 0.4), 0.2);
+        // A setpoint held on the dashboard ages, but the link is fast: it drives on.
         s.on_tick_start(5.0);
-        assert!(!s.follows(), "5 s old: the model");
-        assert_eq!(s.reference(5.0, 0.4), 0.4);
+        assert!(s.follows(), "held setpoint, 0.5 s uplink");
+        assert_eq!(s.reference(5.0, 0.4), 0.2);
+        // A command that arrives 5 s late does not drive.
+        s.on_command(cmd(4.0, 0.3));
+        s.on_tick_start(9.0);
+        assert_eq!(s.uplink_s(), Some(5.0));
+        assert!(!s.follows(), "5 s late: the model");
+        assert_eq!(s.reference(9.0, 0.4), 0.4);
+    }
+
+    #[test]
+    fn a_new_operator_is_judged_afresh() {
+        // The first operator's hand is judged late (the model drives)...
+        let mut s = SharedControl::default();
+        drive(
+            &mut s,
+            0.0,
+            2000,
+            0.5,
+            |_| 0.6,
+            |t| if (t / 3.0).sin() > 0.0 { 0.9 } else { 0.2 },
+        );
+        let j = s.judgement().expect("judged");
+        assert!(j.samples >= JUDGE_MIN_SAMPLES, "{j:?}");
+        // ...then a dashboard user takes over and sets 0.3 m/s once.
+        s.new_operator();
+        s.on_command(cmd(200.0, 0.3));
+        s.on_tick_start(200.5);
+        assert!(s.follows(), "a fresh command of a new operator drives");
+        assert_eq!(s.reference(200.5, 0.6), 0.3);
+        s.on_tick_start(260.0);
+        assert!(s.follows(), "and their setpoint holds: {:?}", s.judgement());
+        assert_eq!(s.reference(260.0, 0.6), 0.3);
+    }
+
+    #[test]
+    fn following_is_capped_by_the_uplink_delay() {
+        // A hand that holds each setpoint for minutes would be judged best
+        // followed even 30 s late; the cap keeps a 30 s old command off the wheels.
+        let mut s = SharedControl::default();
+        let v = drive(
+            &mut s,
+            0.0,
+            3000,
+            30.0,
+            |_| 0.8,
+            |t| if t < 150.0 { 0.3 } else { 0.5 },
+        );
+        let j = s.judgement().expect("judged");
+        assert!(j.follow_miss < j.model_miss, "{j:?}");
+        assert!(!s.follows());
+        assert_eq!(v[2999], 0.8);
     }
 
     #[test]

@@ -94,6 +94,9 @@ pub trait SpeedController: Send {
     /// An operator speed command the agent accepted (in order, not stale).
     fn on_speed_command(&mut self, _cmd: CommandSample) {}
 
+    /// The next speed command is from another operator than the last one.
+    fn on_new_operator(&mut self) {}
+
     /// Start of a control tick at `t_s`, before the tick is estimated.
     fn on_tick_start(&mut self, _t_s: f64, _out: &mut Outbox) {}
 

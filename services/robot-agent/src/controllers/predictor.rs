@@ -58,6 +58,11 @@ impl SpeedController for PredictorController {
         Some(self.shared.arbitration())
     }
 
+    /// Shared control judges each operator's hand on its own.
+    fn on_new_operator(&mut self) {
+        self.shared.new_operator();
+    }
+
     fn on_speed_command(&mut self, cmd: CommandSample) {
         self.pace.on_command(cmd.issued_at_s, cmd.v_mps);
         let going_to = self
