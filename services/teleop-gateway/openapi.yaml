@@ -89,6 +89,26 @@ components:
             unacked_s: { type: number, nullable: true }
             telemetry_age_s: { type: number, nullable: true }
             message: { type: string }
+        predicted:
+          type: object
+          nullable: true
+          description: "the predictive display: where the robot is at now_s, predicted from its newest report along the route at the plan's speed times the pace it has kept over the last 60 s, dwelling at the route's ends"
+          required: [at_s, ahead_s, pose, reported_pose, v_mps, goal, route_s_m, dwelling]
+          properties:
+            at_s: { type: number, description: "Ward clock time predicted for, s" }
+            ahead_s: { type: number, description: "how far ahead of the report, s" }
+            pose:
+              type: object
+              properties: { x_m: { type: number }, y_m: { type: number }, theta_rad: { type: number } }
+            reported_pose:
+              type: object
+              description: the pose reported, that the prediction starts from
+              properties: { x_m: { type: number }, y_m: { type: number }, theta_rad: { type: number } }
+            v_mps: { type: number }
+            goal: { type: string }
+            route_s_m: { type: number }
+            dwelling: { type: boolean }
+        prediction_error_m: { type: number, nullable: true, description: "simulation only: the prediction's distance from the true pose, m" }
         counts:
           type: object
           description: messages handled this run; script_sent + human_sent = the numbered commands and E-stops published

@@ -2,7 +2,8 @@
 //! driven over WebDriver by chromedriver) against the whole platform in real
 //! time (`ward up`'s shape, every service on its own Zenoh session, a 1 s
 //! network delay each way so the test sees effects quickly): log in, watch
-//! the robot move on the map, take control and send a speed (v_ref changes,
+//! the robot move on the map (and where the predictive display puts it
+//! now), take control and send a speed (v_ref changes,
 //! then the command reaches the robot), press E-stop (the simulated robot
 //! stops: checked on the page and in the simulator's ground truth), an
 //! unauthenticated API call gets 401, a viewer trying to drive gets 403.
@@ -309,6 +310,17 @@ async fn dashboard_in_a_real_browser() {
         banner.contains("controller spid"),
         "banner names the controller: {banner}"
     );
+    // The predictive display: where the robot is now, and in simulation how far from the truth.
+    let note = until(
+        "the predictive display",
+        Duration::from_secs(10),
+        || async {
+            let n = text(&c, "#map-note").await;
+            (n.contains("predicted now") && n.contains("from the true pose")).then_some(n)
+        },
+    )
+    .await;
+    eprintln!("map note: {note}");
     shot(&c, "01-dashboard-robot-moving.png").await;
 
     // Take control, drive manually, send a speed: v_ref changes at once, the robot gets it one uplink delay later.

@@ -282,21 +282,31 @@ function drawMap() {
   g.fillStyle = '#e8590c';
   for (const p of f.people) { g.beginPath(); g.arc(X(p[0]), Y(p[1]), Math.max(3, 0.25 * s), 0, 2 * Math.PI); g.fill(); }
   const rr = (L.robot_radius_m || 0.3) * s;
-  const robot = (pose, ghost) => {
+  const robot = (pose, ghost, color) => {
     const x = X(pose.x_m), y = Y(pose.y_m);
+    color = color || '#1f6feb';
     g.lineWidth = 2;
-    g.strokeStyle = '#1f6feb';
+    g.strokeStyle = color;
     g.setLineDash(ghost ? [4, 3] : []);
     g.beginPath(); g.arc(x, y, Math.max(5, rr), 0, 2 * Math.PI);
     if (!ghost) { g.fillStyle = 'rgba(31,111,235,0.85)'; g.fill(); }
     g.stroke();
     g.beginPath(); g.moveTo(x, y);
     g.lineTo(x + Math.cos(pose.theta_rad) * Math.max(12, 2.2 * rr), y - Math.sin(pose.theta_rad) * Math.max(12, 2.2 * rr));
-    g.strokeStyle = ghost ? '#1f6feb' : '#0b2e6b'; g.lineWidth = 3; g.stroke();
+    g.strokeStyle = ghost ? color : '#0b2e6b'; g.lineWidth = 3; g.stroke();
     g.setLineDash([]);
   };
   if (f.truth_pose) robot(f.truth_pose, true);
+  // The predictive display: where the robot is now, by prediction from the late report.
+  if (f.predicted_pose) robot(f.predicted_pose, true, '#2f9e44');
   robot(f.pose, false);
+  const note = $('map-note');
+  if (note) {
+    const parts = [`robot as reported ${fmt(f.now_s === null ? null : f.now_s - f.t_s, 1)} s ago (filled)`];
+    if (f.predicted_pose) parts.push(`green: predicted now, ${fmt(f.predicted_ahead_s, 1)} s ahead of the report`);
+    if (f.prediction_error_m !== null && f.prediction_error_m !== undefined) parts.push(`${fmt(f.prediction_error_m, 2)} m from the true pose (dashed blue)`);
+    note.textContent = parts.join('; ');
+  }
   c.dataset.robotX = f.pose.x_m.toFixed(3);
   c.dataset.robotY = f.pose.y_m.toFixed(3);
   c.dataset.tick = String(f.tick);
@@ -314,7 +324,6 @@ function onSlow(f) {
   $('driver').textContent = d.kind === 'human' ? d.user : (d.kind === 'script' ? 'scripted operator' : 'nobody');
   if (me) me.driver = d.kind === 'human' && d.user === me.user;
   updateControls();
-  $('map-note').textContent = st.telemetry_age_s === null ? '' : `robot as reported ${fmt(st.telemetry_age_s, 1)} s ago`;
   // Sensors.
   const tb = $('sensors').querySelector('tbody');
   tb.replaceChildren(...f.sensors.map((r) => {

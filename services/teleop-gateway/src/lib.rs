@@ -11,6 +11,7 @@ pub mod audit;
 pub mod auth;
 pub mod control;
 pub mod http;
+pub mod predict;
 pub mod state;
 pub mod task;
 pub mod users;
@@ -62,6 +63,7 @@ pub async fn run(
     );
     let shared = Arc::clone(&link.shared);
     task.attach(link);
+    task.predict_on(Arc::clone(&mission), false);
     let app = http::App::new(Arc::clone(&shared), mission, dash)?;
 
     // Presence (SPEC §7): every service's liveliness token, with history so

@@ -173,6 +173,10 @@ pub struct View {
     pub counts: Counts,
     /// The scripted operator drives when no human holds control (simulation).
     pub scripted: bool,
+    /// Where the robot is now by prediction from its late reports.
+    pub predicted: Option<crate::predict::Prediction>,
+    /// Simulation only: that prediction's distance from the truth, m.
+    pub prediction_error_m: Option<f64>,
 }
 
 /// Speed commands remembered for [`View::v_ref_at`] (5 min of the scripted 10 Hz).
@@ -218,6 +222,8 @@ impl View {
             policy: VecDeque::new(),
             counts: Counts::default(),
             scripted,
+            predicted: None,
+            prediction_error_m: None,
         }
     }
 }
@@ -427,7 +433,7 @@ fn arbitration_str(a: &ward_proto::Arbitration) -> String {
             100.0 * c,
             100.0 * m
         ),
-        _ => format!(" {who} (too few commands yet to judge: the newest drives while at most 1 s old)"),
+        _ => format!(" {who} (too few of this operator's commands yet to judge: the newest drives when it arrived at most 0.75 s late)"),
     }
 }
 
@@ -450,6 +456,9 @@ pub struct StateDto {
     pub v_ref: Option<VRef>,
     pub last_human_command: Option<HumanCmd>,
     pub lateness: Lateness,
+    /// The predictive display: where the robot is now, and (simulation) how far off.
+    pub predicted: Option<crate::predict::Prediction>,
+    pub prediction_error_m: Option<f64>,
     pub counts: Counts,
     pub audit: AuditCounts,
 }
@@ -503,6 +512,8 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
         v_ref: v.v_ref.clone(),
         last_human_command: v.last_human.clone(),
         lateness: late,
+        predicted: v.predicted,
+        prediction_error_m: v.prediction_error_m,
         counts: v.counts.clone(),
         audit: AuditCounts {
             run: shared.audit.run().to_string(),
@@ -578,6 +589,10 @@ pub struct TickFrame<'a> {
     /// Simulation only: people and the robot's true pose now (undelayed).
     pub people: Vec<[f64; 2]>,
     pub truth_pose: Option<ward_proto::Pose2>,
+    /// The robot now by prediction, how far ahead of the report, and (simulation) its error.
+    pub predicted_pose: Option<ward_proto::Pose2>,
+    pub predicted_ahead_s: Option<f64>,
+    pub prediction_error_m: Option<f64>,
 }
 
 pub fn tick_frame(v: &View, now: Instant) -> Option<String> {
@@ -616,6 +631,9 @@ pub fn tick_frame(v: &View, now: Instant) -> Option<String> {
             .truth
             .as_ref()
             .and_then(|tr| tr.robot.as_ref().map(|r| r.pose)),
+        predicted_pose: v.predicted.map(|p| p.pose),
+        predicted_ahead_s: v.predicted.map(|p| p.ahead_s),
+        prediction_error_m: v.prediction_error_m,
     };
     serde_json::to_string(&f).ok()
 }
@@ -692,8 +710,9 @@ mod tests {
             &Driver::Script,
         );
         assert!(
-            l.message
-                .contains("on the operator's newest command (too few commands yet"),
+            l.message.contains(
+                "on the operator's newest command (too few of this operator's commands yet"
+            ),
             "{}",
             l.message
         );

@@ -22,6 +22,7 @@ use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::audit::AuditEvent;
 use crate::control::{action_label, Refusal, Role};
+use crate::predict::{PredictionLog, PredictiveDisplay};
 use crate::state::{
     tick_frame, unix_now_s, HumanCmd, Input, PolicyPoint, SensorView, Sent, TaskLink, TelView,
     TruthView, VRef, POLICY_HISTORY,
@@ -59,6 +60,8 @@ pub struct TeleopGateway {
     pub rejections: Rejections,
     pub sent: Counter,
     link: Option<TaskLink>,
+    /// Where the robot is now, predicted from its late reports.
+    display: Option<PredictiveDisplay>,
 }
 
 impl TeleopGateway {
@@ -94,6 +97,7 @@ impl TeleopGateway {
             rejections: Rejections::default(),
             sent: Counter::default(),
             link: None,
+            display: None,
         })
     }
 
@@ -104,6 +108,19 @@ impl TeleopGateway {
     /// Attaches a dashboard: from now on the task serves it (see the module doc).
     pub fn attach(&mut self, link: TaskLink) {
         self.link = Some(link);
+    }
+
+    /// Predicts where the robot is now on `mission`, for the dashboard
+    /// (and, with `record`, once a second into the returned log).
+    pub fn predict_on(
+        &mut self,
+        mission: Arc<ward_nav::Mission>,
+        record: bool,
+    ) -> Option<PredictionLog> {
+        let d = PredictiveDisplay::new(mission, record);
+        let log = d.log();
+        self.display = Some(d);
+        log
     }
 
     /// Detaches the dashboard (e.g. to release its audit handle at shutdown).
@@ -127,6 +144,15 @@ impl TeleopGateway {
     fn on_intent(&mut self, env: ward_proto::Envelope<OperatorCommand>, out: &mut Outbox) {
         let now = Instant::now();
         let c = env.body;
+        // The scripted operator's stamp is the simulated time now.
+        let wanted = self.link.is_some();
+        let predicted = self
+            .display
+            .as_mut()
+            .and_then(|d| d.tick(c.issued_at_s, wanted));
+        if let (Some(l), Some(p)) = (&self.link, predicted) {
+            l.shared.view().predicted = Some(p);
+        }
         let muted = match &self.link {
             Some(l) => {
                 l.shared.view().clock.observe(c.issued_at_s, now);
@@ -178,11 +204,21 @@ impl TeleopGateway {
     }
 
     fn on_telemetry(&mut self, tel: Telemetry) {
+        if let Some(d) = self.display.as_mut() {
+            d.observe(&tel);
+        }
         if let Some(l) = &self.link {
             let now = Instant::now();
             let frame = {
                 let mut v = l.shared.view();
                 let downlink_delay_s = v.clock.now_s(now).map(|n| n - tel.t_s);
+                if let Some(p) = v
+                    .clock
+                    .now_s(now)
+                    .and_then(|n| self.display.as_ref()?.predict(n))
+                {
+                    v.predicted = Some(p);
+                }
                 v.counts.telemetry += 1;
                 v.telemetry = Some(TelView {
                     tel: tel.clone(),
@@ -443,6 +479,14 @@ impl Task for TeleopGateway {
                         let mut v = l.shared.view();
                         v.clock.observe(t.t_s, now);
                         let robot = t.robots.iter().find(|r| r.robot == self.cfg.robot).cloned();
+                        // The prediction for the truth's time, against the truth.
+                        if let (Some(p), Some(r)) = (
+                            self.display.as_ref().and_then(|d| d.predict(t.t_s)),
+                            robot.as_ref(),
+                        ) {
+                            v.prediction_error_m =
+                                Some((p.pose.x_m - r.pose.x_m).hypot(p.pose.y_m - r.pose.y_m));
+                        }
                         v.truth = Some(TruthView {
                             t_s: t.t_s,
                             people: t.people,

@@ -297,8 +297,8 @@ pub fn evaluate(
         sc.spid = cfg.spid.clone();
         sc.policy = arm.policy.clone();
         sc.operator = cfg.operator;
-        let trace = sc
-            .run_inproc(Arc::clone(&mission))
+        let (trace, predictions) = sc
+            .run_inproc_predicted(Arc::clone(&mission), true)
             .map_err(|e| format!("{label} seed {seed} delay {delay}: {e:#}"))?;
         if let Some(dir) = &cfg.trace_dir {
             let path = dir.join(format!("trace-{label}-seed{seed}.csv"));
@@ -308,7 +308,9 @@ pub fn evaluate(
                 eprintln!("could not write {}: {e}", path.display());
             }
         }
-        let m = trial_metrics(seed, &trace);
+        let mut m = trial_metrics(seed, &trace);
+        m.display_errors = crate::display_error::errors(&trace, &predictions);
+        m.display = crate::display_error::DisplayError::of(&m.display_errors);
         if Some(arm_i) == fig7_arm && seed == cfg.first_seed {
             if let Ok(mut f) = fig7.lock() {
                 *f = Some(trace.clone());

@@ -33,6 +33,12 @@ pub struct TrialMetrics {
     pub min_clearance_m: f64,
     pub samples: usize,
     pub distance_m: f64,
+    /// The operator's predictive display against the truth (evaluation runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub display: Option<crate::display_error::DisplayError>,
+    /// Each logged prediction judged, for pooling over trials.
+    #[serde(skip)]
+    pub display_errors: Vec<crate::display_error::Judged>,
 }
 
 /// The records sampled every 0.5 s. The sample at t = 0 is the trivial
@@ -124,6 +130,8 @@ pub fn trial_metrics(seed: u64, trace: &[TickRecord]) -> TrialMetrics {
         min_clearance_m: last.map_or(0.0, |r| r.clearance_m),
         samples: all.samples,
         distance_m,
+        display: None,
+        display_errors: Vec::new(),
     }
 }
 

@@ -4,6 +4,7 @@
 
 use serde::Serialize;
 
+use crate::display_error::DisplayError;
 use crate::metrics::{Stats, TrialMetrics};
 
 #[derive(Debug, Clone, Serialize)]
@@ -32,6 +33,9 @@ pub struct ControllerReport {
     /// Total over all trials.
     pub goals_reached: u32,
     pub min_clearance_m: f64,
+    /// The operator's predictive display against the truth, over every trial's predictions.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub display: Option<DisplayError>,
     pub best: Best,
     pub per_trial: Vec<TrialMetrics>,
     /// The training world of the evaluated policy (one arm of a learned controller).
@@ -92,6 +96,7 @@ pub(crate) fn summarise(per: Vec<TrialMetrics>, train_seed: Option<u64>) -> Cont
         collisions: per.iter().map(|t| t.collisions).sum(),
         goals_reached: per.iter().map(|t| t.goals_reached).sum(),
         min_clearance_m: minf(&|t| t.min_clearance_m),
+        display: DisplayError::of(per.iter().flat_map(|t| &t.display_errors)),
         best: Best {
             n_error: minf(&|t| t.n_error),
             mean_abs_diff: minf(&|t| t.mean_abs_diff),
@@ -136,6 +141,8 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
                     .fold(f64::INFINITY, f64::min),
                 samples: per_seed[0].per_trial[i].samples,
                 distance_m: avg(&|t| t.distance_m, i),
+                display: None,
+                display_errors: Vec::new(),
             }
         })
         .collect();
@@ -148,6 +155,8 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
         std_diff: minf(&|r| r.best.std_diff),
     };
     mean.min_clearance_m = minf(&|r| r.min_clearance_m);
+    let displays: Option<Vec<DisplayError>> = per_seed.iter().map(|r| r.display).collect();
+    mean.display = displays.and_then(|d| DisplayError::mean(&d));
     mean.per_train_seed = per_seed;
     mean
 }

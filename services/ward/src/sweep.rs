@@ -31,6 +31,9 @@ pub struct SweepEntry {
     /// A learned controller: its mean |diff| over the training seeds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mean_abs_diff_over_train_seeds: Option<MinMeanMax>,
+    /// The operator's predictive display against the truth.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub display: Option<crate::display_error::DisplayError>,
 }
 
 impl SweepEntry {
@@ -54,6 +57,7 @@ impl SweepEntry {
             min_clearance_m: c.min_clearance_m,
             n_error_over_train_seeds: spread(|r| r.n_error),
             mean_abs_diff_over_train_seeds: spread(|r| r.mean_abs_diff),
+            display: c.display,
         }
     }
 }

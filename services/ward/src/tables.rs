@@ -74,7 +74,53 @@ pub fn table(r: &EvalReport) -> String {
             );
         }
     }
+    s.push_str(&display_table(r));
     s.push_str(&paper_tables(r));
+    s
+}
+
+/// The operator's predictive display against the truth, per controller,
+/// beside the pose as last reported (a display without prediction).
+fn display_table(r: &EvalReport) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    if r.controllers.values().all(|c| c.display.is_none()) {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\nPredictive display: where the dashboard puts the robot now (from its late report) against the truth, once a second; \"reported\": the pose as last reported, against the same truth"
+    );
+    let _ = writeln!(
+        s,
+        "{:<8} {:>8} {:>8} {:>8} | {:>12} {:>12} {:>8} | {:>9} {:>7}",
+        "ctrl",
+        "p50_m",
+        "p95_m",
+        "max_m",
+        "reported_p50",
+        "reported_p95",
+        "p50/rep",
+        "ahead_s",
+        "n"
+    );
+    for (name, c) in &r.controllers {
+        if let Some(d) = c.display {
+            let _ = writeln!(
+                s,
+                "{:<8} {:>8.2} {:>8.2} {:>8.2} | {:>12.2} {:>12.2} {:>8.3} | {:>9.1} {:>7}",
+                name,
+                d.p50_m,
+                d.p95_m,
+                d.max_m,
+                d.reported_p50_m,
+                d.reported_p95_m,
+                d.p50_m / d.reported_p50_m.max(1e-9),
+                d.mean_ahead_s,
+                d.predictions
+            );
+        }
+    }
     s
 }
 

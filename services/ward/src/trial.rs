@@ -13,6 +13,7 @@ use ward_sensor_gateway::{GatewayConfig, SensorGateway};
 use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::DelayProfile;
 use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
+use ward_teleop_gateway::predict::Prediction;
 use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
 #[derive(Debug, Clone)]
@@ -201,9 +202,22 @@ impl Trial {
         &self,
         mission: Arc<Mission>,
     ) -> anyhow::Result<Vec<ward_sim_service::TickRecord>> {
+        Ok(self.run_inproc_predicted(mission, false)?.0)
+    }
+
+    /// [`Trial::run_inproc`], with (`predict`) the operator side's predictive
+    /// display logged once a second: where it put the robot at each time.
+    pub fn run_inproc_predicted(
+        &self,
+        mission: Arc<Mission>,
+        predict: bool,
+    ) -> anyhow::Result<(Vec<ward_sim_service::TickRecord>, Vec<Prediction>)> {
         let mut s = self.clone();
         s.lockstep = true;
-        let tasks = s.build(mission)?;
+        let mut tasks = s.build(Arc::clone(&mission))?;
+        let log = predict
+            .then(|| tasks.teleop.predict_on(mission, true))
+            .flatten();
         let trace = tasks.sim.trace();
         let mut bus = tasks.into_bus();
         bus.start();
@@ -212,7 +226,14 @@ impl Trial {
             .lock()
             .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
             .clone();
-        Ok(out)
+        let predictions = match log {
+            Some(l) => l
+                .lock()
+                .map_err(|_| anyhow::anyhow!("prediction log poisoned"))?
+                .clone(),
+            None => Vec::new(),
+        };
+        Ok((out, predictions))
     }
 }
 
