@@ -23,7 +23,7 @@ const WITHIN_S: f64 = 1.5;
 /// How long the setpoint must then hold with no further command, s.
 const HOLD_S: u64 = 5;
 /// How far below the robot's speed the doctor sets theirs, m/s.
-const STEP_DOWN_MPS: f64 = 0.25;
+const STEP_DOWN_MPS: f64 = 0.2;
 
 struct Api {
     http: reqwest::Client,

@@ -179,82 +179,84 @@ impl PosePredictor {
         if !(0.0..=MAX_AHEAD_S).contains(&ahead_s) {
             return None;
         }
-        let mut leg = leg_index(tel.goal);
-        let mut s = tel.route_s_m.clamp(0.0, mission.legs[leg].path.length_m());
-        let mut v = tel.v_mps.max(0.0);
-        // Dwell time left, while dwelling.
-        let mut dwell_left = self
-            .dwell_since
-            .filter(|(g, _)| *g == tel.goal)
-            .map(|(_, since)| (mission.dwell_s - (tel.t_s - since)).max(0.0));
-        if tel.estop {
-            // Held still until someone releases it: the report is the prediction.
-            return Some(self.at(mission, now_s, ahead_s, leg, s, 0.0, dwell_left.is_some()));
-        }
-        let pace = self.pace();
-        let mut t = 0.0;
-        while t < ahead_s {
-            let dt = STEP_S.min(ahead_s - t);
-            t += dt;
-            if let Some(left) = dwell_left.as_mut() {
-                *left -= dt;
-                if *left <= 0.0 {
-                    dwell_left = None;
-                    leg = Mission::next_leg(leg);
-                    s = 0.0;
-                    v = 0.0;
-                }
-                continue;
-            }
-            let l = &mission.legs[leg];
-            let target = pace * l.profile.at(s + PLAN_LOOKAHEAD_M);
-            let a = l.profile.accel_limit_at(s).max(0.1);
-            v = if target > v {
-                (v + a * dt).min(target)
-            } else {
-                (v - a * dt).max(target)
-            };
-            s += v * dt;
-            let len = l.path.length_m();
-            if s >= len - ARRIVED_M && v < STOPPED_MPS + a * dt {
-                s = s.min(len);
-                v = 0.0;
-                dwell_left = Some(mission.dwell_s);
-            } else if s >= len {
-                s = len;
-                v = 0.0;
-                dwell_left = Some(mission.dwell_s);
+        let leg = leg_index(tel.goal);
+        let mut m = Motion {
+            leg,
+            s_m: tel.route_s_m.clamp(0.0, mission.legs[leg].path.length_m()),
+            v_mps: tel.v_mps.max(0.0),
+            dwell_left_s: self
+                .dwell_since
+                .filter(|(g, _)| *g == tel.goal)
+                .map(|(_, since)| (mission.dwell_s - (tel.t_s - since)).max(0.0)),
+        };
+        // An E-stopped robot is held still until someone releases it.
+        if !tel.estop {
+            let pace = self.pace();
+            let mut t = 0.0;
+            while t < ahead_s {
+                let dt = STEP_S.min(ahead_s - t);
+                t += dt;
+                m.step(mission, pace, dt);
             }
         }
-        Some(self.at(mission, now_s, ahead_s, leg, s, v, dwell_left.is_some()))
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn at(
-        &self,
-        mission: &Mission,
-        now_s: f64,
-        ahead_s: f64,
-        leg: usize,
-        s: f64,
-        v: f64,
-        dwelling: bool,
-    ) -> Prediction {
-        let path = &mission.legs[leg].path;
-        let [x_m, y_m] = path.point_at(s);
-        Prediction {
+        let path = &mission.legs[m.leg].path;
+        let [x_m, y_m] = path.point_at(m.s_m);
+        Some(Prediction {
             at_s: now_s,
             ahead_s,
             pose: Pose2 {
                 x_m,
                 y_m,
-                theta_rad: path.heading_at(s),
+                theta_rad: path.heading_at(m.s_m),
             },
-            reported_pose: self.last.as_ref().map_or(Pose2::default(), |t| t.pose),
-            v_mps: v,
-            goal: goal_of(leg),
-            route_s_m: s,
-            dwelling,
+            reported_pose: tel.pose,
+            v_mps: if tel.estop { 0.0 } else { m.v_mps },
+            goal: goal_of(m.leg),
+            route_s_m: m.s_m,
+            dwelling: m.dwell_left_s.is_some(),
+        })
+    }
+}
+
+/// The predicted robot: on which leg, how far along, how fast, and the
+/// dwell left while it dwells at the leg's end.
+struct Motion {
+    leg: usize,
+    s_m: f64,
+    v_mps: f64,
+    dwell_left_s: Option<f64>,
+}
+
+impl Motion {
+    /// `dt_s` on: dwell, or track `pace` × the plan at the zone's acceleration limit.
+    fn step(&mut self, mission: &Mission, pace: f64, dt_s: f64) {
+        if let Some(left) = self.dwell_left_s.as_mut() {
+            *left -= dt_s;
+            if *left <= 0.0 {
+                *self = Motion {
+                    leg: Mission::next_leg(self.leg),
+                    s_m: 0.0,
+                    v_mps: 0.0,
+                    dwell_left_s: None,
+                };
+            }
+            return;
+        }
+        let l = &mission.legs[self.leg];
+        let target = pace * l.profile.at(self.s_m + PLAN_LOOKAHEAD_M);
+        let a = l.profile.accel_limit_at(self.s_m).max(0.1);
+        self.v_mps = if target > self.v_mps {
+            (self.v_mps + a * dt_s).min(target)
+        } else {
+            (self.v_mps - a * dt_s).max(target)
+        };
+        self.s_m += self.v_mps * dt_s;
+        let len = l.path.length_m();
+        let stopped_at_end = self.s_m >= len - ARRIVED_M && self.v_mps < STOPPED_MPS + a * dt_s;
+        if stopped_at_end || self.s_m >= len {
+            self.s_m = self.s_m.min(len);
+            self.v_mps = 0.0;
+            self.dwell_left_s = Some(mission.dwell_s);
         }
     }
 }
