@@ -9,6 +9,7 @@
 
 pub mod audit;
 pub mod auth;
+pub mod banner;
 pub mod control;
 pub mod http;
 pub mod predict;
