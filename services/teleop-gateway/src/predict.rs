@@ -264,13 +264,13 @@ impl Motion {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ward_proto::{ControllerKind, Id, Mode, SafetyLimit};
+    use crate::state::test_support::tel;
 
+    /// A report at `t_s` on the leg to `goal`, `s_m` along it at `v_mps`.
     fn report(mission: &Mission, t_s: f64, goal: Goal, s_m: f64, v_mps: f64) -> Telemetry {
         let leg = &mission.legs[leg_index(goal)];
         let [x_m, y_m] = leg.path.point_at(s_m);
         Telemetry {
-            robot: Id::new("r1").expect("id"),
             tick: (t_s * 20.0) as u64,
             t_s,
             pose: Pose2 {
@@ -281,18 +281,10 @@ mod tests {
             v_mps,
             v_target_mps: v_mps,
             v_plan_mps: leg.profile.at(s_m + PLAN_LOOKAHEAD_M),
-            controller: ControllerKind::Spid,
-            mode: Mode::Assisted,
             goal,
             route_s_m: s_m,
             route_len_m: leg.path.length_m(),
-            last_cmd: None,
-            estop: false,
-            safety: SafetyLimit::None,
-            policy_version: None,
-            cmd_gaps: 0,
-            rejected: 0,
-            arbitration: None,
+            ..tel(None)
         }
     }
 
