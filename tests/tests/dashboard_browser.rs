@@ -23,7 +23,6 @@ use ward::embedded;
 use ward_proto::ControllerKind;
 use ward_runtime::ZenohConfig;
 use ward_teleop_gateway::control::Role;
-use ward_teleop_gateway::users::Users;
 use ward_tests::scenario;
 
 const CHROMIUM: &str = "/usr/bin/chromium";
@@ -180,24 +179,14 @@ async fn dashboard_in_a_real_browser() {
         "this test needs Debian's chromium and chromium-driver: apt-get install -y chromium chromium-driver (.ci/run installs them)"
     );
     // The platform with its dashboard.
-    let dir = std::env::temp_dir().join(format!("ward-browser-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let users_file = dir.join("users.toml");
-    let mut users = Users::default();
-    users
-        .upsert("doc", Role::Operator, "doctor-password")
-        .expect("user");
-    users
-        .upsert("nurse", Role::Viewer, "nurse-password")
-        .expect("user");
-    users.save(&users_file).expect("save");
-    let audit_db = dir.join("audit.db");
-    let dash = ward_teleop_gateway::DashboardConfig::new(
-        "127.0.0.1:0".parse().expect("addr"),
-        users_file,
-        audit_db.clone(),
+    let (dir, dash) = ward_tests::dashboard(
+        "browser",
+        &[
+            ("doc", Role::Operator, "doctor-password"),
+            ("nurse", Role::Viewer, "nurse-password"),
+        ],
     );
+    let audit_db = dash.audit_db.clone();
     let bound = dash.bound.clone();
     let mut sc = scenario(3, ControllerKind::Spid, DELAY_S, 1.0e6);
     sc.lockstep = false;

@@ -14,7 +14,6 @@ use ward::embedded;
 use ward_proto::ControllerKind;
 use ward_runtime::ZenohConfig;
 use ward_teleop_gateway::control::Role;
-use ward_teleop_gateway::users::Users;
 use ward_tests::scenario;
 
 const DELAY_S: f64 = 0.5;
@@ -85,20 +84,8 @@ fn num(v: &serde_json::Value, path: &[&str]) -> Option<f64> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_speed_set_on_the_dashboard_shows_in_the_measured_speed_within_1_5_s() {
-    let dir = std::env::temp_dir().join(format!("ward-fresh-cmd-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
-    let users_file = dir.join("users.toml");
-    let mut users = Users::default();
-    users
-        .upsert("doc", Role::Operator, "doctor-password")
-        .expect("user");
-    users.save(&users_file).expect("save");
-    let dash = ward_teleop_gateway::DashboardConfig::new(
-        "127.0.0.1:0".parse().expect("addr"),
-        users_file,
-        dir.join("audit.db"),
-    );
+    let (dir, dash) =
+        ward_tests::dashboard("fresh-cmd", &[("doc", Role::Operator, "doctor-password")]);
     let bound = dash.bound.clone();
     // `ward up --controller ddpg --delay 0.5`: the busy ward, the shipped policy and seed.
     let mut sc = scenario(3, ControllerKind::Ddpg, DELAY_S, 1.0e6);
