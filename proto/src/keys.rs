@@ -10,6 +10,7 @@
 //! | `ward/<site>/robot/<robot>/telemetry` | [`crate::Telemetry`] |
 //! | `ward/<site>/robot/<robot>/hw/state` | [`crate::HwState`] |
 //! | `ward/<site>/robot/<robot>/hw/actuation` | [`crate::Actuation`] |
+//! | `ward/<site>/robot/<robot>/hw/depth` | [`crate::DepthScan`] |
 //! | `ward/<site>/robot/<robot>/experience` | [`crate::ExperienceBatch`] |
 //! | `ward/<site>/learner/policy` | [`crate::PolicyUpdate`] |
 //! | `ward/<site>/iot/<kind>/<sensor>` | [`crate::IotReading`] |
@@ -144,6 +145,7 @@ pub enum KeyKind {
     RobotTelemetry { robot: Id },
     HwState { robot: Id },
     HwActuation { robot: Id },
+    HwDepth { robot: Id },
     RobotExperience { robot: Id },
     LearnerPolicy,
     LearnerAck { robot: Id },
@@ -166,6 +168,7 @@ impl KeyKind {
             | KeyKind::RobotTelemetry { robot }
             | KeyKind::HwState { robot }
             | KeyKind::HwActuation { robot }
+            | KeyKind::HwDepth { robot }
             | KeyKind::RobotExperience { robot }
             | KeyKind::LearnerAck { robot }
             | KeyKind::SimOperator { robot } => Some(robot),
@@ -228,6 +231,9 @@ impl Keys {
     }
     pub fn hw_actuation(&self, robot: &Id) -> String {
         self.robot(robot, "hw/actuation")
+    }
+    pub fn hw_depth(&self, robot: &Id) -> String {
+        self.robot(robot, "hw/depth")
     }
     pub fn robot_experience(&self, robot: &Id) -> String {
         self.robot(robot, "experience")
@@ -334,6 +340,7 @@ impl Keys {
             ["robot", r, "telemetry"] => KeyKind::RobotTelemetry { robot: id(r)? },
             ["robot", r, "hw", "state"] => KeyKind::HwState { robot: id(r)? },
             ["robot", r, "hw", "actuation"] => KeyKind::HwActuation { robot: id(r)? },
+            ["robot", r, "hw", "depth"] => KeyKind::HwDepth { robot: id(r)? },
             ["robot", r, "experience"] => KeyKind::RobotExperience { robot: id(r)? },
             ["learner", "policy"] => KeyKind::LearnerPolicy,
             ["learner", "ack", r] => KeyKind::LearnerAck { robot: id(r)? },
@@ -409,6 +416,7 @@ mod tests {
                 k.hw_actuation(&r),
                 KeyKind::HwActuation { robot: r.clone() },
             ),
+            (k.hw_depth(&r), KeyKind::HwDepth { robot: r.clone() }),
             (
                 k.iot(SensorKind::Door, &id("d1")),
                 KeyKind::Iot {

@@ -6,11 +6,13 @@
 //! [`envelope::decode`], which checks size, schema version, finiteness, ranges
 //! and that the message belongs on the key it arrived on.
 
+pub mod depth;
 pub mod envelope;
 pub mod error;
 pub mod keys;
 pub mod msg;
 
+pub use depth::*;
 pub use envelope::{decode, encode, Envelope, Message, SCHEMA_VERSION};
 pub use error::{DecodeError, Invalid, RejectReason};
 pub use keys::{Id, IdError, KeyError, KeyKind, Keys, ParsedKey, SensorKind};

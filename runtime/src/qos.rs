@@ -51,6 +51,14 @@ impl Qos {
                 express: true,
                 block: true,
             },
+            // The camera's frames feed the same loop but rank below commands and
+            // E-stops (a frame is ten times the body state's size); blocking keeps
+            // lockstep runs whole.
+            Ok(KeyKind::HwDepth { .. }) => Qos {
+                priority: Priority::DataHigh,
+                express: true,
+                block: true,
+            },
             Ok(KeyKind::NetemUp { rest }) | Ok(KeyKind::NetemDown { rest }) => {
                 // The emulated link carries whatever it carries with that traffic's QoS.
                 let inner = format!("ward/x/{rest}");

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use ward_nav::{Layout, Mission, OccupancyGrid};
 
+use crate::camera::CameraParams;
 use crate::crowd::CrowdParams;
 use crate::doors::DoorParams;
 use crate::iot::SensorPeriods;
@@ -187,6 +188,7 @@ struct File {
     doors: DoorsSpec,
     operator: OperatorParams,
     sensors: SensorsSpec,
+    camera: CameraParams,
 }
 
 /// A checked scenario.
@@ -202,6 +204,7 @@ pub struct Scenario {
     pub doors: DoorsSpec,
     pub operator: OperatorParams,
     pub sensors: SensorsSpec,
+    pub camera: CameraParams,
     /// Folder that relative map paths are read from (none: a shipped scenario).
     dir: Option<PathBuf>,
     mission: OnceLock<Arc<Mission>>,
@@ -307,6 +310,7 @@ impl Scenario {
             doors: file.doors,
             operator: file.operator,
             sensors: file.sensors,
+            camera: file.camera,
             dir,
             mission: OnceLock::new(),
         };
@@ -322,6 +326,7 @@ impl Scenario {
         let p = &self.people;
         let d = &self.doors;
         let s = &self.sensors;
+        let c = &self.camera;
         vec![
             r("route.dwell_s", self.route.dwell_s, 0.0, 600.0),
             r("trial.duration_s", self.trial.duration_s, 1.0, 86_400.0),
@@ -395,6 +400,12 @@ impl Scenario {
             r("sensors.door_period_s", s.door_period_s, 0.05, 60.0),
             r("sensors.range_period_s", s.range_period_s, 0.05, 60.0),
             r("sensors.vitals_period_s", s.vitals_period_s, 0.05, 60.0),
+            r("camera.fov_deg", c.fov_deg, 1.0, 180.0),
+            r("camera.max_range_m", c.max_range_m, 0.5, 20.0),
+            r("camera.resolution_deg", c.resolution_deg, 0.25, 10.0),
+            r("camera.noise_sd_at_1m_m", c.noise_sd_at_1m_m, 0.0, 0.5),
+            r("camera.dropout_prob", c.dropout_prob, 0.0, 1.0),
+            r("camera.period_s", c.period_s, 0.05, 10.0),
         ]
     }
 

@@ -10,8 +10,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use ward_nav::grid::front_strip_beams;
 use ward_nav::Mission;
-use ward_proto::{DoorTruth, HwState, Id, PersonTruth, Pose2, RobotTruth, Truth};
+use ward_proto::{DepthScan, DoorTruth, HwState, Id, PersonTruth, Pose2, RobotTruth, Truth};
 
+use crate::camera::CameraParams;
 use crate::crowd::{Crowd, CrowdError, CrowdParams};
 use crate::doors::{DoorParams, Doors};
 use crate::dynamics::{
@@ -40,6 +41,7 @@ pub struct WorldConfig {
     pub drive: DriveParams,
     pub crowd: CrowdParams,
     pub doors: DoorParams,
+    pub camera: CameraParams,
 }
 
 impl WorldConfig {
@@ -54,6 +56,7 @@ impl WorldConfig {
             drive: DriveParams::default(),
             crowd: CrowdParams::default(),
             doors: DoorParams::default(),
+            camera: CameraParams::default(),
         }
     }
 }
@@ -76,6 +79,7 @@ pub struct World {
     rng_body: ChaCha8Rng,
     rng_crowd: ChaCha8Rng,
     rng_doors: ChaCha8Rng,
+    rng_camera: ChaCha8Rng,
     door_ids: Vec<Id>,
     collisions: u32,
     in_contact: bool,
@@ -122,6 +126,7 @@ impl World {
             rng_body,
             rng_crowd,
             rng_doors,
+            rng_camera: stream(cfg.seed, "world/camera"),
             door_ids,
             collisions: 0,
             in_contact: false,
@@ -200,6 +205,45 @@ impl World {
                     .then(|| (along - r - q.radius_m).max(0.0))
             })
             .fold(PERSON_RANGE_NONE_M, f64::min)
+    }
+
+    /// The depth camera's frame this tick, if it has a camera and a frame is
+    /// due (every `period_s`, counted in ticks from tick 0).
+    pub fn depth_scan(&mut self) -> Option<DepthScan> {
+        let cam = &self.cfg.camera;
+        let every = (cam.period_s / self.cfg.tick_s).round().max(1.0) as u64;
+        if !cam.enabled || self.tick % every != 0 {
+            return None;
+        }
+        let p = self.drive.pose();
+        let mount = self.mission.layout.robot_radius_m;
+        let (x, y) = (
+            p.x_m + mount * p.theta_rad.cos(),
+            p.y_m + mount * p.theta_rad.sin(),
+        );
+        let max = cam.max_range_m;
+        let ranges_m = (0..cam.beams())
+            .map(|i| {
+                let th = p.theta_rad + cam.angle_rad(i);
+                let d = self
+                    .mission
+                    .grid
+                    .raycast(x, y, th, max)
+                    .min(self.crowd.raycast(x, y, th, max))
+                    .min(self.doors.raycast(x, y, th, max));
+                cam.measure(d.min(max), &mut self.rng_camera)
+            })
+            .collect();
+        Some(DepthScan {
+            robot: self.cfg.robot.clone(),
+            tick: self.tick,
+            t_s: self.t_s(),
+            mount_ahead_m: mount,
+            angle_min_rad: cam.angle_rad(0),
+            angle_step_rad: cam.resolution_deg.to_radians(),
+            range_max_m: max,
+            ranges_m,
+        })
     }
 
     /// What the robot's body reports this tick (sensors with their noise).

@@ -4,7 +4,8 @@
 //! through the safety layer, and answers with `hw/actuation`, `telemetry` and
 //! acks. The agent only wires: what each part decides lives in its module.
 //!
-//! Commands, E-stops and IoT readings are taken as they arrive. In lockstep
+//! Commands, E-stops, IoT readings and depth frames are taken as they
+//! arrive; a frame is made into bodies at the next tick, from that tick's pose. In lockstep
 //! runs a gate holds tick k's inputs until the sim's and the sensor gateway's
 //! watermarks for k are in, then applies them in a fixed order, so a run over
 //! Zenoh and a run in-process see exactly the same inputs.
@@ -14,8 +15,8 @@ use std::sync::Arc;
 
 use ward_nav::Mission;
 use ward_proto::{
-    decode, Actuation, DecodeError, EStop, Envelope, HwState, Id, IotReading, KeyKind, Keys, Mode,
-    OperatorCommand, Pose2, RejectReason, SafetyLimit, Telemetry, Watermark,
+    decode, Actuation, DecodeError, DepthScan, EStop, Envelope, HwState, Id, IotReading, KeyKind,
+    Keys, Mode, OperatorCommand, Pose2, RejectReason, SafetyLimit, Telemetry, Watermark,
 };
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
 
@@ -25,6 +26,7 @@ use crate::controllers::{self, SpeedController, TickContext, TickOutcome};
 use crate::motion::{Drive, DriveOut, Motion, RouteStep};
 use crate::odometry::{Estimate, Odometry};
 use crate::operator::{Applied, OperatorLink};
+use crate::perception::Perception;
 use crate::progress::MissionProgress;
 use crate::pursuit::wrap_pi;
 use crate::safety::{SafeCommand, SafetyInput, SafetyLayer};
@@ -42,6 +44,7 @@ const TELEMETRY_SPEED_MAX_MPS: f64 = 5.0;
 /// The keys the agent itself reads and writes (controllers build their own).
 struct AgentKeys {
     hw: String,
+    depth: String,
     cmd: String,
     estop: String,
     actuation: String,
@@ -81,6 +84,11 @@ pub struct RobotAgent {
     progress: MissionProgress,
     operator: OperatorLink,
     surroundings: Surroundings,
+    perception: Perception,
+    /// The newest depth frame, waiting for the next tick's pose.
+    pending_scan: Option<DepthScan>,
+    /// Time of the newest body state, s.
+    last_hw_s: Option<f64>,
     pub rejections: Rejections,
     gate: Gate,
     pub ticks: u64,
@@ -107,6 +115,7 @@ impl RobotAgent {
         Ok(RobotAgent {
             k: AgentKeys {
                 hw: keys.hw_state(r),
+                depth: keys.hw_depth(r),
                 cmd: keys.robot_cmd(r),
                 estop: keys.robot_estop(r),
                 actuation: keys.hw_actuation(r),
@@ -124,6 +133,9 @@ impl RobotAgent {
             progress: MissionProgress::default(),
             operator: OperatorLink::default(),
             surroundings: Surroundings::new(&mission),
+            perception: Perception::new(&mission, cfg.perception.clone()),
+            pending_scan: None,
+            last_hw_s: None,
             mission,
             rejections,
             gate: Gate::default(),
@@ -154,6 +166,46 @@ impl RobotAgent {
         self.rejections.reject(SERVICE, key, e);
     }
 
+    /// What the depth camera shows beyond the map.
+    pub fn perception(&self) -> &Perception {
+        &self.perception
+    }
+
+    /// A depth frame: kept for the next tick unless it has another beam count
+    /// than the camera's first frame, or is older than the newest one taken, or
+    /// than the body's state by more than the stale age.
+    fn on_depth(&mut self, key: &str, env: Envelope<DepthScan>) {
+        let t = env.body.t_s;
+        let n = env.body.ranges_m.len();
+        if self.perception.beams().is_some_and(|b| b != n) {
+            let why = "depth frame with another beam count than the camera's";
+            return self
+                .rejections
+                .reject_reason(SERVICE, key, RejectReason::WrongShape, why);
+        }
+        let newest = self
+            .pending_scan
+            .as_ref()
+            .map(|s| s.t_s)
+            .or(self.perception.last_frame_s());
+        let why = if newest.is_some_and(|n| t <= n) {
+            Some("depth frame not newer than the last one")
+        } else if self
+            .last_hw_s
+            .is_some_and(|h| t + self.perception.config().stale_s < h)
+        {
+            Some("stale depth frame")
+        } else {
+            None
+        };
+        match why {
+            Some(why) => self
+                .rejections
+                .reject_reason(SERVICE, key, RejectReason::Sequence, why),
+            None => self.pending_scan = Some(env.body),
+        }
+    }
+
     /// Everything that is not the body's state: commands, E-stops, IoT, and
     /// what the controller reads.
     fn handle_input(&mut self, key: &str, payload: &[u8]) {
@@ -172,6 +224,11 @@ impl RobotAgent {
                     Applied::Goal(goal) => self.progress.set_goal(goal),
                     Applied::Nothing => {}
                 },
+                Err(e) => self.reject(key, &e),
+            }
+        } else if key == self.k.depth {
+            match decode::<DepthScan>(key, payload) {
+                Ok(env) => self.on_depth(key, env),
                 Err(e) => self.reject(key, &e),
             }
         } else if key == self.k.estop {
@@ -251,6 +308,7 @@ impl RobotAgent {
             ),
             person_range_m: hw.person_range_m,
             sensor_age_s: est.sensor_age_s,
+            camera_age_s: self.perception.age_s(hw.t_s),
             estop: self.operator.estop,
             battery_v: hw.battery_v,
         }
@@ -265,6 +323,10 @@ impl RobotAgent {
             self.progress.relocalise(&self.mission, hw.pose);
         }
         self.controller.on_tick_start(t, out);
+        self.last_hw_s = Some(t);
+        if let Some(scan) = self.pending_scan.take() {
+            self.perception.on_frame(&scan, hw.pose);
+        }
         let est = self.odometry.update(&hw, self.cfg.model.wheel_radius_m);
         self.ticks += 1;
 
@@ -286,6 +348,7 @@ impl RobotAgent {
             dwelling: self.progress.dwelling(),
             v_plan_mps: self.progress.v_plan_mps(&leg.profile),
             surroundings: &self.surroundings,
+            perception: &self.perception,
         };
         // Asked every tick whatever the mode: a learned controller keeps its
         // RL steps (and their experience) going.
@@ -406,6 +469,7 @@ impl Task for RobotAgent {
     fn subscriptions(&self) -> Vec<String> {
         let mut s = vec![
             self.k.hw.clone(),
+            self.k.depth.clone(),
             self.k.cmd.clone(),
             self.k.estop.clone(),
             self.keys.all_iot(),

@@ -6,6 +6,7 @@ use ward_proto::{ControllerKind, Id, PolicyUpdate};
 
 use crate::controllers::ddpg::Explore;
 use crate::drive_model::DriveModel;
+use crate::perception::PerceptionConfig;
 use crate::pursuit::PurePursuit;
 use crate::safety::SafetyConfig;
 use crate::spid::SpidGains;
@@ -21,6 +22,8 @@ pub struct AgentConfig {
     /// the operator's command itself: tuned for tracking, not for the plan.
     pub tracker: SpidGains,
     pub safety: SafetyConfig,
+    /// What the depth camera's frames are made into ([`crate::perception`]).
+    pub perception: PerceptionConfig,
     pub pursuit: PurePursuit,
     pub model: DriveModel,
     /// Lockstep: wait for these `(service, instance)` watermarks each tick.
@@ -55,6 +58,15 @@ pub struct OperatorModel {
     /// leaves a standstill ([`crate::operator_start`]), unless exploring; off:
     /// at the policy's gain.
     pub start: bool,
+    /// Once the late commands show how this operator slows for people, the
+    /// camera's people ahead cap the speed the same way
+    /// ([`crate::operator_people`]), unless exploring.
+    #[serde(default = "yes")]
+    pub people: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for OperatorModel {
@@ -62,6 +74,7 @@ impl Default for OperatorModel {
         OperatorModel {
             pace: true,
             start: true,
+            people: true,
         }
     }
 }
@@ -75,6 +88,7 @@ impl AgentConfig {
             spid: SpidGains::default(),
             tracker: SpidGains::default(),
             safety: SafetyConfig::default(),
+            perception: PerceptionConfig::default(),
             pursuit: PurePursuit::default(),
             model: DriveModel::default(),
             lockstep_upstreams: None,

@@ -5,7 +5,9 @@
 //! Rules, strictest wins:
 //! 1. operator E-stop: brake, duties 0;
 //! 2. stale sensors (watchdog): speed cap `stale_slow_speed_mps` after `stale_slow_s`, 0 after
-//!    `stale_stop_s`;
+//!    `stale_stop_s`; a depth camera that has sent frames and then stops for `camera_stale_s`
+//!    caps the speed at `camera_stale_speed_mps` (the front ranger still stops the robot; what
+//!    it loses is people ahead and aside);
 //! 3. range (front sensor and corridor beacon ahead): cap 0 below `stop_range_m`, rising
 //!    linearly to `slow_speed_mps` at `slow_range_m`, and never above the speed that can still
 //!    stop before `stop_range_m` (reaction time + braking deceleration);
@@ -40,6 +42,10 @@ pub struct SafetyConfig {
     pub stale_stop_s: f64,
     /// Speed cap while the data is stale but not yet too old, m/s.
     pub stale_slow_speed_mps: f64,
+    /// Depth frames older than this: slow, s (5 frames at 10 Hz).
+    pub camera_stale_s: f64,
+    /// Speed cap without the camera, m/s (a brisk walking pace).
+    pub camera_stale_speed_mps: f64,
     /// Factor on the zone acceleration limit before the accel rule acts (1 = exactly the limit).
     pub accel_margin: f64,
     /// Governor gain, duty per (m/s) of overspeed: with the plant's ≈0.75 (m/s)/duty this
@@ -77,6 +83,8 @@ impl Default for SafetyConfig {
             stale_slow_s: 0.5,
             stale_stop_s: 1.5,
             stale_slow_speed_mps: 0.2,
+            camera_stale_s: 0.5,
+            camera_stale_speed_mps: 0.5,
             accel_margin: 1.0,
             governor_kp: 1.5,
             governor_max_boost_duty: 0.02,
@@ -125,6 +133,9 @@ pub struct SafetyInput {
     pub person_range_m: f64,
     /// Age of the freshest body state / localisation, s.
     pub sensor_age_s: f64,
+    /// Age of the newest depth frame, s; none before the first (a robot without a camera).
+    #[serde(default)]
+    pub camera_age_s: Option<f64>,
     /// Operator E-stop.
     pub estop: bool,
     pub battery_v: f64,
@@ -259,10 +270,15 @@ impl SafetyLayer {
         let range_cap = self.range_cap_mps(range_m);
         let person_cap = self.person_cap_mps(input.person_range_m);
         let age = input.sensor_age_s;
+        let camera_stale = input
+            .camera_age_s
+            .is_some_and(|a| !a.is_finite() || a > c.camera_stale_s);
         let stale_cap = if !v_ok || !age.is_finite() || age > c.stale_stop_s {
             0.0
         } else if age > c.stale_slow_s {
             c.stale_slow_speed_mps.max(0.0)
+        } else if camera_stale {
+            c.camera_stale_speed_mps.max(0.0)
         } else {
             f64::INFINITY
         };

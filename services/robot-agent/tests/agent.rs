@@ -147,3 +147,156 @@ fn a_corridor_beacon_ahead_stops_and_slows_the_robot_through_the_agent() {
     let (back, _) = tick_with_beacon(&mission, 1, s_back - 0.3, Some(range("beacon_c1", 0.1, t)));
     assert_eq!(back, back_clear);
 }
+
+/// A depth frame from the robot's camera: `n` beams all reading `range_m`.
+fn depth(tick: u64, t_s: f64, n: usize, range_m: f32) -> ward_proto::DepthScan {
+    ward_proto::DepthScan {
+        robot: id("r1"),
+        tick,
+        t_s,
+        mount_ahead_m: 0.25,
+        angle_min_rad: -0.76,
+        angle_step_rad: 0.0175,
+        range_max_m: 8.0,
+        ranges_m: vec![range_m; n],
+    }
+}
+
+#[test]
+fn depth_frames_are_checked_counted_and_watched() {
+    let mission = Mission::embedded_ward();
+    let keys = Keys::new(id("gh1"));
+    let mut agent = RobotAgent::new(
+        AgentConfig::new(id("gh1"), id("r1"), ControllerKind::Spid),
+        mission.clone(),
+    )
+    .expect("agent");
+    assert!(
+        agent.subscriptions().contains(&keys.hw_depth(&id("r1"))),
+        "the agent listens to its camera"
+    );
+    let mut out = Outbox::new(agent.id());
+    let path = &mission.legs[0].path;
+    let s_m = 20.0;
+    let p = path.point_at(s_m);
+    let wheel = 0.9 / DriveModel::default().wheel_radius_m;
+    let t0 = 100.0;
+    let hw = |tick: u64| HwState {
+        robot: id("r1"),
+        tick,
+        t_s: t0 + tick as f64 * 0.1,
+        pose: Pose2 {
+            x_m: p[0],
+            y_m: p[1],
+            theta_rad: path.heading_at(s_m),
+        },
+        wheel_radps: [wheel, wheel],
+        wheel_angle_rad: [0.0, 0.0],
+        yaw_rate_radps: 0.0,
+        front_range_m: 8.0,
+        person_range_m: 100.0,
+        battery_v: 25.0,
+    };
+    let (hw_key, depth_key) = (keys.hw_state(&id("r1")), keys.hw_depth(&id("r1")));
+    let send = |agent: &mut RobotAgent, out: &mut Outbox, key: &str, bytes: Vec<u8>| {
+        agent.on_message(key, &bytes, out);
+    };
+    // Does the tick's telemetry report the camera's watchdog?
+    let safety = |out: &mut Outbox| {
+        out.drain()
+            .filter(|o| o.key == keys.robot_telemetry(&id("r1")))
+            .map(|o| {
+                let t = decode::<Telemetry>(&o.key, &o.payload)
+                    .expect("telemetry")
+                    .body;
+                (t.safety, t.v_target_mps)
+            })
+            .last()
+            .expect("telemetry sent")
+    };
+    for k in 0..10u64 {
+        let f = depth(k, t0 + k as f64 * 0.1, 88, 8.0);
+        send(
+            &mut agent,
+            &mut out,
+            &depth_key,
+            encode("sim/main", k, 0.0, &f),
+        );
+        send(
+            &mut agent,
+            &mut out,
+            &hw_key,
+            encode("sim/main", k, 0.0, &hw(k)),
+        );
+    }
+    assert_eq!(agent.perception().frames(), 10);
+    assert_eq!(agent.rejections.total(), 0);
+    assert_ne!(safety(&mut out).0, SafetyLimit::StaleSensors);
+
+    // A NaN beam, a beam past the max range, no beams, an old frame, a repeat,
+    // one beam short: each refused and counted.
+    let t9 = t0 + 0.9;
+    let mut nan = depth(10, t9 + 0.1, 88, 3.0);
+    nan.ranges_m[40] = f32::NAN;
+    let bad = [
+        nan,
+        depth(10, t9 + 0.1, 88, 9.0),
+        depth(10, t9 + 0.1, 0, 3.0),
+        depth(3, t9 - 0.7, 88, 3.0),
+        depth(9, t9, 88, 3.0),
+        depth(10, t9 + 0.1, 87, 3.0),
+    ];
+    for (i, f) in bad.iter().enumerate() {
+        send(
+            &mut agent,
+            &mut out,
+            &depth_key,
+            encode("sim/main", 20 + i as u64, 0.0, f),
+        );
+    }
+    assert_eq!(agent.rejections.total(), 6, "every bad frame counted");
+    let wrong_robot = ward_proto::DepthScan {
+        robot: id("r2"),
+        ..depth(10, t9 + 0.1, 88, 3.0)
+    };
+    send(
+        &mut agent,
+        &mut out,
+        &depth_key,
+        encode("sim/main", 30, 0.0, &wrong_robot),
+    );
+    assert_eq!(agent.rejections.total(), 7, "a frame for another robot");
+    assert_eq!(agent.perception().frames(), 10, "none of them taken in");
+
+    // The camera falls silent: after 0.5 s the speed is capped at 0.5 m/s.
+    let mut last = (SafetyLimit::None, 0.0);
+    for k in 10..17u64 {
+        send(
+            &mut agent,
+            &mut out,
+            &hw_key,
+            encode("sim/main", k, 0.0, &hw(k)),
+        );
+        last = safety(&mut out);
+        if k <= 13 {
+            assert_ne!(last.0, SafetyLimit::StaleSensors, "tick {k}: still fresh");
+        }
+    }
+    assert_eq!(last.0, SafetyLimit::StaleSensors);
+    assert!(last.1 <= 0.5 + 1e-9, "target {} m/s", last.1);
+    // A fresh frame lifts it.
+    let f = depth(17, t0 + 1.7, 88, 8.0);
+    send(
+        &mut agent,
+        &mut out,
+        &depth_key,
+        encode("sim/main", 40, 0.0, &f),
+    );
+    send(
+        &mut agent,
+        &mut out,
+        &hw_key,
+        encode("sim/main", 17, 0.0, &hw(17)),
+    );
+    assert_ne!(safety(&mut out).0, SafetyLimit::StaleSensors);
+}

@@ -656,6 +656,7 @@ fn clear_input() -> SafetyInput {
         beacon_range_ahead_m: None,
         person_range_m: 100.0,
         sensor_age_s: 0.05,
+        camera_age_s: None,
         estop: false,
         battery_v: 24.5,
     }
@@ -691,6 +692,7 @@ fn random_input(rng: &mut Rng) -> SafetyInput {
         },
         person_range_m: 100.0,
         sensor_age_s: pick(rng, age),
+        camera_age_s: None,
         estop: rng.unit() < 0.1,
         battery_v: pick(rng, bv),
     }
@@ -896,6 +898,34 @@ fn accel_limit_backs_off() {
 }
 
 #[test]
+fn a_camera_that_falls_silent_slows_the_robot_but_none_at_all_does_not() {
+    let layer = SafetyLayer::default();
+    let full = Proposal {
+        duty: 1.0,
+        diff_duty: 0.0,
+    };
+    let mut inp = clear_input();
+    inp.camera_age_s = Some(0.1);
+    assert_ne!(layer.apply(&inp, full).limit, SafetyLimit::StaleSensors);
+    inp.camera_age_s = Some(0.6);
+    let cmd = layer.apply(&inp, full);
+    assert_eq!(cmd.limit, SafetyLimit::StaleSensors);
+    assert!((cmd.v_cap_mps - 0.5).abs() < 1e-12, "{}", cmd.v_cap_mps);
+    inp.camera_age_s = Some(f64::NAN);
+    assert_eq!(layer.apply(&inp, full).limit, SafetyLimit::StaleSensors);
+    // Stale body data is still the stricter rule.
+    inp.sensor_age_s = 1.0;
+    assert!((layer.apply(&inp, full).v_cap_mps - 0.2).abs() < 1e-12);
+    // In closed loop from 1 m/s the speed settles under the cap.
+    let inp = |t: f64, _v: f64| SafetyInput {
+        camera_age_s: Some(if t < 2.0 { 0.05 } else { t - 2.0 }),
+        ..clear_input()
+    };
+    let (_, final_v, _) = run_capped(inp, 1.0, 0.085, 8.0);
+    assert!(final_v > 0.3 && final_v <= 0.53, "{final_v}");
+}
+
+#[test]
 fn stale_data_slows_then_stops() {
     let layer = SafetyLayer::default();
     let full = Proposal {
@@ -919,6 +949,7 @@ fn stale_data_slows_then_stops() {
     let inp = |t: f64, _v: f64| SafetyInput {
         person_range_m: 100.0,
         sensor_age_s: if t < 5.0 { 0.05 } else { t - 5.0 },
+        camera_age_s: None,
         ..clear_input()
     };
     let (_, final_v, cmds) = run_capped(inp, 0.8, 0.085, 8.0);

@@ -5,6 +5,7 @@ use std::sync::{Arc, Mutex};
 use ward_nav::Mission;
 use ward_proto::{decode, Action, Actuation, Id, KeyKind, Keys, OperatorCommand, Watermark};
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
+use ward_sim::camera::CameraParams;
 use ward_sim::crowd::CrowdParams;
 use ward_sim::doors::DoorParams;
 use ward_sim::dynamics::DriveInput;
@@ -29,6 +30,7 @@ pub struct SimConfig {
     pub operator: OperatorParams,
     pub crowd: CrowdParams,
     pub doors: DoorParams,
+    pub camera: CameraParams,
     /// Step as soon as everyone has answered, not on a timer.
     pub lockstep: bool,
     /// Stop after this much simulated time.
@@ -94,6 +96,7 @@ impl SimTask {
         let mut wc = WorldConfig::new(cfg.seed, cfg.robot.clone());
         wc.crowd = cfg.crowd.clone();
         wc.doors = cfg.doors.clone();
+        wc.camera = cfg.camera.clone();
         let world = World::new(wc, mission.clone())?;
         let operator = ScriptedOperator::new(cfg.operator.clone(), mission, cfg.seed);
         let up = DelayLine::with_rng(
@@ -182,6 +185,10 @@ impl SimTask {
             },
         };
         out.publish(&self.keys.sim_operator(&self.cfg.robot), t, &cmd);
+        // Before the body's state: the agent's tick k sees frame k.
+        if let Some(scan) = self.world.depth_scan() {
+            out.publish(&self.keys.hw_depth(&self.cfg.robot), t, &scan);
+        }
         let hw = self.world.hw_state();
         out.publish(&self.keys.hw_state(&self.cfg.robot), t, &hw);
     }

@@ -138,6 +138,7 @@ impl Trial {
                 operator: self.world.operator.clone(),
                 crowd: self.world.people.crowd(),
                 doors: self.world.doors.params(),
+                camera: self.world.camera.clone(),
                 lockstep: self.lockstep,
                 duration_s: self.duration_s,
                 stop_after_goals: self.stop_after_goals,

@@ -24,6 +24,7 @@ use ward_proto::{CommandSample, ControllerKind, HwState, Keys, Mode};
 use ward_runtime::{Outbox, Rejections};
 
 use crate::config::AgentConfig;
+use crate::perception::Perception;
 use crate::surroundings::Surroundings;
 
 /// What the robot knows at one control tick.
@@ -52,6 +53,8 @@ pub struct TickContext<'a> {
     pub v_plan_mps: f64,
     /// IoT readings and where doors and beacons sit along the route.
     pub surroundings: &'a Surroundings,
+    /// What the depth camera shows beyond the map (people ahead, free space).
+    pub perception: &'a Perception,
 }
 
 /// What became of a tick's reference, for controllers that judge themselves by it.

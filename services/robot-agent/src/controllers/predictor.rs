@@ -1,8 +1,10 @@
 //! `predictor`: the model-based compensator a learned one is measured
 //! against. Its plant is the operator: from the late commands and the
 //! robot's own log of the plan it identifies this operator's pace on the
-//! plan ([`crate::operator_pace`]) and how they leave a standstill
-//! ([`crate::operator_start`]), and drives the present on that model. Where
+//! plan ([`crate::operator_pace`]), how they leave a standstill
+//! ([`crate::operator_start`]) and, from the camera's log, how they slow
+//! for people ([`crate::operator_people`]), and drives the present on that
+//! model. Where
 //! this operator's own commands show that their newest command, as late as
 //! the link makes it now, is the better guess of what they want, the command
 //! drives instead, departures included ([`crate::shared_control`]): so at a
@@ -13,6 +15,7 @@ use ward_runtime::Outbox;
 
 use super::{SpeedController, TickContext};
 use crate::operator_pace::OperatorPace;
+use crate::operator_people::PeopleReaction;
 use crate::operator_start::StartModel;
 use crate::shared_control::SharedControl;
 
@@ -20,6 +23,7 @@ use crate::shared_control::SharedControl;
 pub struct PredictorController {
     pace: OperatorPace,
     start: StartModel,
+    people: PeopleReaction,
     shared: SharedControl,
 }
 
@@ -30,7 +34,10 @@ impl PredictorController {
         self.pace.record(t, tick.v_plan_mps);
         let base = self.pace.pace() * tick.v_plan_mps;
         self.start.on_tick(tick.dwelling, t, true);
-        self.start.reference(t, base, tick.v_mps).unwrap_or(base)
+        let m = self.start.reference(t, base, tick.v_mps).unwrap_or(base);
+        let seen = tick.perception.relative(tick.hw.pose, t);
+        self.people
+            .reference(t, tick.dt_s, m, seen.into_iter().map(|(a, l, _)| (a, l)))
     }
 }
 
@@ -61,6 +68,7 @@ impl SpeedController for PredictorController {
     /// Shared control judges each operator's hand on its own.
     fn on_new_operator(&mut self) {
         self.shared.new_operator();
+        self.people.reset();
     }
 
     fn on_speed_command(&mut self, cmd: CommandSample) {
@@ -72,6 +80,7 @@ impl SpeedController for PredictorController {
         self.start
             .operator
             .on_command(cmd.issued_at_s, cmd.v_mps, going_to);
+        self.people.on_command(cmd.issued_at_s, cmd.v_mps);
         self.shared.on_command(cmd);
     }
 

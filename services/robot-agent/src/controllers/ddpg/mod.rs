@@ -21,7 +21,9 @@
 //! newest command, as late as the link makes it now, is the better guess of
 //! what they want, the command drives instead, departures included
 //! ([`crate::shared_control`]); the steps meanwhile record the gain it
-//! amounts to.
+//! amounts to. Likewise, once the late commands show how this operator slows
+//! for people the camera sees ([`crate::operator_people`]), that reaction
+//! caps the policy's speed, and a step it caps records the capped gain.
 //!
 //! Without a usable policy (none received yet, or the one in use benched)
 //! SPID drives: the reference is that base itself, which is action 0, so what
@@ -51,6 +53,7 @@ use super::{SpeedController, TickContext, TickOutcome};
 use crate::agent::SERVICE;
 use crate::config::AgentConfig;
 use crate::operator_pace::OperatorPace;
+use crate::operator_people::PeopleReaction;
 use crate::operator_start::StartModel;
 use crate::progress::PLAN_LOOKAHEAD_M;
 use crate::shared_control::SharedControl;
@@ -92,6 +95,8 @@ pub struct DdpgController {
     use_pace: bool,
     /// How this operator leaves a standstill (`None`: not used).
     start: Option<StartModel>,
+    /// How this operator slows for people (`None`: not used).
+    people: Option<PeopleReaction>,
     /// Who drives: the operator's newest command or this controller (not while exploring).
     shared: SharedControl,
 }
@@ -143,6 +148,7 @@ impl DdpgController {
             pace: OperatorPace::default(),
             use_pace: cfg.operator.pace,
             start: cfg.operator.start.then(StartModel::default),
+            people: cfg.operator.people.then(PeopleReaction::default),
             shared: SharedControl::default(),
         }
     }
@@ -156,6 +162,15 @@ impl DdpgController {
     /// policy is what is being learnt).
     fn operator_drives(&self) -> bool {
         self.exploration.is_none() && self.shared.follows()
+    }
+
+    /// The cap this operator's reaction to people holds now (not while exploring).
+    fn people_cap(&self) -> Option<f64> {
+        let p = self
+            .people
+            .as_ref()
+            .filter(|_| self.exploration.is_none())?;
+        Some(p.cap_mps()).filter(|c| c.is_finite())
     }
 
     /// A policy is loaded and not benched by the stall guard.
@@ -206,6 +221,13 @@ impl DdpgController {
             x.perturb(tick.hw.t_s, &mut a);
         }
         self.gain = action_to_gain(a[0]);
+        if let Some(cap) = self
+            .people_cap()
+            .filter(|c| base > 0.0 && *c < self.gain * base)
+        {
+            // The people cap drives this step: record the gain it amounts to.
+            a = [gain_to_action(cap / base)];
+        }
         let operator = self.shared.command_driving();
         if let Some(v) = operator.filter(|_| base > 0.0 && self.operator_drives()) {
             // The operator's command drives this step: record its gain (only
@@ -303,6 +325,9 @@ impl SpeedController for DdpgController {
     /// Shared control judges each operator's hand on its own.
     fn on_new_operator(&mut self) {
         self.shared.new_operator();
+        if let Some(p) = self.people.as_mut() {
+            p.reset();
+        }
     }
 
     fn on_speed_command(&mut self, cmd: CommandSample) {
@@ -313,6 +338,9 @@ impl SpeedController for DdpgController {
             let pace = if self.use_pace { self.pace.pace() } else { 1.0 };
             let going_to = self.pace.plan_at(cmd.issued_at_s).map(|p| pace * p);
             s.operator.on_command(cmd.issued_at_s, cmd.v_mps, going_to);
+        }
+        if let Some(p) = self.people.as_mut() {
+            p.on_command(cmd.issued_at_s, cmd.v_mps);
         }
         self.shared.on_command(cmd);
         self.cmd_samples.push(cmd);
@@ -394,6 +422,20 @@ impl SpeedController for DdpgController {
             Some(v) => v,
             None if self.policy_active() => self.gain * base,
             None => base,
+        };
+        // The log goes on while exploring (later fits need it); the cap does not drive then.
+        let own = match self.people.as_mut() {
+            Some(p) => {
+                let seen = tick.perception.relative(tick.hw.pose, t);
+                let capped =
+                    p.reference(t, tick.dt_s, own, seen.into_iter().map(|(a, l, _)| (a, l)));
+                if exploring {
+                    own
+                } else {
+                    capped
+                }
+            }
+            None => own,
         };
         if exploring {
             own

@@ -141,6 +141,10 @@ pub(crate) struct LearnerArgs {
     /// shown a departure, later ones rise at this operator's rate off the mark).
     #[arg(long)]
     pub(crate) no_operator_start: bool,
+    /// No cap for people (default: once the late commands show how this operator
+    /// slows for people, the camera's people ahead cap the policy's speed the same way).
+    #[arg(long)]
+    pub(crate) no_operator_people: bool,
 }
 
 impl LearnerArgs {
@@ -149,6 +153,7 @@ impl LearnerArgs {
         ward_robot_agent::config::OperatorModel {
             pace: !self.no_operator_pace,
             start: !self.no_operator_start,
+            people: !self.no_operator_people,
         }
     }
 
