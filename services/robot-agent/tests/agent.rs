@@ -16,6 +16,30 @@ fn id(s: &str) -> Id {
     Id::new(s).expect("id")
 }
 
+/// The body's state at tick `tick` (0.1 s ticks from 100 s): at `s_m` on
+/// `leg`, facing along it, the wheels turning for `v_mps`, a clear front range.
+fn hw_on_leg(mission: &Mission, leg: usize, s_m: f64, v_mps: f64, tick: u64) -> HwState {
+    let path = &mission.legs[leg].path;
+    let p = path.point_at(s_m);
+    let wheel = v_mps / DriveModel::default().wheel_radius_m;
+    HwState {
+        robot: id("r1"),
+        tick,
+        t_s: 100.0 + tick as f64 * 0.1,
+        pose: Pose2 {
+            x_m: p[0],
+            y_m: p[1],
+            theta_rad: path.heading_at(s_m),
+        },
+        wheel_radps: [wheel, wheel],
+        wheel_angle_rad: [0.0, 0.0],
+        yaw_rate_radps: 0.0,
+        front_range_m: 8.0,
+        person_range_m: 100.0,
+        battery_v: 25.0,
+    }
+}
+
 /// An agent at `s_m` on `leg`, facing along it and cruising at `v_mps`, with
 /// a clear front range; `beacon` (if any) reported before the tick. Returns
 /// the tick's safety limit and whether the actuation brakes.
@@ -32,25 +56,7 @@ fn tick_with_beacon(
     )
     .expect("agent");
     let mut out = Outbox::new(agent.id());
-    let path = &mission.legs[leg].path;
-    let p = path.point_at(s_m);
-    let wheel = 0.5 / DriveModel::default().wheel_radius_m;
-    let hw = |tick: u64| HwState {
-        robot: id("r1"),
-        tick,
-        t_s: 100.0 + tick as f64 * 0.1,
-        pose: Pose2 {
-            x_m: p[0],
-            y_m: p[1],
-            theta_rad: path.heading_at(s_m),
-        },
-        wheel_radps: [wheel, wheel],
-        wheel_angle_rad: [0.0, 0.0],
-        yaw_rate_radps: 0.0,
-        front_range_m: 8.0,
-        person_range_m: 100.0,
-        battery_v: 25.0,
-    };
+    let hw = |tick: u64| hw_on_leg(mission, leg, s_m, 0.5, tick);
     let hw_key = keys.hw_state(&id("r1"));
     // Two ticks to settle the estimate, then the beacon, then the tick looked at.
     for k in 0..2 {
@@ -176,27 +182,8 @@ fn depth_frames_are_checked_counted_and_watched() {
         "the agent listens to its camera"
     );
     let mut out = Outbox::new(agent.id());
-    let path = &mission.legs[0].path;
-    let s_m = 20.0;
-    let p = path.point_at(s_m);
-    let wheel = 0.9 / DriveModel::default().wheel_radius_m;
     let t0 = 100.0;
-    let hw = |tick: u64| HwState {
-        robot: id("r1"),
-        tick,
-        t_s: t0 + tick as f64 * 0.1,
-        pose: Pose2 {
-            x_m: p[0],
-            y_m: p[1],
-            theta_rad: path.heading_at(s_m),
-        },
-        wheel_radps: [wheel, wheel],
-        wheel_angle_rad: [0.0, 0.0],
-        yaw_rate_radps: 0.0,
-        front_range_m: 8.0,
-        person_range_m: 100.0,
-        battery_v: 25.0,
-    };
+    let hw = |tick: u64| hw_on_leg(&mission, 0, 20.0, 0.9, tick);
     let (hw_key, depth_key) = (keys.hw_state(&id("r1")), keys.hw_depth(&id("r1")));
     let send = |agent: &mut RobotAgent, out: &mut Outbox, key: &str, bytes: Vec<u8>| {
         agent.on_message(key, &bytes, out);
