@@ -58,6 +58,11 @@ pub struct OperatorModel {
     /// leaves a standstill ([`crate::operator_start`]), unless exploring; off:
     /// at the policy's gain.
     pub start: bool,
+    /// The base follows the plan as this operator's hand does, late and at
+    /// their own ramps ([`crate::operator_hand`]), once the late commands show
+    /// it; off: the paced plan as it is.
+    #[serde(default = "yes")]
+    pub hand: bool,
     /// Once the late commands show how this operator slows for people, the
     /// camera's people ahead cap the speed the same way
     /// ([`crate::operator_people`]), unless exploring.
@@ -74,6 +79,7 @@ impl Default for OperatorModel {
         OperatorModel {
             pace: true,
             start: true,
+            hand: true,
             people: true,
         }
     }

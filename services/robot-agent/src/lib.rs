@@ -15,6 +15,7 @@ pub mod drive_model;
 pub mod motion;
 pub mod odometry;
 pub mod operator;
+pub mod operator_hand;
 pub mod operator_pace;
 pub mod operator_people;
 pub mod operator_start;

@@ -1,7 +1,8 @@
 //! `predictor`: the model-based compensator a learned one is measured
 //! against. Its plant is the operator: from the late commands and the
 //! robot's own log of the plan it identifies this operator's pace on the
-//! plan ([`crate::operator_pace`]), how they leave a standstill
+//! plan ([`crate::operator_pace`]), how late and how fast their hand follows
+//! it ([`crate::operator_hand`]), how they leave a standstill
 //! ([`crate::operator_start`]) and, from the camera's log, how they slow
 //! for people ([`crate::operator_people`]), and drives the present on that
 //! model. Where
@@ -14,6 +15,7 @@ use ward_proto::{CommandSample, ControllerKind};
 use ward_runtime::Outbox;
 
 use super::{SpeedController, TickContext};
+use crate::operator_hand::HandModel;
 use crate::operator_pace::OperatorPace;
 use crate::operator_people::PeopleReaction;
 use crate::operator_start::StartModel;
@@ -22,6 +24,7 @@ use crate::shared_control::SharedControl;
 #[derive(Debug, Clone, Default)]
 pub struct PredictorController {
     pace: OperatorPace,
+    hand: HandModel,
     start: StartModel,
     people: PeopleReaction,
     shared: SharedControl,
@@ -32,7 +35,7 @@ impl PredictorController {
     fn model(&mut self, tick: &TickContext) -> f64 {
         let t = tick.hw.t_s;
         self.pace.record(t, tick.v_plan_mps);
-        let base = self.pace.pace() * tick.v_plan_mps;
+        let base = self.hand.reference(t, self.pace.pace() * tick.v_plan_mps);
         self.start.on_tick(tick.dwelling, t, true);
         let m = self.start.reference(t, base, tick.v_mps).unwrap_or(base);
         let seen = tick.perception.relative(tick.hw.pose, t);
@@ -69,6 +72,7 @@ impl SpeedController for PredictorController {
     fn on_new_operator(&mut self) {
         self.shared.new_operator();
         self.people.reset();
+        self.hand.reset();
     }
 
     fn on_speed_command(&mut self, cmd: CommandSample) {
@@ -81,6 +85,7 @@ impl SpeedController for PredictorController {
             .operator
             .on_command(cmd.issued_at_s, cmd.v_mps, going_to);
         self.people.on_command(cmd.issued_at_s, cmd.v_mps);
+        self.hand.on_command(cmd.issued_at_s, cmd.v_mps);
         self.shared.on_command(cmd);
     }
 

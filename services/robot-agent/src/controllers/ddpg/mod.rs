@@ -8,7 +8,8 @@
 //! tick; the [`stall`] guard benches a policy that holds the robot still.
 //!
 //! The gain scales the plan times this operator's pace, identified from the
-//! late commands ([`crate::operator_pace`]), so the policy learns around this
+//! late commands ([`crate::operator_pace`]) and followed as their hand
+//! follows it ([`crate::operator_hand`]), so the policy learns around this
 //! operator rather than around the plan; with `OperatorModel::pace` off it
 //! scales the plan itself. Once the late commands have shown how this
 //! operator leaves a standstill ([`crate::operator_start`]), each departure
@@ -52,6 +53,7 @@ use ward_runtime::{Outbox, Rejections};
 use super::{SpeedController, TickContext, TickOutcome};
 use crate::agent::SERVICE;
 use crate::config::AgentConfig;
+use crate::operator_hand::HandModel;
 use crate::operator_pace::OperatorPace;
 use crate::operator_people::PeopleReaction;
 use crate::operator_start::StartModel;
@@ -95,6 +97,8 @@ pub struct DdpgController {
     use_pace: bool,
     /// How this operator leaves a standstill (`None`: not used).
     start: Option<StartModel>,
+    /// How this operator's hand follows the plan (`None`: not used).
+    hand: Option<HandModel>,
     /// How this operator slows for people (`None`: not used).
     people: Option<PeopleReaction>,
     /// Who drives: the operator's newest command or this controller (not while exploring).
@@ -148,6 +152,7 @@ impl DdpgController {
             pace: OperatorPace::default(),
             use_pace: cfg.operator.pace,
             start: cfg.operator.start.then(StartModel::default),
+            hand: (cfg.operator.pace && cfg.operator.hand).then(HandModel::default),
             people: cfg.operator.people.then(PeopleReaction::default),
             shared: SharedControl::default(),
         }
@@ -328,6 +333,9 @@ impl SpeedController for DdpgController {
         if let Some(p) = self.people.as_mut() {
             p.reset();
         }
+        if let Some(h) = self.hand.as_mut() {
+            h.reset();
+        }
     }
 
     fn on_speed_command(&mut self, cmd: CommandSample) {
@@ -341,6 +349,9 @@ impl SpeedController for DdpgController {
         }
         if let Some(p) = self.people.as_mut() {
             p.on_command(cmd.issued_at_s, cmd.v_mps);
+        }
+        if let Some(h) = self.hand.as_mut() {
+            h.on_command(cmd.issued_at_s, cmd.v_mps);
         }
         self.shared.on_command(cmd);
         self.cmd_samples.push(cmd);
@@ -400,10 +411,10 @@ impl SpeedController for DdpgController {
         }
         let t = tick.hw.t_s;
         self.pace.record(t, tick.v_plan_mps);
-        let base = if self.use_pace {
-            self.pace.pace() * tick.v_plan_mps
-        } else {
-            tick.v_plan_mps
+        let base = match (self.use_pace, self.hand.as_mut()) {
+            (true, Some(h)) => h.reference(t, self.pace.pace() * tick.v_plan_mps),
+            (true, None) => self.pace.pace() * tick.v_plan_mps,
+            (false, _) => tick.v_plan_mps,
         };
         // While exploring, the policy drives every start: it must learn the
         // first one, which no model covers.

@@ -141,6 +141,10 @@ pub(crate) struct LearnerArgs {
     /// shown a departure, later ones rise at this operator's rate off the mark).
     #[arg(long)]
     pub(crate) no_operator_start: bool,
+    /// The base is the paced plan as it is (default: as this operator's hand follows
+    /// it, late and at their own ramps, once the late commands show that).
+    #[arg(long)]
+    pub(crate) no_operator_hand: bool,
     /// No cap for people (default: once the late commands show how this operator
     /// slows for people, the camera's people ahead cap the policy's speed the same way).
     #[arg(long)]
@@ -153,6 +157,7 @@ impl LearnerArgs {
         ward_robot_agent::config::OperatorModel {
             pace: !self.no_operator_pace,
             start: !self.no_operator_start,
+            hand: !self.no_operator_hand,
             people: !self.no_operator_people,
         }
     }
