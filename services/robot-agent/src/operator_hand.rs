@@ -13,6 +13,7 @@
 use std::collections::VecDeque;
 
 use crate::operator_pace::value_at;
+use crate::replay::{mean_error, LateCommands};
 
 const KEEP_S: f64 = FIT_WINDOW_S + 60.0;
 pub const FIT_WINDOW_S: f64 = 120.0;
@@ -69,8 +70,7 @@ fn candidates() -> impl Iterator<Item = Hand> {
 pub struct HandModel {
     /// (robot time, the model's speed) every tick, oldest first.
     log: VecDeque<(f64, f64)>,
-    /// (issue time, asked speed) of every command, oldest first.
-    commands: VecDeque<(f64, f64)>,
+    commands: LateCommands,
     hand: Option<Hand>,
     /// Mean |error| of the plain model and of the kept hand at the last fit, m/s.
     pub last_fit: Option<(f64, f64)>,
@@ -85,19 +85,7 @@ impl HandModel {
     }
 
     pub fn on_command(&mut self, issued_at_s: f64, v_mps: f64) {
-        if !(issued_at_s.is_finite() && v_mps.is_finite())
-            || self.commands.back().is_some_and(|&(t, _)| issued_at_s <= t)
-        {
-            return;
-        }
-        self.commands.push_back((issued_at_s, v_mps));
-        while self
-            .commands
-            .front()
-            .is_some_and(|&(t, _)| t < issued_at_s - KEEP_S)
-        {
-            self.commands.pop_front();
-        }
+        self.commands.push(issued_at_s, v_mps, KEEP_S);
     }
 
     /// Forget the operator (another takes over).
@@ -130,7 +118,7 @@ impl HandModel {
     }
 
     fn fit(&mut self) {
-        let Some(&(newest, _)) = self.commands.back() else {
+        let Some(newest) = self.commands.newest_s() else {
             return;
         };
         let from = newest - FIT_WINDOW_S;
@@ -143,25 +131,14 @@ impl HandModel {
             .copied()
             .filter(|&(t, _)| t <= newest)
             .collect();
-        if ticks.len() < 2 {
-            return;
-        }
-        let mut samples = Vec::new();
-        let mut next = from;
-        for &(t, v) in self.commands.iter().filter(|c| c.0 >= from) {
-            if t >= next {
-                samples.push((t, v));
-                next = t + SAMPLE_S;
-            }
-        }
-        if samples.len() < MIN_SAMPLES {
+        let samples = self.commands.samples(from, SAMPLE_S);
+        if ticks.len() < 2 || samples.len() < MIN_SAMPLES {
             return;
         }
         let score = |h: &Hand| -> f64 {
-            let (mut k, mut lag_i) = (0usize, 0usize);
-            let (mut err, mut n) = (0.0, 0usize);
+            let mut lag_i = 0usize;
             let mut v = ticks[0].1;
-            for (i, &(t, m)) in ticks.iter().enumerate() {
+            let speeds = ticks.iter().enumerate().map(|(i, &(t, m))| {
                 while lag_i < i && ticks[lag_i + 1].0 <= t - h.lag_s + 1e-9 {
                     lag_i += 1;
                 }
@@ -172,21 +149,13 @@ impl HandModel {
                 };
                 let dt = if i == 0 { 0.0 } else { t - ticks[i - 1].0 };
                 v = h.ramp(v, target, dt);
-                let until = ticks.get(i + 1).map_or(f64::INFINITY, |n| n.0);
-                while k < samples.len() && samples[k].0 < until {
-                    let (ts, asked) = samples[k];
-                    if ts >= t && t >= from && !(asked < STILL_MPS && m < STILL_MPS) {
-                        err += (v - asked).abs();
-                        n += 1;
-                    }
-                    k += 1;
-                }
-            }
-            if n == 0 {
-                f64::INFINITY
-            } else {
-                err / n as f64
-            }
+                (t, v)
+            });
+            let counts = |i: usize, asked: f64| {
+                let (t, m) = ticks[i];
+                t >= from && !(asked < STILL_MPS && m < STILL_MPS)
+            };
+            mean_error(speeds, &samples, counts)
         };
         let base = score(&Hand::NONE);
         let best = candidates()

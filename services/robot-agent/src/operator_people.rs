@@ -15,6 +15,8 @@
 
 use std::collections::VecDeque;
 
+use crate::replay::{mean_error, LateCommands};
+
 /// How long the log and the commands are kept, s: the fit's window plus the longest delay.
 const KEEP_S: f64 = FIT_WINDOW_S + 60.0;
 /// The stretch each fit replays, s.
@@ -126,8 +128,7 @@ impl Hand {
 #[derive(Debug, Clone, Default)]
 pub struct PeopleReaction {
     log: VecDeque<Logged>,
-    /// (issue time, asked speed) of every command, oldest first.
-    commands: VecDeque<(f64, f64)>,
+    commands: LateCommands,
     reaction: Option<Reaction>,
     /// Mean |error| of the model alone and with the kept reaction, at the last fit, m/s.
     pub last_fit: Option<(f64, f64)>,
@@ -147,17 +148,7 @@ impl PeopleReaction {
     }
 
     pub fn on_command(&mut self, issued_at_s: f64, v_mps: f64) {
-        if self.commands.back().is_some_and(|&(t, _)| issued_at_s <= t) {
-            return;
-        }
-        self.commands.push_back((issued_at_s, v_mps));
-        while self
-            .commands
-            .front()
-            .is_some_and(|&(t, _)| t < issued_at_s - KEEP_S)
-        {
-            self.commands.pop_front();
-        }
+        self.commands.push(issued_at_s, v_mps, KEEP_S);
     }
 
     /// Forget the operator (another takes over).
@@ -202,7 +193,7 @@ impl PeopleReaction {
     /// Replays the window under each candidate; keeps the best if it clearly
     /// beats the model alone.
     fn fit(&mut self) {
-        let Some(&(newest, _)) = self.commands.back() else {
+        let Some(newest) = self.commands.newest_s() else {
             return;
         };
         let from = newest - FIT_WINDOW_S;
@@ -213,15 +204,7 @@ impl PeopleReaction {
             .filter(|l| l.t_s <= newest)
             .copied()
             .collect();
-        // The command samples of the window, in time order: (issued, asked).
-        let mut samples = Vec::new();
-        let mut next = from;
-        for &(t, v) in self.commands.iter().filter(|c| c.0 >= from) {
-            if t >= next {
-                samples.push((t, v));
-                next = t + SAMPLE_S;
-            }
-        }
+        let samples = self.commands.samples(from, SAMPLE_S);
         if samples.len() < MIN_SAMPLES || ticks.len() < 2 {
             return;
         }
@@ -230,9 +213,8 @@ impl PeopleReaction {
                 model_prev_mps: ticks[0].model_mps,
                 ..Hand::default()
             };
-            let (mut k, mut err, mut n) = (0usize, 0.0, 0usize);
             let mut lag_i = 0usize;
-            for (i, l) in ticks.iter().enumerate() {
+            let speeds = ticks.iter().enumerate().map(|(i, l)| {
                 let slowed = r.and_then(|r| {
                     while lag_i < i && ticks[lag_i + 1].t_s <= l.t_s - r.lag_s {
                         lag_i += 1;
@@ -246,21 +228,9 @@ impl PeopleReaction {
                 } else {
                     l.t_s - ticks[i - 1].t_s
                 };
-                let v = hand.step(l.model_mps, slowed, dt);
-                let until = ticks.get(i + 1).map_or(f64::INFINITY, |n| n.t_s);
-                while k < samples.len() && samples[k].0 < until {
-                    if samples[k].0 >= l.t_s {
-                        err += (v - samples[k].1).abs();
-                        n += 1;
-                    }
-                    k += 1;
-                }
-            }
-            if n == 0 {
-                f64::INFINITY
-            } else {
-                err / n as f64
-            }
+                (l.t_s, hand.step(l.model_mps, slowed, dt))
+            });
+            mean_error(speeds, &samples, |_, _| true)
         };
         let base = score(None);
         let best = candidates()
