@@ -22,6 +22,7 @@ pub mod operator_start;
 pub mod perception;
 pub mod progress;
 pub mod pursuit;
+pub mod reaction;
 pub mod replay;
 pub mod safety;
 pub mod shared_control;

@@ -3,8 +3,8 @@
 //! robot's own log of the plan it identifies this operator's pace on the
 //! plan ([`crate::operator_pace`]), how late and how fast their hand follows
 //! it ([`crate::operator_hand`]), how they leave a standstill
-//! ([`crate::operator_start`]) and, from the camera's log, how they slow
-//! for people ([`crate::operator_people`]), and drives the present on that
+//! ([`crate::operator_start`]) and how they slow for the people the camera
+//! sees ([`crate::operator_people`]), and drives the present on that
 //! model. Where
 //! this operator's own commands show that their newest command, as late as
 //! the link makes it now, is the better guess of what they want, the command
@@ -17,7 +17,7 @@ use ward_runtime::Outbox;
 use super::{SpeedController, TickContext};
 use crate::operator_hand::HandModel;
 use crate::operator_pace::OperatorPace;
-use crate::operator_people::PeopleReaction;
+use crate::operator_people::{boxes, PeopleReaction};
 use crate::operator_start::StartModel;
 use crate::shared_control::SharedControl;
 
@@ -39,8 +39,12 @@ impl PredictorController {
         self.start.on_tick(tick.dwelling, t, true);
         let m = self.start.reference(t, base, tick.v_mps).unwrap_or(base);
         let seen = tick.perception.relative(tick.hw.pose, t);
-        self.people
-            .reference(t, tick.dt_s, m, seen.into_iter().map(|(a, l, _)| (a, l)))
+        self.people.reference(
+            t,
+            tick.dt_s,
+            m,
+            boxes(seen.into_iter().map(|(a, l, _)| (a, l))),
+        )
     }
 }
 

@@ -55,7 +55,7 @@ use crate::agent::SERVICE;
 use crate::config::AgentConfig;
 use crate::operator_hand::HandModel;
 use crate::operator_pace::OperatorPace;
-use crate::operator_people::PeopleReaction;
+use crate::operator_people::{boxes, PeopleReaction};
 use crate::operator_start::StartModel;
 use crate::progress::PLAN_LOOKAHEAD_M;
 use crate::shared_control::SharedControl;
@@ -438,8 +438,8 @@ impl SpeedController for DdpgController {
         let own = match self.people.as_mut() {
             Some(p) => {
                 let seen = tick.perception.relative(tick.hw.pose, t);
-                let capped =
-                    p.reference(t, tick.dt_s, own, seen.into_iter().map(|(a, l, _)| (a, l)));
+                let bodies = boxes(seen.into_iter().map(|(a, l, _)| (a, l)));
+                let capped = p.reference(t, tick.dt_s, own, bodies);
                 if exploring {
                     own
                 } else {
