@@ -24,6 +24,10 @@ const MIN_SAMPLES: usize = 40;
 const MIN_GAIN: f64 = 0.02;
 /// Samples where the command and the model both stand still say nothing of the hand, m/s.
 const STILL_MPS: f64 = 0.05;
+/// For this long after the model last stood still the robot is leaving a
+/// standstill, which is the start model's to shape: the hand passes the model
+/// through and those samples are not fitted, s.
+const DEPARTURE_S: f64 = 8.0;
 
 const LAG_S: [f64; 5] = [0.0, 0.3, 0.6, 0.9, 1.2];
 const DOWN_MPS2: [f64; 5] = [0.3, 0.45, 0.6, 0.9, f64::INFINITY];
@@ -76,6 +80,8 @@ pub struct HandModel {
     pub last_fit: Option<(f64, f64)>,
     last_fit_s: Option<f64>,
     out: Option<(f64, f64)>,
+    /// When the model last stood still, s.
+    still_s: Option<f64>,
 }
 
 impl HandModel {
@@ -107,7 +113,11 @@ impl HandModel {
             self.last_fit_s = Some(t_s);
             self.fit();
         }
-        let h = self.hand.unwrap_or(Hand::NONE);
+        if model_mps < STILL_MPS {
+            self.still_s = Some(t_s);
+        }
+        let departing = self.still_s.is_some_and(|s| t_s - s < DEPARTURE_S);
+        let h = self.hand.filter(|_| !departing).unwrap_or(Hand::NONE);
         let target = value_at(&self.log, t_s - h.lag_s).unwrap_or(model_mps);
         let v = match self.out {
             Some((t_prev, v_prev)) => h.ramp(v_prev, target, (t_s - t_prev).max(0.0)),
@@ -135,10 +145,25 @@ impl HandModel {
         if ticks.len() < 2 || samples.len() < MIN_SAMPLES {
             return;
         }
+        // Ticks within DEPARTURE_S of the model standing still.
+        let mut still = f64::NEG_INFINITY;
+        let departing: Vec<bool> = ticks
+            .iter()
+            .map(|&(t, m)| {
+                if m < STILL_MPS {
+                    still = t;
+                }
+                t - still < DEPARTURE_S
+            })
+            .collect();
         let score = |h: &Hand| -> f64 {
             let mut lag_i = 0usize;
             let mut v = ticks[0].1;
             let speeds = ticks.iter().enumerate().map(|(i, &(t, m))| {
+                if departing[i] {
+                    v = m;
+                    return (t, v);
+                }
                 while lag_i < i && ticks[lag_i + 1].0 <= t - h.lag_s + 1e-9 {
                     lag_i += 1;
                 }
@@ -153,7 +178,7 @@ impl HandModel {
             });
             let counts = |i: usize, asked: f64| {
                 let (t, m) = ticks[i];
-                t >= from && !(asked < STILL_MPS && m < STILL_MPS)
+                t >= from && !departing[i] && !(asked < STILL_MPS && m < STILL_MPS)
             };
             mean_error(speeds, &samples, counts)
         };
