@@ -13,15 +13,10 @@
 use std::collections::VecDeque;
 
 use crate::operator_pace::value_at;
-use crate::replay::{mean_error, LateCommands};
+use crate::replay::{
+    mean_error, LateCommands, FIT_EVERY_S, FIT_WINDOW_S, KEEP_S, MIN_GAIN, MIN_SAMPLES, SAMPLE_S,
+};
 
-const KEEP_S: f64 = FIT_WINDOW_S + 60.0;
-pub const FIT_WINDOW_S: f64 = 120.0;
-pub const FIT_EVERY_S: f64 = 20.0;
-const SAMPLE_S: f64 = 0.5;
-const MIN_SAMPLES: usize = 40;
-/// A hand is kept only if it lowers the mean error by this fraction.
-const MIN_GAIN: f64 = 0.02;
 /// Samples where the command and the model both stand still say nothing of the hand, m/s.
 const STILL_MPS: f64 = 0.05;
 /// For this long after the model last stood still the robot is leaving a

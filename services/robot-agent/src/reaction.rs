@@ -13,21 +13,10 @@
 
 use std::collections::VecDeque;
 
-use crate::replay::{mean_error, LateCommands};
+use crate::replay::{
+    mean_error, LateCommands, FIT_EVERY_S, FIT_WINDOW_S, KEEP_S, MIN_GAIN, MIN_SAMPLES, SAMPLE_S,
+};
 
-/// How long the log and the commands are kept, s: the fit's window plus the longest delay.
-const KEEP_S: f64 = FIT_WINDOW_S + 60.0;
-/// The stretch each fit replays, s.
-pub const FIT_WINDOW_S: f64 = 120.0;
-/// A fit every this often, s: a reaction is a trait of the operator, not of
-/// the moment (a fit every 5 s took a fifth of a trial's time).
-pub const FIT_EVERY_S: f64 = 20.0;
-/// Commands are compared every this often, s (the metric's own period).
-const SAMPLE_S: f64 = 0.5;
-/// Fewer samples than this in the window: no reaction is kept.
-const MIN_SAMPLES: usize = 40;
-/// A reaction is kept only if it lowers the mean error by this fraction.
-const MIN_GAIN: f64 = 0.02;
 /// How fast the hand ramps down for what it reacts to and back up, m/s² (a
 /// slider's pace; the rise never lags the operator model's own rise).
 const RAMP_DOWN_MPS2: f64 = 0.6;

@@ -4,6 +4,20 @@
 
 use std::collections::VecDeque;
 
+/// The stretch each fit replays, s.
+pub const FIT_WINDOW_S: f64 = 120.0;
+/// How long logs and commands are kept, s: the fit's window plus the longest delay.
+pub const KEEP_S: f64 = FIT_WINDOW_S + 60.0;
+/// A fit every this often, s: what is fitted is a trait of the operator, not
+/// of the moment, and each fit replays every candidate.
+pub const FIT_EVERY_S: f64 = 20.0;
+/// Commands are compared every this often, s (the metric's own period).
+pub const SAMPLE_S: f64 = 0.5;
+/// Fewer samples than this in the window: nothing is kept.
+pub const MIN_SAMPLES: usize = 40;
+/// A candidate is kept only if it lowers the mean error by this fraction.
+pub const MIN_GAIN: f64 = 0.02;
+
 /// This operator's speed commands by issue time, oldest first.
 #[derive(Debug, Clone, Default)]
 pub struct LateCommands {
