@@ -14,7 +14,7 @@ use std::collections::VecDeque;
 
 use crate::operator_pace::value_at;
 use crate::replay::{
-    mean_error, LateCommands, FIT_EVERY_S, FIT_WINDOW_S, KEEP_S, MIN_GAIN, MIN_SAMPLES, SAMPLE_S,
+    keep_best, mean_error, LateCommands, FIT_EVERY_S, FIT_WINDOW_S, KEEP_S, MIN_SAMPLES, SAMPLE_S,
 };
 
 /// Samples where the command and the model both stand still say nothing of the hand, m/s.
@@ -177,14 +177,9 @@ impl HandModel {
             };
             mean_error(speeds, &samples, counts)
         };
-        let base = score(&Hand::NONE);
-        let best = candidates()
-            .map(|h| (score(&h), h))
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        self.hand = best
-            .filter(|(e, _)| *e < base * (1.0 - MIN_GAIN))
-            .map(|b| b.1);
-        self.last_fit = Some((base, best.map_or(base, |b| b.0)));
+        let (kept, fit) = keep_best(score(&Hand::NONE), candidates().map(|h| (score(&h), h)));
+        self.hand = kept;
+        self.last_fit = Some(fit);
     }
 }
 

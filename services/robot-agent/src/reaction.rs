@@ -14,7 +14,7 @@
 use std::collections::VecDeque;
 
 use crate::replay::{
-    mean_error, LateCommands, FIT_EVERY_S, FIT_WINDOW_S, KEEP_S, MIN_GAIN, MIN_SAMPLES, SAMPLE_S,
+    keep_best, mean_error, LateCommands, FIT_EVERY_S, FIT_WINDOW_S, KEEP_S, MIN_SAMPLES, SAMPLE_S,
 };
 
 /// How fast the hand ramps down for what it reacts to and back up, m/s² (a
@@ -183,16 +183,10 @@ impl<C: Candidate> Reaction<C> {
             });
             mean_error(speeds, &samples, |_, _| true)
         };
-        let base = score(None);
-        let best = self
-            .candidates
-            .iter()
-            .map(|c| (score(Some(c)), *c))
-            .min_by(|a, b| a.0.total_cmp(&b.0));
-        self.chosen = best
-            .filter(|(e, _)| *e < base * (1.0 - MIN_GAIN))
-            .map(|b| b.1);
-        self.last_fit = Some((base, best.map_or(base, |b| b.0)));
+        let scored = self.candidates.iter().map(|c| (score(Some(c)), *c));
+        let (kept, fit) = keep_best(score(None), scored);
+        self.chosen = kept;
+        self.last_fit = Some(fit);
     }
 }
 

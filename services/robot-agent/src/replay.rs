@@ -93,6 +93,20 @@ pub fn mean_error(
     }
 }
 
+/// The best of `scored` (error, candidate) if it beats `base_err` by
+/// [`MIN_GAIN`], and `(base_err, best error)` for the record.
+pub fn keep_best<C>(
+    base_err: f64,
+    scored: impl Iterator<Item = (f64, C)>,
+) -> (Option<C>, (f64, f64)) {
+    let best = scored.min_by(|a, b| a.0.total_cmp(&b.0));
+    let best_err = best.as_ref().map_or(base_err, |b| b.0);
+    let kept = best
+        .filter(|(e, _)| *e < base_err * (1.0 - MIN_GAIN))
+        .map(|b| b.1);
+    (kept, (base_err, best_err))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
