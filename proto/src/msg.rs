@@ -524,7 +524,14 @@ pub struct RobotTruth {
     pub collisions: u32,
     /// Smallest distance between the robot's and a person's outline so far, m.
     pub min_clearance_m: f64,
+    /// Time spent so far with a person's outline within [`NEAR_PERSON_M`] of the robot's, s.
+    #[serde(default)]
+    pub near_person_s: f64,
 }
+
+/// What counts as near a person for [`RobotTruth::near_person_s`], m (outline to outline):
+/// inside it a person can touch the robot by raising an arm.
+pub const NEAR_PERSON_M: f64 = 0.5;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PersonTruth {
@@ -565,6 +572,7 @@ impl Message for Truth {
             check::range("v_mps", r.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
             check::range("omega_radps", r.omega_radps, -20.0, 20.0)?;
             check::range("min_clearance_m", r.min_clearance_m, 0.0, 1.0e6)?;
+            check::range("near_person_s", r.near_person_s, 0.0, MAX_TIME_S)?;
         }
         for p in &self.people {
             check::range("x_m", p.x_m, -MAX_COORD_M, MAX_COORD_M)?;

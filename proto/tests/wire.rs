@@ -71,6 +71,7 @@ fn messages_round_trip() {
             omega_radps: 0.0,
             collisions: 0,
             min_clearance_m: 3.0,
+            near_person_s: 1.5,
         }],
         people: vec![PersonTruth {
             id: 1,

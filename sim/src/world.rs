@@ -84,6 +84,7 @@ pub struct World {
     collisions: u32,
     in_contact: bool,
     min_clearance_m: f64,
+    near_person_s: f64,
 }
 
 impl World {
@@ -131,6 +132,7 @@ impl World {
             collisions: 0,
             in_contact: false,
             min_clearance_m: f64::INFINITY,
+            near_person_s: 0.0,
             tick: 0,
             cfg,
             mission,
@@ -295,6 +297,7 @@ impl World {
                 } else {
                     1.0e6
                 },
+                near_person_s: self.near_person_s,
             }],
             people: self
                 .crowd
@@ -334,6 +337,9 @@ impl World {
         let clearance = self.crowd.nearest_distance(xy) - r;
         if clearance < self.min_clearance_m {
             self.min_clearance_m = clearance.max(0.0);
+        }
+        if clearance < ward_proto::NEAR_PERSON_M {
+            self.near_person_s += dt;
         }
         let contact = clearance <= 0.0
             || self.mission.grid.circle_collides(p.x_m, p.y_m, r)

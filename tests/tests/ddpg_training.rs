@@ -45,6 +45,7 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
         plots_dir: None,
         policy: Some(policy),
         operator: Default::default(),
+        separation: false,
     })
     .expect("evaluation runs");
     let spid = &r.controllers["spid"];

@@ -34,6 +34,7 @@ fn the_sweep_runs_every_controller_at_every_delay_and_plots_them() {
         plots_dir: Some(dir.clone()),
         policy: None,
         operator: Default::default(),
+        separation: false,
     };
     let r = ward::sweep::sweep(&cfg, &[0.0, 10.0]).expect("sweep runs");
     assert_eq!(

@@ -30,6 +30,7 @@ use crate::perception::Perception;
 use crate::progress::MissionProgress;
 use crate::pursuit::wrap_pi;
 use crate::safety::{SafeCommand, SafetyInput, SafetyLayer};
+use crate::sight::Sight;
 use crate::spid::Spid;
 use crate::surroundings::Surroundings;
 
@@ -84,9 +85,7 @@ pub struct RobotAgent {
     progress: MissionProgress,
     operator: OperatorLink,
     surroundings: Surroundings,
-    perception: Perception,
-    /// The newest depth frame, waiting for the next tick's pose.
-    pending_scan: Option<DepthScan>,
+    sight: Sight,
     /// Time of the newest body state, s.
     last_hw_s: Option<f64>,
     pub rejections: Rejections,
@@ -133,8 +132,7 @@ impl RobotAgent {
             progress: MissionProgress::default(),
             operator: OperatorLink::default(),
             surroundings: Surroundings::new(&mission),
-            perception: Perception::new(&mission, cfg.perception.clone()),
-            pending_scan: None,
+            sight: Sight::new(&mission, &cfg),
             last_hw_s: None,
             mission,
             rejections,
@@ -168,41 +166,12 @@ impl RobotAgent {
 
     /// What the depth camera shows beyond the map.
     pub fn perception(&self) -> &Perception {
-        &self.perception
+        self.sight.perception()
     }
 
-    /// A depth frame: kept for the next tick unless it has another beam count
-    /// than the camera's first frame, or is older than the newest one taken, or
-    /// than the body's state by more than the stale age.
     fn on_depth(&mut self, key: &str, env: Envelope<DepthScan>) {
-        let t = env.body.t_s;
-        let n = env.body.ranges_m.len();
-        if self.perception.beams().is_some_and(|b| b != n) {
-            let why = "depth frame with another beam count than the camera's";
-            return self
-                .rejections
-                .reject_reason(SERVICE, key, RejectReason::WrongShape, why);
-        }
-        let newest = self
-            .pending_scan
-            .as_ref()
-            .map(|s| s.t_s)
-            .or(self.perception.last_frame_s());
-        let why = if newest.is_some_and(|n| t <= n) {
-            Some("depth frame not newer than the last one")
-        } else if self
-            .last_hw_s
-            .is_some_and(|h| t + self.perception.config().stale_s < h)
-        {
-            Some("stale depth frame")
-        } else {
-            None
-        };
-        match why {
-            Some(why) => self
-                .rejections
-                .reject_reason(SERVICE, key, RejectReason::Sequence, why),
-            None => self.pending_scan = Some(env.body),
+        if let Err((reason, why)) = self.sight.on_depth(env.body, self.last_hw_s) {
+            self.rejections.reject_reason(SERVICE, key, reason, why);
         }
     }
 
@@ -269,10 +238,13 @@ impl RobotAgent {
         let mission = Arc::clone(&self.mission);
         let t = hw.t_s;
         let leg = &mission.legs[self.progress.leg()];
-        let mut steer = self
-            .cfg
-            .pursuit
-            .steer(hw.pose, &leg.path, self.progress.s_m(), v);
+        let offset_m = self
+            .sight
+            .offset_m(self.progress.leg(), self.progress.s_m());
+        let mut steer =
+            self.cfg
+                .pursuit
+                .steer_shifted(hw.pose, &leg.path, self.progress.s_m(), v, offset_m);
         self.progress.advance_to(steer.s_m);
         if self.progress.arrive(leg.path.length_m(), v, t) {
             self.controller.on_leg_end(t, out);
@@ -295,6 +267,7 @@ impl RobotAgent {
     /// What the safety layer is told about this tick.
     fn safety_input(&self, hw: &HwState, est: &Estimate) -> SafetyInput {
         let zone = self.mission.layout.zone_at([hw.pose.x_m, hw.pose.y_m]);
+        let people = self.sight.approach(hw.pose, self.cfg.safety.ssm_stop_m);
         SafetyInput {
             v_meas_mps: est.v_mps,
             accel_meas_mps2: est.accel_mps2,
@@ -307,8 +280,10 @@ impl RobotAgent {
                 hw.t_s,
             ),
             person_range_m: hw.person_range_m,
+            person_gap_m: people.gap_m,
+            person_path_m: people.path_m,
             sensor_age_s: est.sensor_age_s,
-            camera_age_s: self.perception.age_s(hw.t_s),
+            camera_age_s: self.sight.perception().age_s(hw.t_s),
             estop: self.operator.estop,
             battery_v: hw.battery_v,
         }
@@ -324,9 +299,7 @@ impl RobotAgent {
         }
         self.controller.on_tick_start(t, out);
         self.last_hw_s = Some(t);
-        if let Some(scan) = self.pending_scan.take() {
-            self.perception.on_frame(&scan, hw.pose);
-        }
+        self.sight.on_tick(hw.pose, t);
         let est = self.odometry.update(&hw, self.cfg.model.wheel_radius_m);
         self.ticks += 1;
 
@@ -348,7 +321,7 @@ impl RobotAgent {
             dwelling: self.progress.dwelling(),
             v_plan_mps: self.progress.v_plan_mps(&leg.profile),
             surroundings: &self.surroundings,
-            perception: &self.perception,
+            perception: self.sight.perception(),
         };
         // Asked every tick whatever the mode: a learned controller keeps its
         // RL steps (and their experience) going.

@@ -9,6 +9,7 @@ use crate::drive_model::DriveModel;
 use crate::perception::PerceptionConfig;
 use crate::pursuit::PurePursuit;
 use crate::safety::SafetyConfig;
+use crate::separation::SeparationConfig;
 use crate::spid::SpidGains;
 
 #[derive(Debug, Clone)]
@@ -24,6 +25,8 @@ pub struct AgentConfig {
     pub safety: SafetyConfig,
     /// What the depth camera's frames are made into ([`crate::perception`]).
     pub perception: PerceptionConfig,
+    /// The room given to people on the route ([`crate::separation`]).
+    pub separation: SeparationConfig,
     pub pursuit: PurePursuit,
     pub model: DriveModel,
     /// Lockstep: wait for these `(service, instance)` watermarks each tick.
@@ -95,6 +98,7 @@ impl AgentConfig {
             tracker: SpidGains::default(),
             safety: SafetyConfig::default(),
             perception: PerceptionConfig::default(),
+            separation: SeparationConfig::default(),
             pursuit: PurePursuit::default(),
             model: DriveModel::default(),
             lockstep_upstreams: None,

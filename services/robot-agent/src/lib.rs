@@ -5,7 +5,7 @@
 //!
 //! Pure logic lives in [`controllers`] (one module per speed controller behind
 //! one trait), [`progress`], [`odometry`], [`operator`], [`surroundings`],
-//! [`motion`], [`shared_control`], [`drive_model`], [`pursuit`], [`spid`] and [`safety`]; [`agent`] is the
+//! [`motion`], [`shared_control`], [`sight`] and [`separation`], [`drive_model`], [`pursuit`], [`spid`] and [`safety`]; [`agent`] is the
 //! task that wires them to the bus.
 
 pub mod agent;
@@ -25,7 +25,9 @@ pub mod pursuit;
 pub mod reaction;
 pub mod replay;
 pub mod safety;
+pub mod separation;
 pub mod shared_control;
+pub mod sight;
 pub mod spid;
 pub mod surroundings;
 

@@ -297,6 +297,24 @@ impl Perception {
         }
     }
 
+    /// Every tracked body's map position carried to `t_s` at its velocity, m;
+    /// none when the view is stale.
+    pub fn positions_at(&self, t_s: f64) -> Vec<[f64; 2]> {
+        if !self.fresh(t_s) {
+            return Vec::new();
+        }
+        self.bodies
+            .iter()
+            .map(|b| {
+                let dt = t_s - b.seen_s;
+                [
+                    b.pos_m[0] + b.vel_mps[0] * dt,
+                    b.pos_m[1] + b.vel_mps[1] * dt,
+                ]
+            })
+            .collect()
+    }
+
     /// Every tracked body as `(ahead, aside)` of `pose`, m, carried to `t_s`
     /// at its velocity, with its velocity along the heading, m/s; none when
     /// the view is stale.

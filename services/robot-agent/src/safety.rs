@@ -11,8 +11,12 @@
 //! 3. range (front sensor and corridor beacon ahead): cap 0 below `stop_range_m`, rising
 //!    linearly to `slow_speed_mps` at `slow_range_m`, and never above the speed that can still
 //!    stop before `stop_range_m` (reaction time + braking deceleration);
-//! 4. zone speed limit;
-//! 5. zone acceleration limit: drive above the steady-state duty is scaled back in
+//! 4. people (speed and separation, from the depth camera's tracks): a person ahead of
+//!    the robot's centre within `ssm_slow_m` caps the speed at `ssm_slow_speed_mps`;
+//!    one in its way caps it at the speed that still stops `ssm_stop_m` short of them
+//!    (0 within it); the body's people detector caps it at `person_slow_speed_mps`;
+//! 5. zone speed limit;
+//! 6. zone acceleration limit: drive above the steady-state duty is scaled back in
 //!    proportion when the measured acceleration exceeds the limit.
 //!
 //! The speed cap is enforced by a governor on the common duty,
@@ -72,6 +76,14 @@ pub struct SafetyConfig {
     pub person_slow_m: f64,
     /// The cap: a slow walking pace, m/s.
     pub person_slow_speed_mps: f64,
+    /// A tracked person ahead this close (outline to outline) stops the robot, m
+    /// (ISO 13482-style protective separation: a hand's breadth more than a touch).
+    pub ssm_stop_m: f64,
+    /// Within this of a tracked person, in any direction, the speed is capped, m
+    /// (arm's length plus a step).
+    pub ssm_slow_m: f64,
+    /// That cap, m/s (slow walking: a person brushed at this speed is not hurt).
+    pub ssm_slow_speed_mps: f64,
 }
 
 impl Default for SafetyConfig {
@@ -95,6 +107,9 @@ impl Default for SafetyConfig {
             allow_turn_when_blocked: true,
             person_slow_m: 1.0,
             person_slow_speed_mps: 0.35,
+            ssm_stop_m: 0.25,
+            ssm_slow_m: 1.0,
+            ssm_slow_speed_mps: 0.3,
         }
     }
 }
@@ -131,6 +146,14 @@ pub struct SafetyInput {
     pub beacon_range_ahead_m: Option<f64>,
     /// People detector: distance to the nearest person ahead in its warning field, m; large when nobody is seen.
     pub person_range_m: f64,
+    /// Tracked people: outline-to-outline distance to the nearest whose centre is
+    /// ahead of the robot's, m (infinite with nobody tracked, or without a camera).
+    #[serde(default = "far_m")]
+    pub person_gap_m: f64,
+    /// ...and how far the robot can drive straight on before one is within
+    /// `ssm_stop_m` of it, m (infinite: nobody in its way).
+    #[serde(default = "far_m")]
+    pub person_path_m: f64,
     /// Age of the freshest body state / localisation, s.
     pub sensor_age_s: f64,
     /// Age of the newest depth frame, s; none before the first (a robot without a camera).
@@ -139,6 +162,10 @@ pub struct SafetyInput {
     /// Operator E-stop.
     pub estop: bool,
     pub battery_v: f64,
+}
+
+fn far_m() -> f64 {
+    f64::INFINITY
 }
 
 /// A controller's proposal: common and differential duty (right = duty + diff,
@@ -233,6 +260,29 @@ impl SafetyLayer {
         self.config.range_slow_zone().cap_mps(range_m)
     }
 
+    /// Speed allowed by the tracked people: `ssm_slow_speed_mps` with one within
+    /// `gap_m < ssm_slow_m` ahead, and never above the speed from which the robot
+    /// stops within the `path_m` it can drive before one is `ssm_stop_m` away,
+    /// `v·t_r + v²/(2a) = path` (+∞: nobody; NaN or negative: no room at all).
+    pub fn separation_cap_mps(&self, gap_m: f64, path_m: f64) -> f64 {
+        let c = &self.config;
+        let slow = if gap_m.is_nan() || gap_m < c.ssm_slow_m {
+            c.ssm_slow_speed_mps.max(0.0)
+        } else {
+            f64::INFINITY
+        };
+        if path_m == f64::INFINITY {
+            return slow;
+        }
+        let room = path_m;
+        if !(room > 0.0) {
+            return 0.0;
+        }
+        let (a, tr) = (c.brake_decel_mps2.max(0.1), c.reaction_time_s.max(0.0));
+        let stop = -a * tr + ((a * tr).powi(2) + 2.0 * a * room).sqrt();
+        slow.min(stop)
+    }
+
     /// Speed allowed with a person `gap_m` ahead in the warning field: people
     /// may step sideways into the robot's path, so near them it slows to a
     /// walking pace; stopping for someone actually in the way is the range rule's job.
@@ -268,7 +318,9 @@ impl SafetyLayer {
             range_m = range_m.min(b.max(0.0));
         }
         let range_cap = self.range_cap_mps(range_m);
-        let person_cap = self.person_cap_mps(input.person_range_m);
+        let person_cap = self
+            .person_cap_mps(input.person_range_m)
+            .min(self.separation_cap_mps(input.person_gap_m, input.person_path_m));
         let age = input.sensor_age_s;
         let camera_stale = input
             .camera_age_s

@@ -655,6 +655,8 @@ fn clear_input() -> SafetyInput {
         front_range_m: 10.0,
         beacon_range_ahead_m: None,
         person_range_m: 100.0,
+        person_gap_m: f64::INFINITY,
+        person_path_m: f64::INFINITY,
         sensor_age_s: 0.05,
         camera_age_s: None,
         estop: false,
@@ -679,6 +681,7 @@ fn random_input(rng: &mut Rng) -> SafetyInput {
     let age = rng.range(0.0, 2.5);
     let b = rng.range(0.0, 4.0);
     let bv = rng.range(20.0, 26.0);
+    let g = rng.range(0.0, 3.0);
     SafetyInput {
         v_meas_mps: pick(rng, v),
         accel_meas_mps2: pick(rng, a),
@@ -691,6 +694,16 @@ fn random_input(rng: &mut Rng) -> SafetyInput {
             None
         },
         person_range_m: 100.0,
+        person_gap_m: if rng.unit() < 0.5 {
+            pick(rng, g)
+        } else {
+            f64::INFINITY
+        },
+        person_path_m: if rng.unit() < 0.5 {
+            pick(rng, g - 0.3)
+        } else {
+            f64::INFINITY
+        },
         sensor_age_s: pick(rng, age),
         camera_age_s: None,
         estop: rng.unit() < 0.1,
@@ -804,14 +817,27 @@ fn run_capped(
     tau_s: f64,
     secs: f64,
 ) -> (f64, f64, Vec<SafeCommand>) {
+    let (max_v, final_v, cmds, _) = run_capped_to(input_at, duty, tau_s, secs);
+    (max_v, final_v, cmds)
+}
+
+/// Closed loop under the safety layer; `input_at(t_s, x_m)` sees the distance
+/// driven so far. Returns the top and final speed, the commands and the distance.
+fn run_capped_to(
+    input_at: impl Fn(f64, f64) -> SafetyInput,
+    duty: f64,
+    tau_s: f64,
+    secs: f64,
+) -> (f64, f64, Vec<SafeCommand>, f64) {
     let layer = SafetyLayer::default();
     let mut rng = Rng(7);
     let mut plant = Plant::new(tau_s);
     let (mut v_meas, mut a_meas) = (0.0, 0.0);
     let mut max_v: f64 = 0.0;
+    let mut x = 0.0;
     let mut cmds = Vec::new();
     for k in 0..(secs / DT_S) as usize {
-        let mut inp = input_at(k as f64 * DT_S, v_meas);
+        let mut inp = input_at(k as f64 * DT_S, x);
         inp.v_meas_mps = v_meas;
         inp.accel_meas_mps2 = a_meas;
         inp.battery_v = plant.battery_v;
@@ -823,17 +849,67 @@ fn run_capped(
             },
         );
         (v_meas, a_meas) = plant.step(cmd.duty(), cmd.brake, &mut rng);
+        x += plant.v * DT_S;
         max_v = max_v.max(plant.v);
         cmds.push(cmd);
     }
-    (max_v, plant.v, cmds)
+    (max_v, plant.v, cmds, x)
+}
+
+#[test]
+fn a_tracked_person_slows_the_robot_and_one_ahead_stops_it_short() {
+    let layer = SafetyLayer::default();
+    let c = &layer.config;
+    let inf = f64::INFINITY;
+    assert_eq!(layer.separation_cap_mps(inf, inf), inf);
+    assert_eq!(layer.separation_cap_mps(2.0, inf), inf);
+    // Near but not in the way: walking pace, never a stop.
+    assert_eq!(layer.separation_cap_mps(0.3, inf), c.ssm_slow_speed_mps);
+    assert_eq!(layer.separation_cap_mps(2.0, 5.0), inf);
+    // 5 cm to go before the stop distance: the speed that stops in 5 cm.
+    let v = layer.separation_cap_mps(0.3, 0.05);
+    let (a, tr) = (c.brake_decel_mps2, c.reaction_time_s);
+    assert!(v > 0.0 && v < c.ssm_slow_speed_mps, "{v}");
+    assert!((v * tr + v * v / (2.0 * a) - 0.05).abs() < 1e-12, "{v}");
+    for p in [0.0, -1.0, f64::NAN, f64::NEG_INFINITY] {
+        assert_eq!(layer.separation_cap_mps(0.1, p), 0.0, "path {p}");
+    }
+    assert_eq!(
+        layer.separation_cap_mps(f64::NAN, inf),
+        c.ssm_slow_speed_mps
+    );
+    // Closed loop: someone stands 3 m ahead of the robot's front; it slows to the
+    // separation cap and stops with more than `ssm_stop_m` to spare.
+    let inp = |_t: f64, x: f64| {
+        let gap = 3.0 - x;
+        SafetyInput {
+            person_gap_m: gap,
+            person_path_m: gap - 0.25,
+            ..clear_input()
+        }
+    };
+    let (_, final_v, cmds, x) = run_capped_to(inp, 0.9, 0.085, 12.0);
+    assert_eq!(final_v, 0.0);
+    assert!(
+        3.0 - x >= c.ssm_stop_m - 1e-9,
+        "stopped {:.3} m short",
+        3.0 - x
+    );
+    assert!(
+        3.0 - x < c.ssm_stop_m + 0.1,
+        "stopped {:.3} m short",
+        3.0 - x
+    );
+    assert!(cmds
+        .last()
+        .is_some_and(|c| c.limit == SafetyLimit::PersonNear));
 }
 
 #[test]
 fn zone_cap_holds_in_closed_loop() {
     for tau in [0.085, 0.4] {
         for limit in [0.3, 0.5, 0.9] {
-            let inp = move |_t: f64, _v: f64| SafetyInput {
+            let inp = move |_t: f64, _x: f64| SafetyInput {
                 zone_speed_limit_mps: limit,
                 zone_accel_limit_mps2: 5.0,
                 ..clear_input()
@@ -855,7 +931,7 @@ fn zone_cap_holds_in_closed_loop() {
         }
     }
     // Entering a slower zone while at speed: decelerates without reversing.
-    let inp = |t: f64, _v: f64| SafetyInput {
+    let inp = |t: f64, _x: f64| SafetyInput {
         zone_speed_limit_mps: if t < 8.0 { 1.2 } else { 0.4 },
         zone_accel_limit_mps2: 5.0,
         ..clear_input()
@@ -889,7 +965,7 @@ fn accel_limit_backs_off() {
         "turn kept"
     );
     // In closed loop the rule engages.
-    let inp = |_t: f64, _v: f64| SafetyInput {
+    let inp = |_t: f64, _x: f64| SafetyInput {
         zone_accel_limit_mps2: 0.5,
         ..clear_input()
     };
@@ -917,7 +993,7 @@ fn a_camera_that_falls_silent_slows_the_robot_but_none_at_all_does_not() {
     inp.sensor_age_s = 1.0;
     assert!((layer.apply(&inp, full).v_cap_mps - 0.2).abs() < 1e-12);
     // In closed loop from 1 m/s the speed settles under the cap.
-    let inp = |t: f64, _v: f64| SafetyInput {
+    let inp = |t: f64, _x: f64| SafetyInput {
         camera_age_s: Some(if t < 2.0 { 0.05 } else { t - 2.0 }),
         ..clear_input()
     };
@@ -946,7 +1022,7 @@ fn stale_data_slows_then_stops() {
     inp.v_meas_mps = f64::NAN;
     assert!(layer.apply(&inp, full).brake);
     // Closed loop: data goes stale at 5 s; slows to ≤ 0.2 (+3 cm/s) then stops by brake.
-    let inp = |t: f64, _v: f64| SafetyInput {
+    let inp = |t: f64, _x: f64| SafetyInput {
         person_range_m: 100.0,
         sensor_age_s: if t < 5.0 { 0.05 } else { t - 5.0 },
         camera_age_s: None,

@@ -55,6 +55,8 @@ pub struct TickRecord {
     pub v_plan_mps: f64,
     pub collisions: u32,
     pub clearance_m: f64,
+    /// Time so far within `NEAR_PERSON_M` of a person, s.
+    pub near_person_s: f64,
     pub goals_reached: u32,
 }
 
@@ -171,6 +173,7 @@ impl SimTask {
                     v_plan_mps: intent.v_plan_mps,
                     collisions: r.collisions,
                     clearance_m: r.min_clearance_m,
+                    near_person_s: r.near_person_s,
                     goals_reached: self.goals,
                 });
             }

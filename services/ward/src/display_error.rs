@@ -113,6 +113,7 @@ mod tests {
             v_plan_mps: 1.0,
             collisions: 0,
             clearance_m: 1.0,
+            near_person_s: 0.0,
             goals_reached: 0,
         }
     }

@@ -50,9 +50,11 @@ pub struct EvalConfig {
     /// What `ddpg` identifies of the operator (the robot agent's default: all);
     /// a training run has its own setting (`TrainConfig::operator`).
     pub operator: ward_robot_agent::config::OperatorModel,
+    /// The robot keeps clear of people (`ward_robot_agent::separation`).
+    pub separation: bool,
 }
 
-/// `t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,v_plan_mps,collisions,clearance_m,goals_reached` per tick.
+/// `t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,v_plan_mps,collisions,clearance_m,near_person_s,goals_reached` per tick.
 pub fn write_trace_csv(
     path: &std::path::Path,
     trace: &[ward_sim_service::TickRecord],
@@ -61,12 +63,12 @@ pub fn write_trace_csv(
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
     writeln!(
         f,
-        "t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,v_plan_mps,collisions,clearance_m,goals_reached"
+        "t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,v_plan_mps,collisions,clearance_m,near_person_s,goals_reached"
     )?;
     for r in trace {
         writeln!(
             f,
-            "{:.1},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{},{:.3},{}",
+            "{:.1},{:.3},{:.3},{:.3},{:.4},{:.4},{:.4},{},{:.3},{:.1},{}",
             r.t_s,
             r.x_m,
             r.y_m,
@@ -76,6 +78,7 @@ pub fn write_trace_csv(
             r.v_plan_mps,
             r.collisions,
             r.clearance_m,
+            r.near_person_s,
             r.goals_reached
         )?;
     }
@@ -297,6 +300,7 @@ pub fn evaluate(
         sc.spid = cfg.spid.clone();
         sc.policy = arm.policy.clone();
         sc.operator = cfg.operator;
+        sc.separation = cfg.separation;
         let (trace, predictions) = sc
             .run_inproc_predicted(Arc::clone(&mission), true)
             .map_err(|e| format!("{label} seed {seed} delay {delay}: {e:#}"))?;

@@ -31,6 +31,8 @@ pub struct TrialMetrics {
     pub collisions: u32,
     pub goals_reached: u32,
     pub min_clearance_m: f64,
+    /// Time within `NEAR_PERSON_M` (0.5 m) of a person's outline, s.
+    pub near_person_s: f64,
     pub samples: usize,
     pub distance_m: f64,
     /// The operator's predictive display against the truth (evaluation runs).
@@ -128,6 +130,7 @@ pub fn trial_metrics(seed: u64, trace: &[TickRecord]) -> TrialMetrics {
         collisions: last.map_or(0, |r| r.collisions),
         goals_reached: last.map_or(0, |r| r.goals_reached),
         min_clearance_m: last.map_or(0.0, |r| r.clearance_m),
+        near_person_s: last.map_or(0.0, |r| r.near_person_s),
         samples: all.samples,
         distance_m,
         display: None,
@@ -200,6 +203,7 @@ mod tests {
             v_plan_mps: vref,
             collisions: 0,
             clearance_m: 1.0,
+            near_person_s: 0.0,
             goals_reached: 0,
         }
     }

@@ -33,6 +33,8 @@ pub struct ControllerReport {
     /// Total over all trials.
     pub goals_reached: u32,
     pub min_clearance_m: f64,
+    /// Mean time per trial within 0.5 m of a person, s.
+    pub near_person_s: f64,
     /// The operator's predictive display against the truth, over every trial's predictions.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub display: Option<DisplayError>,
@@ -96,6 +98,7 @@ pub(crate) fn summarise(per: Vec<TrialMetrics>, train_seed: Option<u64>) -> Cont
         collisions: per.iter().map(|t| t.collisions).sum(),
         goals_reached: per.iter().map(|t| t.goals_reached).sum(),
         min_clearance_m: minf(&|t| t.min_clearance_m),
+        near_person_s: mean(per.iter().map(|t| t.near_person_s)),
         display: DisplayError::of(per.iter().flat_map(|t| &t.display_errors)),
         best: Best {
             n_error: minf(&|t| t.n_error),
@@ -139,6 +142,7 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
                     .clone()
                     .map(|t| t.min_clearance_m)
                     .fold(f64::INFINITY, f64::min),
+                near_person_s: avg(&|t| t.near_person_s, i),
                 samples: per_seed[0].per_trial[i].samples,
                 distance_m: avg(&|t| t.distance_m, i),
                 display: None,

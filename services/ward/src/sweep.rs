@@ -25,6 +25,8 @@ pub struct SweepEntry {
     /// Total over all trials (and training seeds).
     pub collisions: u32,
     pub min_clearance_m: f64,
+    /// Mean time per trial within 0.5 m of a person, s.
+    pub near_person_s: f64,
     /// A learned controller: its n_error over the training seeds.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub n_error_over_train_seeds: Option<MinMeanMax>,
@@ -55,6 +57,7 @@ impl SweepEntry {
             std_diff: c.std_diff,
             collisions: c.collisions,
             min_clearance_m: c.min_clearance_m,
+            near_person_s: c.near_person_s,
             n_error_over_train_seeds: spread(|r| r.n_error),
             mean_abs_diff_over_train_seeds: spread(|r| r.mean_abs_diff),
             display: c.display,

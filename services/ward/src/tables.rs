@@ -19,7 +19,7 @@ pub fn table(r: &EvalReport) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<8} {:>8} {:>8} {:>8} | {:>8} {:>8} | {:>8} {:>8} | {:>5} {:>5} {:>7} | {:>8} {:>8}",
+        "{:<8} {:>8} {:>8} {:>8} | {:>8} {:>8} | {:>8} {:>8} | {:>5} {:>5} {:>7} {:>7} | {:>8} {:>8}",
         "ctrl",
         "n_error",
         "mean",
@@ -31,13 +31,14 @@ pub fn table(r: &EvalReport) -> String {
         "coll",
         "goals",
         "clear_m",
+        "near_s",
         "best_ne",
         "best_mn"
     );
     let row = |s: &mut String, name: &str, c: &ControllerReport| {
         let _ = writeln!(
             s,
-            "{:<8} {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} | {:>8.3} {:>8.3} | {:>5} {:>5} {:>7.2} | {:>8.0} {:>8.3}",
+            "{:<8} {:>8.3} {:>8.3} {:>8.3} | {:>8.3} {:>8.3} | {:>8.3} {:>8.3} | {:>5} {:>5} {:>7.2} {:>7.1} | {:>8.0} {:>8.3}",
             name,
             c.n_error,
             c.mean_abs_diff,
@@ -49,6 +50,7 @@ pub fn table(r: &EvalReport) -> String {
             c.collisions,
             c.goals_reached,
             c.min_clearance_m,
+            c.near_person_s,
             c.best.n_error,
             c.best.mean_abs_diff
         );

@@ -53,6 +53,8 @@ pub struct Trial {
     pub agent_state_dir: Option<std::path::PathBuf>,
     /// `ddpg`: what it identifies of the operator from the late commands (default: all).
     pub operator: ward_robot_agent::config::OperatorModel,
+    /// The robot keeps clear of people (`ward_robot_agent::separation`).
+    pub separation: bool,
 }
 
 impl Trial {
@@ -79,6 +81,7 @@ impl Trial {
             policy_store: None,
             agent_state_dir: None,
             operator: Default::default(),
+            separation: false,
         }
     }
 
@@ -175,6 +178,7 @@ impl Trial {
         acfg.initial_policy = self.policy.clone();
         acfg.policy_store = self.policy_store.clone();
         acfg.operator = self.operator;
+        acfg.separation.enabled = self.separation;
         if let Some(d) = &self.agent_state_dir {
             acfg.policy_store = Some(d.join("policy.json"));
             acfg.experience_spool = Some(d.join("experience"));

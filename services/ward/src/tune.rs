@@ -82,6 +82,7 @@ pub fn tune(
                     plots_dir: None,
                     policy: None,
                     operator: Default::default(),
+                    separation: false,
                 })?;
                 let c = r
                     .controllers

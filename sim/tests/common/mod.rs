@@ -22,6 +22,7 @@ pub fn robot_on_path(tick: u64, t_s: f64, path: &Path, s_m: f64, v_mps: f64) -> 
             omega_radps: 0.0,
             collisions: 0,
             min_clearance_m: f64::INFINITY,
+            near_person_s: 0.0,
         }],
         people: vec![],
         doors: vec![],

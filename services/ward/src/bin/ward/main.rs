@@ -171,6 +171,7 @@ fn main() -> anyhow::Result<()> {
                     None => None,
                 },
                 operator: a.learner.operator(),
+                separation: a.separation,
             };
             if a.delay_sweep.is_empty() {
                 let report = eval::run(&cfg)?;

@@ -51,6 +51,10 @@ pub(crate) struct EvalArgs {
     /// Write every trial's trace as CSV into this folder.
     #[arg(long)]
     pub(crate) trace_dir: Option<std::path::PathBuf>,
+    /// Keep clear of people: the speed cap falls with the distance to the tracked
+    /// person ahead, and the robot shifts aside on the route to give room.
+    #[arg(long)]
+    pub(crate) separation: bool,
     /// Train `ddpg` online in the loop for this many episodes (mission legs)
     /// before evaluating it (learner and robot agent as deployed, exploring).
     #[arg(long)]
