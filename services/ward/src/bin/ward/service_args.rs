@@ -128,6 +128,10 @@ pub(crate) struct Common {
     /// 500 s of driving; the chaos test lowers it so faults hit a robot driving `ddpg`).
     #[arg(long, env = "WARD_LEARNER_WARMUP_TRANSITIONS")]
     pub(crate) learner_warmup_transitions: Option<u64>,
+    /// Robot agent: keep clear of the people the camera tracks (a speed cap that
+    /// falls with the distance to the person ahead, and a shift aside on the route).
+    #[arg(long, env = "WARD_SEPARATION")]
+    pub(crate) separation: bool,
 }
 
 #[derive(Args)]
@@ -226,6 +230,7 @@ pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
     s.spid = spid_gains(&c.spid_gains, &s.world)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
     s.agent_state_dir = c.agent_state_dir.clone();
+    s.separation = c.separation;
     let mut lc = ward::train::learner_config();
     lc.publish_every_updates = c.publish_every_updates;
     if let Some(n) = c.learner_warmup_transitions {
