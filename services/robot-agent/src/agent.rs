@@ -238,13 +238,10 @@ impl RobotAgent {
         let mission = Arc::clone(&self.mission);
         let t = hw.t_s;
         let leg = &mission.legs[self.progress.leg()];
-        let offset_m = self
-            .sight
-            .offset_m(self.progress.leg(), self.progress.s_m());
-        let mut steer =
-            self.cfg
-                .pursuit
-                .steer_shifted(hw.pose, &leg.path, self.progress.s_m(), v, offset_m);
+        let mut steer = self
+            .cfg
+            .pursuit
+            .steer(hw.pose, &leg.path, self.progress.s_m(), v);
         self.progress.advance_to(steer.s_m);
         if self.progress.arrive(leg.path.length_m(), v, t) {
             self.controller.on_leg_end(t, out);

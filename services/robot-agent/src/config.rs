@@ -25,7 +25,7 @@ pub struct AgentConfig {
     pub safety: SafetyConfig,
     /// What the depth camera's frames are made into ([`crate::perception`]).
     pub perception: PerceptionConfig,
-    /// The room given to people on the route ([`crate::separation`]).
+    /// Whether the people the camera tracks cap the speed ([`crate::separation`]).
     pub separation: SeparationConfig,
     pub pursuit: PurePursuit,
     pub model: DriveModel,

@@ -89,21 +89,6 @@ impl PurePursuit {
     /// (a non-finite hint searches the whole path). An empty or degenerate path, or a
     /// non-finite pose, gives a zero command.
     pub fn steer(&self, pose: Pose2, path: &Path, s_hint_m: f64, v_mps: f64) -> Steer {
-        self.steer_shifted(pose, path, s_hint_m, v_mps, 0.0)
-    }
-
-    /// [`PurePursuit::steer`] on the route shifted `offset_m` to its left (a
-    /// local offset, e.g. to give a person room): the aim point is moved
-    /// sideways and the lateral error is measured from the shifted line.
-    pub fn steer_shifted(
-        &self,
-        pose: Pose2,
-        path: &Path,
-        s_hint_m: f64,
-        v_mps: f64,
-        offset_m: f64,
-    ) -> Steer {
-        let offset_m = if offset_m.is_finite() { offset_m } else { 0.0 };
         let finite = pose.x_m.is_finite() && pose.y_m.is_finite() && pose.theta_rad.is_finite();
         if path.points_m.len() < 2 || !finite {
             return Steer::default();
@@ -119,7 +104,7 @@ impl PurePursuit {
         // Lateral and heading error at the projection.
         let q = path.point_at(s);
         let h = path.heading_at(s);
-        let lateral = -(p[0] - q[0]) * h.sin() + (p[1] - q[1]) * h.cos() - offset_m;
+        let lateral = -(p[0] - q[0]) * h.sin() + (p[1] - q[1]) * h.cos();
         let heading_error = wrap_pi(h - pose.theta_rad);
 
         // Lookahead: speed-scheduled, shortened by the sharpest curvature within reach.
@@ -134,11 +119,6 @@ impl PurePursuit {
         let lookahead = (base / shrink).max(self.corner_lookahead_min_m.min(base));
 
         let target = path.lookahead_point(s, lookahead);
-        let h_target = path.heading_at(s + lookahead);
-        let target = [
-            target[0] - offset_m * h_target.sin(),
-            target[1] + offset_m * h_target.cos(),
-        ];
         let (dx, dy) = (target[0] - p[0], target[1] - p[1]);
         let (c, sn) = (pose.theta_rad.cos(), pose.theta_rad.sin());
         let y_local = -sn * dx + c * dy;

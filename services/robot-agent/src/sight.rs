@@ -1,9 +1,8 @@
 //! What the robot sees beyond its body's own sensors, and what it does with
-//! it: depth frames checked and made into tracked bodies ([`Perception`]), the
-//! gaps from the robot to them (for the safety layer's separation rule) and
-//! the route offset that gives them room ([`Offsetter`]). Every body the
-//! camera tracks off the map is taken for a person: the ward has no other
-//! moving thing, and a parked trolley deserves the same room.
+//! it: depth frames checked and made into tracked bodies ([`Perception`]), and
+//! how near they are to the robot (for the safety layer's separation rule).
+//! Every body the camera tracks off the map is taken for a person: the ward
+//! has no other moving thing, and a parked trolley deserves the same care.
 
 use std::sync::Arc;
 
@@ -12,14 +11,13 @@ use ward_proto::{DepthScan, Pose2, RejectReason};
 
 use crate::config::AgentConfig;
 use crate::perception::Perception;
-use crate::separation::{Approach, Offsetter, PersonNear};
+use crate::separation::{Approach, PersonNear};
 
 #[derive(Debug)]
 pub struct Sight {
     perception: Perception,
     /// The newest depth frame, waiting for the next tick's pose.
     pending: Option<DepthScan>,
-    offsetter: Offsetter,
     robot_radius_m: f64,
     /// The people tracked, as of this tick.
     people: Vec<PersonNear>,
@@ -32,11 +30,6 @@ impl Sight {
         Sight {
             perception: Perception::new(mission, cfg.perception.clone()),
             pending: None,
-            offsetter: Offsetter::new(
-                Arc::clone(mission),
-                cfg.separation.clone(),
-                cfg.perception.body_radius_m,
-            ),
             robot_radius_m: mission.layout.robot_radius_m,
             people: Vec::new(),
             separation: cfg.separation.enabled,
@@ -106,10 +99,5 @@ impl Sight {
             return Approach::NONE;
         }
         Approach::of(pose, self.robot_radius_m, stop_m, &self.people)
-    }
-
-    /// The route offset for this tick, on leg `leg` at arc length `s_m`, m.
-    pub fn offset_m(&mut self, leg: usize, s_m: f64) -> f64 {
-        self.offsetter.update(leg, s_m, &self.people)
     }
 }

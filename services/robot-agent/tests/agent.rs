@@ -287,3 +287,74 @@ fn depth_frames_are_checked_counted_and_watched() {
     );
     assert_ne!(safety(&mut out).0, SafetyLimit::StaleSensors);
 }
+
+/// A frame from the body at `pose` that sees one person of radius 0.25 m at
+/// `person` and nothing else within range (every other beam at the maximum).
+fn frame_with_person(tick: u64, t_s: f64, pose: Pose2, person: [f64; 2]) -> ward_proto::DepthScan {
+    let mut f = depth(tick, t_s, 88, 8.0);
+    let o = [
+        pose.x_m + f.mount_ahead_m * pose.theta_rad.cos(),
+        pose.y_m + f.mount_ahead_m * pose.theta_rad.sin(),
+    ];
+    for i in 0..f.ranges_m.len() {
+        let th = pose.theta_rad + f.angle_min_rad + f.angle_step_rad * i as f64;
+        let d = [th.cos(), th.sin()];
+        let oc = [person[0] - o[0], person[1] - o[1]];
+        let b = oc[0] * d[0] + oc[1] * d[1];
+        let disc = b * b - (oc[0] * oc[0] + oc[1] * oc[1] - 0.25 * 0.25);
+        if b > 0.0 && disc >= 0.0 {
+            f.ranges_m[i] = (b - disc.sqrt()) as f32;
+        }
+    }
+    f
+}
+
+#[test]
+fn with_separation_on_a_person_the_camera_sees_in_the_way_caps_the_speed() {
+    let mission = Mission::embedded_ward();
+    let keys = Keys::new(id("gh1"));
+    let (hw_key, depth_key) = (keys.hw_state(&id("r1")), keys.hw_depth(&id("r1")));
+    let run = |separation: bool| {
+        let mut cfg = AgentConfig::new(id("gh1"), id("r1"), ControllerKind::Spid);
+        cfg.separation.enabled = separation;
+        let mut agent = RobotAgent::new(cfg, mission.clone()).expect("agent");
+        let mut out = Outbox::new(agent.id());
+        let mut last = None;
+        // Long enough for the speed target to ramp down to the cap.
+        for k in 0..20u64 {
+            let hw = hw_on_leg(&mission, 0, 40.0, 0.5, k);
+            // Someone standing 0.85 m ahead of the robot's centre, in its way:
+            // 5 cm to go before the 0.25 m stop distance.
+            let (c, s) = (hw.pose.theta_rad.cos(), hw.pose.theta_rad.sin());
+            let person = [hw.pose.x_m + 0.85 * c, hw.pose.y_m + 0.85 * s];
+            let f = frame_with_person(k, hw.t_s, hw.pose, person);
+            agent.on_message(&depth_key, &encode("sim/main", k, 0.0, &f), &mut out);
+            agent.on_message(&hw_key, &encode("sim/main", k, 0.0, &hw), &mut out);
+            last = out
+                .drain()
+                .filter(|o| o.key == keys.robot_telemetry(&id("r1")))
+                .map(|o| {
+                    decode::<Telemetry>(&o.key, &o.payload)
+                        .expect("telemetry")
+                        .body
+                })
+                .last();
+        }
+        assert_eq!(agent.rejections.total(), 0);
+        assert!(
+            !agent.perception().bodies().is_empty(),
+            "the person is tracked"
+        );
+        last.expect("telemetry sent")
+    };
+    let (on, off) = (run(true), run(false));
+    assert_eq!(on.safety, SafetyLimit::PersonNear);
+    assert_ne!(off.safety, SafetyLimit::PersonNear);
+    // The body still reports 0.5 m/s, so the target ramps down from there.
+    assert!(
+        on.v_target_mps < 0.3 && on.v_target_mps < off.v_target_mps - 0.1,
+        "with separation {} m/s, without {} m/s",
+        on.v_target_mps,
+        off.v_target_mps
+    );
+}

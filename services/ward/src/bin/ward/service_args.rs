@@ -128,8 +128,8 @@ pub(crate) struct Common {
     /// 500 s of driving; the chaos test lowers it so faults hit a robot driving `ddpg`).
     #[arg(long, env = "WARD_LEARNER_WARMUP_TRANSITIONS")]
     pub(crate) learner_warmup_transitions: Option<u64>,
-    /// Robot agent: keep clear of the people the camera tracks (a speed cap that
-    /// falls with the distance to the person ahead, and a shift aside on the route).
+    /// Robot agent: keep clear of the people the camera tracks (walking pace within
+    /// 1 m of a person ahead, a stop 0.25 m short of one in the way).
     #[arg(long, env = "WARD_SEPARATION")]
     pub(crate) separation: bool,
 }

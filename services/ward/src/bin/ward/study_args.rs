@@ -51,8 +51,8 @@ pub(crate) struct EvalArgs {
     /// Write every trial's trace as CSV into this folder.
     #[arg(long)]
     pub(crate) trace_dir: Option<std::path::PathBuf>,
-    /// Keep clear of people: the speed cap falls with the distance to the tracked
-    /// person ahead, and the robot shifts aside on the route to give room.
+    /// Keep clear of people: walking pace within 1 m of a person the camera tracks
+    /// ahead, and a stop 0.25 m short of one in the way (`SafetyConfig::ssm_*`).
     #[arg(long)]
     pub(crate) separation: bool,
     /// Train `ddpg` online in the loop for this many episodes (mission legs)
