@@ -79,8 +79,8 @@ pub struct SafetyConfig {
     /// A tracked person ahead this close (outline to outline) stops the robot, m
     /// (ISO 13482-style protective separation: a hand's breadth more than a touch).
     pub ssm_stop_m: f64,
-    /// Within this of a tracked person, in any direction, the speed is capped, m
-    /// (arm's length plus a step).
+    /// Within this of a tracked person ahead of the robot's centre the speed is
+    /// capped, m (arm's length plus a step).
     pub ssm_slow_m: f64,
     /// That cap, m/s (slow walking: a person brushed at this speed is not hurt).
     pub ssm_slow_speed_mps: f64,
@@ -274,12 +274,15 @@ impl SafetyLayer {
         if path_m == f64::INFINITY {
             return slow;
         }
-        let room = path_m;
-        if !(room > 0.0) {
-            return 0.0;
+        // The range rule's stopping-distance cap, with the stop distance already
+        // taken off the path.
+        let stop = ward_nav::RangeSlowZone {
+            stop_range_m: 0.0,
+            slow_range_m: 0.0,
+            slow_speed_mps: f64::INFINITY,
+            ..c.range_slow_zone()
         }
-        let (a, tr) = (c.brake_decel_mps2.max(0.1), c.reaction_time_s.max(0.0));
-        let stop = -a * tr + ((a * tr).powi(2) + 2.0 * a * room).sqrt();
+        .cap_mps(path_m);
         slow.min(stop)
     }
 

@@ -77,11 +77,14 @@ impl Sight {
         Ok(())
     }
 
-    /// The tick's view: the pending frame taken from this tick's pose, and the
-    /// tracked bodies carried to `t_s` (none when the view is stale).
+    /// The tick's view: the pending frame taken from this tick's pose, and (with
+    /// separation on) the tracked bodies carried to `t_s` (none when the view is stale).
     pub fn on_tick(&mut self, pose: Pose2, t_s: f64) {
         if let Some(scan) = self.pending.take() {
             self.perception.on_frame(&scan, pose);
+        }
+        if !self.separation {
+            return;
         }
         let radius_m = self.perception.config().body_radius_m;
         self.people = self
