@@ -37,6 +37,12 @@ pub enum DelayBase {
         start_s: f64,
         duration_s: f64,
     },
+    /// Each of `delays_s` in turn for `every_s`, from t = 0, over and over: one
+    /// trial that meets every delay (a policy trained on it serves them all).
+    Cycle {
+        every_s: f64,
+        delays_s: Vec<f64>,
+    },
 }
 
 impl DelayBase {
@@ -44,6 +50,17 @@ impl DelayBase {
     pub fn at(&self, t_s: f64) -> f64 {
         match *self {
             DelayBase::Constant { delay_s } => delay_s,
+            DelayBase::Cycle {
+                every_s,
+                ref delays_s,
+            } => {
+                let n = delays_s.len();
+                if n == 0 || !(every_s > 0.0) {
+                    return delays_s.first().copied().unwrap_or(0.0);
+                }
+                let k = (t_s.max(0.0) / every_s).floor() as usize % n;
+                delays_s[k]
+            }
             DelayBase::Ramp {
                 from_s,
                 to_s,
@@ -114,7 +131,7 @@ impl Default for DelayProfile {
 pub enum NetemError {
     #[error("empty delay spec")]
     Empty,
-    #[error("unknown delay spec item `{0}` (expected a number, constant:, ramp:, jitter:, loss:, spikes:, outage: or reorder)")]
+    #[error("unknown delay spec item `{0}` (expected a number, constant:, ramp:, cycle:, jitter:, loss:, spikes:, outage: or reorder)")]
     UnknownItem(String),
     #[error("`{item}` takes {expected} numeric field(s), got {got}")]
     Arity {
@@ -169,6 +186,27 @@ impl DelayProfile {
                 (0.0..=MAX_DELAY_S).contains(&delay_s),
                 delay_range,
             )?,
+            DelayBase::Cycle {
+                every_s,
+                ref delays_s,
+            } => {
+                check("cycle every_s", every_s, every_s > 0.0, "> 0")?;
+                if delays_s.is_empty() {
+                    return Err(NetemError::Arity {
+                        item: "cycle".into(),
+                        expected: "2 or more",
+                        got: 1,
+                    });
+                }
+                for &d in delays_s {
+                    check(
+                        "cycle delay_s",
+                        d,
+                        (0.0..=MAX_DELAY_S).contains(&d),
+                        delay_range,
+                    )?;
+                }
+            }
             DelayBase::Ramp {
                 from_s,
                 to_s,
@@ -257,7 +295,8 @@ fn parse_fields<const N: usize>(
     Ok(out)
 }
 
-/// Compact CLI syntax: a base — `30`, `constant:30`, `ramp:FROM:TO:OVER[:START]` —
+/// Compact CLI syntax: a base — `30`, `constant:30`, `ramp:FROM:TO:OVER[:START]`,
+/// `cycle:EVERY:D1:D2:…` —
 /// then optional comma-separated modifiers: `jitter:STD`, `loss:P`,
 /// `spikes:RATE:EXTRA:LEN`, `outage:START:DUR` (repeatable), `reorder`.
 /// All times in seconds. Example: `ramp:0:30:600,jitter:0.5,loss:0.2,outage:300:60`.
@@ -298,6 +337,21 @@ impl FromStr for DelayProfile {
                     }
                 }
             },
+            "cycle" => {
+                if parts.len() < 3 {
+                    return Err(NetemError::Arity {
+                        item: base_item.to_string(),
+                        expected: "2 or more",
+                        got: parts.len() - 1,
+                    });
+                }
+                let every_s = parse_num(base_item, parts[1])?;
+                let delays_s = parts[2..]
+                    .iter()
+                    .map(|v| parse_num(base_item, v))
+                    .collect::<Result<Vec<_>, _>>()?;
+                DelayBase::Cycle { every_s, delays_s }
+            }
             _ if parts.len() == 1 && parts[0].parse::<f64>().is_ok() => DelayBase::Constant {
                 delay_s: parse_num(base_item, parts[0])?,
             },
@@ -368,6 +422,15 @@ impl fmt::Display for DelayProfile {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.base {
             DelayBase::Constant { delay_s } => write!(f, "constant:{delay_s}")?,
+            DelayBase::Cycle {
+                every_s,
+                ref delays_s,
+            } => {
+                write!(f, "cycle:{every_s}")?;
+                for d in delays_s {
+                    write!(f, ":{d}")?;
+                }
+            }
             DelayBase::Ramp {
                 from_s,
                 to_s,

@@ -225,6 +225,7 @@ fn parse_round_trips() {
         "constant:0.25",
         "ramp:0:30:600",
         "ramp:5:30:600:120",
+        "cycle:300:0:0.5:30:60,jitter:0.5,outage:600:120",
         "30,jitter:0.5,loss:0.2,spikes:0.01:5:2,outage:300:60,reorder",
         " 12 , outage:1:2 , outage:10:0.5 ",
     ] {
@@ -275,4 +276,49 @@ fn parse_rejects_garbage() {
         NetemError::Duplicate("loss")
     ));
     assert!(matches!(err("30,"), NetemError::UnknownItem(_)));
+    assert!(matches!(err("cycle:300"), NetemError::Arity { .. }));
+    assert!(matches!(err("cycle:0:1:2"), NetemError::OutOfRange { .. }));
+    assert!(matches!(
+        err("cycle:60:1:90"),
+        NetemError::OutOfRange { .. }
+    ));
+    assert!(matches!(err("cycle:60:1:x"), NetemError::BadNumber { .. }));
+}
+
+#[test]
+fn a_cycle_holds_each_delay_in_turn_and_starts_over() {
+    let p: DelayProfile = "cycle:100:0:5:30".parse().expect("cycle");
+    assert_eq!(
+        p.base,
+        DelayBase::Cycle {
+            every_s: 100.0,
+            delays_s: vec![0.0, 5.0, 30.0]
+        }
+    );
+    for (t, d) in [
+        (-1.0, 0.0),
+        (0.0, 0.0),
+        (99.9, 0.0),
+        (100.0, 5.0),
+        (250.0, 30.0),
+        (300.0, 0.0),
+        (410.0, 5.0),
+    ] {
+        assert_eq!(p.base.at(t), d, "t {t}");
+    }
+    // FIFO across the step down: a message sent at 300 s (0 s delay) waits for
+    // the one sent at 299.9 s (30 s delay), never overtaking it.
+    let mut l = DelayLine::<()>::new(p, 1).expect("line");
+    assert_eq!(
+        l.push(299.9, ()),
+        Delivery::Scheduled {
+            release_at_s: 329.9
+        }
+    );
+    assert_eq!(
+        l.push(300.0, ()),
+        Delivery::Scheduled {
+            release_at_s: 329.9
+        }
+    );
 }

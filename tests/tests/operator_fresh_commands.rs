@@ -5,7 +5,8 @@
 //! the dashboard's API shows comes within 0.1 m/s (the metric's error
 //! threshold) of it within 1.5 s of the request. The setpoint then holds
 //! with no further command: the telemetry says the operator's command
-//! drives, and so does the banner.
+//! drives, and so does the banner, which also says whether the learned gain
+//! or the identified model under it makes the prediction.
 
 use std::time::{Duration, Instant};
 
@@ -178,8 +179,13 @@ async fn a_speed_set_on_the_dashboard_shows_in_the_measured_speed_within_1_5_s()
             .as_str()
             .unwrap_or_default()
             .to_string();
+        // The learned controller also says whether its gain or the model under it predicts.
+        let learned = st["telemetry"]["arbitration"]["learned"]["gain_drives"].as_bool();
         assert!(
-            drives == Some(true) && banner.contains("on the operator's newest command"),
+            drives == Some(true)
+                && banner.contains("on the operator's newest command")
+                && learned.is_some()
+                && banner.contains("drives the prediction"),
             "{:.1} s after the speed showed: arbitration {:?}, banner {banner:?}",
             t0.elapsed().as_secs_f64(),
             st["telemetry"]["arbitration"]

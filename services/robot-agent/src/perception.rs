@@ -297,40 +297,34 @@ impl Perception {
         }
     }
 
+    /// Every tracked body with its map position carried to `t_s` at its
+    /// velocity, m; none when the view is stale.
+    fn carried(&self, t_s: f64) -> impl Iterator<Item = (&Body, [f64; 2])> {
+        let fresh = self.fresh(t_s);
+        self.bodies.iter().filter(move |_| fresh).map(move |b| {
+            let dt = t_s - b.seen_s;
+            let p = [
+                b.pos_m[0] + b.vel_mps[0] * dt,
+                b.pos_m[1] + b.vel_mps[1] * dt,
+            ];
+            (b, p)
+        })
+    }
+
     /// Every tracked body's map position carried to `t_s` at its velocity, m;
     /// none when the view is stale.
     pub fn positions_at(&self, t_s: f64) -> Vec<[f64; 2]> {
-        if !self.fresh(t_s) {
-            return Vec::new();
-        }
-        self.bodies
-            .iter()
-            .map(|b| {
-                let dt = t_s - b.seen_s;
-                [
-                    b.pos_m[0] + b.vel_mps[0] * dt,
-                    b.pos_m[1] + b.vel_mps[1] * dt,
-                ]
-            })
-            .collect()
+        self.carried(t_s).map(|(_, p)| p).collect()
     }
 
     /// Every tracked body as `(ahead, aside)` of `pose`, m, carried to `t_s`
     /// at its velocity, with its velocity along the heading, m/s; none when
     /// the view is stale.
     pub fn relative(&self, pose: Pose2, t_s: f64) -> Vec<(f64, f64, f64)> {
-        if !self.fresh(t_s) {
-            return Vec::new();
-        }
         let (hc, hs) = (pose.theta_rad.cos(), pose.theta_rad.sin());
-        self.bodies
-            .iter()
-            .map(|b| {
-                let dt = t_s - b.seen_s;
-                let d = [
-                    b.pos_m[0] + b.vel_mps[0] * dt - pose.x_m,
-                    b.pos_m[1] + b.vel_mps[1] * dt - pose.y_m,
-                ];
+        self.carried(t_s)
+            .map(|(b, p)| {
+                let d = [p[0] - pose.x_m, p[1] - pose.y_m];
                 (
                     d[0] * hc + d[1] * hs,
                     -d[0] * hs + d[1] * hc,

@@ -138,6 +138,11 @@ impl SharedControl {
         self.follow
     }
 
+    /// The newest command received.
+    pub fn newest(&self) -> Option<CommandSample> {
+        self.commands.back().copied()
+    }
+
     /// The newest command's speed while it drives, m/s.
     pub fn command_driving(&self) -> Option<f64> {
         self.commands
@@ -153,6 +158,7 @@ impl SharedControl {
             operator_drives: self.follow,
             command_miss: j.map(|j| j.follow_miss),
             model_miss: j.map(|j| j.model_miss),
+            learned: None,
         }
     }
 
@@ -203,7 +209,7 @@ impl SharedControl {
     }
 
     /// The model's reference at `t_s` as logged, if the log covers it.
-    fn model_at(&self, t_s: f64) -> Option<f64> {
+    pub fn model_at(&self, t_s: f64) -> Option<f64> {
         crate::operator_pace::value_at(&self.log, t_s)
     }
 

@@ -129,13 +129,34 @@ fn arbitration_str(a: &ward_proto::Arbitration) -> String {
     } else {
         "on its own prediction"
     };
-    match (a.command_miss, a.model_miss) {
+    let shared = match (a.command_miss, a.model_miss) {
         (Some(c), Some(m)) => format!(
             " {who} (over the last 2 min of commands, the command as late as now missed by > 10 cm/s {:.0} % of the time, the prediction {:.0} %)",
             100.0 * c,
             100.0 * m
         ),
         _ => format!(" {who} (too few of this operator's commands yet to judge: the newest drives when it arrived at most 0.75 s late)"),
+    };
+    match a.learned {
+        Some(l) => format!("{shared}; {}", learned_str(&l)),
+        None => shared,
+    }
+}
+
+/// Whether a learned controller's gain or the model under it drives its prediction.
+fn learned_str(l: &ward_proto::LearnedGain) -> String {
+    let why = match (l.gain_miss, l.base_miss) {
+        (Some(g), Some(b)) => format!(
+            "it missed {:.0} %, the model alone {:.0} %",
+            100.0 * g,
+            100.0 * b
+        ),
+        _ => "too few commands yet to judge".into(),
+    };
+    if l.gain_drives {
+        format!("the learned gain on the identified model drives the prediction ({why})")
+    } else {
+        format!("the identified model drives the prediction without the learned gain ({why})")
     }
 }
 
@@ -153,6 +174,11 @@ mod tests {
             operator_drives: false,
             command_miss: Some(0.66),
             model_miss: Some(0.32),
+            learned: Some(ward_proto::LearnedGain {
+                gain_drives: false,
+                gain_miss: Some(0.41),
+                base_miss: Some(0.35),
+            }),
         });
         let l = lateness(
             Some(&t),
@@ -166,7 +192,8 @@ mod tests {
             l.message
                 .contains("controller ddpg (assisted) is driving on its own prediction")
                 && l.message.contains("66 %")
-                && l.message.contains("prediction 32 %"),
+                && l.message.contains("prediction 32 %")
+                && l.message.contains("the identified model drives the prediction without the learned gain (it missed 41 %, the model alone 35 %)"),
             "{}",
             l.message
         );
@@ -174,6 +201,7 @@ mod tests {
             operator_drives: true,
             command_miss: None,
             model_miss: None,
+            learned: None,
         });
         let l = lateness(
             Some(&t),

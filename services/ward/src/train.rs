@@ -36,6 +36,11 @@ pub fn learner_config() -> LearnerConfig {
     lc
 }
 
+/// The delays one policy is trained on to serve them all (`ward_sim::netem`
+/// syntax): each constant delay of the sweep in turn for 5 min, with jitter
+/// and a 2 min outage; 60 episodes (~2 h) go round it about twice.
+pub const TRAIN_DELAY_MIX: &str = "cycle:300:0:0.5:1:2:5:10:20:30:60,jitter:0.3,outage:3300:120";
+
 /// The world seed of a single training run (evaluation seeds are 1–15, tuning 1001–1006).
 pub const TRAIN_SEED: u64 = 2001;
 /// The training worlds a learned controller is reported over: a single world

@@ -8,7 +8,7 @@
 //! again with the command in `services/ward/policy/README.md`.
 
 use sha2::{Digest, Sha256};
-use ward_robot_agent::ddpg::{Observation, ACTION_DIM, OBS_LAYOUT, STATE_DIM};
+use ward_robot_agent::ddpg::{CommandView, Observation, ACTION_DIM, OBS_LAYOUT, STATE_DIM};
 
 /// An observation with every feature away from its clamps and defaults.
 fn probe() -> Observation {
@@ -22,6 +22,12 @@ fn probe() -> Observation {
         front_range_m: 5.3,
         beacon_range_m: Some(6.2),
         zone_occupancy: Some(3),
+        command: Some(CommandView {
+            v_mps: 0.55,
+            uplink_s: 4.0,
+            age_s: 4.5,
+            robot_then_mps: Some(0.66),
+        }),
     }
 }
 

@@ -18,6 +18,12 @@
 //! exploring (training) the policy drives every departure instead: it must
 //! learn the first one, which no model covers.
 //!
+//! Outside training, the [`gain_judge`] compares the policy's reference with
+//! the base's (gain 1) against this operator's late commands, and the base
+//! drives where it has clearly missed less often: a policy trained on other
+//! worlds is used where it helps this operator and not elsewhere. Steps the
+//! base drives record gain 1.
+//!
 //! Outside training, where this operator's own commands show that their
 //! newest command, as late as the link makes it now, is the better guess of
 //! what they want, the command drives instead, departures included
@@ -32,14 +38,16 @@
 
 pub mod experience;
 pub mod explore;
+pub mod gain_judge;
 pub mod observation;
 pub mod policy_slot;
 pub mod stall;
 
 pub use experience::ExperienceOutbox;
 pub use explore::{Explore, Explorer, START_EXPLORE_S};
+pub use gain_judge::{GainJudge, GainJudgement};
 pub use observation::{
-    action_to_gain, gain_to_action, Observation, ACTION_DIM, OBS_LAYOUT, STATE_DIM,
+    action_to_gain, gain_to_action, CommandView, Observation, ACTION_DIM, OBS_LAYOUT, STATE_DIM,
 };
 pub use policy_slot::{PolicyRejected, PolicySlot};
 pub use stall::{StallGuard, STALL_FALLBACK_S};
@@ -57,14 +65,10 @@ use crate::operator_hand::HandModel;
 use crate::operator_pace::OperatorPace;
 use crate::operator_people::{boxes, PeopleReaction};
 use crate::operator_start::StartModel;
-use crate::progress::PLAN_LOOKAHEAD_M;
 use crate::shared_control::SharedControl;
 
 /// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
 pub const RL_STEP_TICKS: u64 = 5;
-/// The plan ahead is sampled at 1, 2, 3 s of travel at the planned speed now,
-/// but at least at this speed, so a robot at rest still sees the plan ahead, m/s.
-const PLAN_REACH_MIN_MPS: f64 = 0.3;
 /// Speeds recorded in experience are clamped to this, m/s (the wire's range).
 const EXPERIENCE_SPEED_MAX_MPS: f64 = 5.0;
 
@@ -103,6 +107,8 @@ pub struct DdpgController {
     people: Option<PeopleReaction>,
     /// Who drives: the operator's newest command or this controller (not while exploring).
     shared: SharedControl,
+    /// Whether the policy's gain or the base drives this controller's own reference.
+    judge: GainJudge,
 }
 
 impl DdpgController {
@@ -155,6 +161,7 @@ impl DdpgController {
             hand: (cfg.operator.pace && cfg.operator.hand).then(HandModel::default),
             people: cfg.operator.people.then(PeopleReaction::default),
             shared: SharedControl::default(),
+            judge: GainJudge::default(),
         }
     }
 
@@ -183,29 +190,15 @@ impl DdpgController {
         self.policy.actor().is_some() && !self.stall.benched(self.policy.version())
     }
 
-    /// What the actor sees now.
-    fn observe(&self, tick: &TickContext) -> Observation {
-        let (leg, s) = (tick.leg, tick.s_m);
-        let v_now = leg.profile.at(s + PLAN_LOOKAHEAD_M);
-        let reach = v_now.max(PLAN_REACH_MIN_MPS);
-        let plan = |k: f64| leg.profile.at(s + PLAN_LOOKAHEAD_M + reach * k);
-        let hw = tick.hw;
-        Observation {
-            v_mps: tick.v_mps,
-            accel_mps2: tick.accel_mps2,
-            v_plan_mps: [v_now, plan(1.0), plan(2.0), plan(3.0)],
-            door_ahead: tick.surroundings.door_ahead(tick.leg_index, s),
-            person_range_m: hw.person_range_m,
-            person_range_prev_m: self.person_range_prev_m,
-            front_range_m: hw.front_range_m,
-            beacon_range_m: tick.surroundings.beacon_reading_ahead(tick.leg_index, s),
-            zone_occupancy: tick.surroundings.zone_occupancy([hw.pose.x_m, hw.pose.y_m]),
-        }
+    /// The base (gain 1) drives instead of the policy's gain: this operator's
+    /// late commands show it misses less (never while exploring).
+    fn base_drives(&self) -> bool {
+        self.exploration.is_none() && !self.judge.policy_drives()
     }
 
     /// One RL step: act, record, stream. `base` is what gain 1 asks for now.
     fn rl_step(&mut self, tick: &TickContext, base: f64, out: &mut Outbox) {
-        let obs = self.observe(tick).to_vec();
+        let obs = Observation::of(tick, self.person_range_prev_m, &self.shared).to_vec();
         self.person_range_prev_m = tick.hw.person_range_m;
         let mut a = [0f32; ACTION_DIM];
         let acted = match self.policy.actor() {
@@ -213,8 +206,12 @@ impl DdpgController {
             _ => false,
         };
         let t_next = tick.hw.t_s + RL_STEP_TICKS as f64 * tick.dt_s;
-        let model = self.start.as_ref().and_then(|m| m.expected_at(t_next));
-        if let Some(v) = model.filter(|_| base > 0.0) {
+        let model = self
+            .start
+            .as_ref()
+            .and_then(|m| m.expected_at(t_next))
+            .filter(|_| base > 0.0);
+        if let Some(v) = model {
             // The operator model drives this step: record the gain it amounts
             // to at the step's end, which is where a held gain would have the
             // robot by then.
@@ -226,9 +223,15 @@ impl DdpgController {
             x.perturb(tick.hw.t_s, &mut a);
         }
         self.gain = action_to_gain(a[0]);
+        if model.is_none() && self.base_drives() {
+            // The base drives this step: record gain 1 (only the record: the
+            // policy's own gain goes on being judged against it).
+            a = [0.0; ACTION_DIM];
+        }
+        let recorded_gain = action_to_gain(a[0]);
         if let Some(cap) = self
             .people_cap()
-            .filter(|c| base > 0.0 && *c < self.gain * base)
+            .filter(|c| base > 0.0 && *c < recorded_gain * base)
         {
             // The people cap drives this step: record the gain it amounts to.
             a = [gain_to_action(cap / base)];
@@ -322,14 +325,16 @@ impl SpeedController for DdpgController {
     }
 
     fn arbitration(&self) -> Option<ward_proto::Arbitration> {
-        self.exploration
-            .is_none()
-            .then(|| self.shared.arbitration())
+        self.exploration.is_none().then(|| ward_proto::Arbitration {
+            learned: Some(self.judge.report()),
+            ..self.shared.arbitration()
+        })
     }
 
     /// Shared control judges each operator's hand on its own.
     fn on_new_operator(&mut self) {
         self.shared.new_operator();
+        self.judge.new_operator();
         if let Some(p) = self.people.as_mut() {
             p.reset();
         }
@@ -354,6 +359,7 @@ impl SpeedController for DdpgController {
             h.on_command(cmd.issued_at_s, cmd.v_mps);
         }
         self.shared.on_command(cmd);
+        self.judge.on_command(cmd);
         self.cmd_samples.push(cmd);
     }
 
@@ -425,33 +431,50 @@ impl SpeedController for DdpgController {
         if !tick.dwelling && tick.hw.tick % RL_STEP_TICKS == 0 {
             self.rl_step(tick, base, out);
         }
-        let own = match self
+        let start = self
             .start
             .as_mut()
-            .and_then(|m| m.reference(t, base, tick.v_mps))
-        {
+            .and_then(|m| m.reference(t, base, tick.v_mps));
+        // The base (gain 1) and the policy's gain on it, each through the same
+        // start model; the judge picks which drives.
+        let plain = start.unwrap_or(base);
+        let policy = match start {
             Some(v) => v,
             None if self.policy_active() => self.gain * base,
             None => base,
         };
+        let base_drives = self.base_drives();
+        let (own, idle) = if base_drives {
+            (plain, policy)
+        } else {
+            (policy, plain)
+        };
         // The log goes on while exploring (later fits need it); the cap does not drive then.
-        let own = match self.people.as_mut() {
+        let (own, idle) = match self.people.as_mut() {
             Some(p) => {
                 let seen = tick.perception.relative(tick.hw.pose, t);
                 let bodies = boxes(seen.into_iter().map(|(a, l, _)| (a, l)));
                 let capped = p.reference(t, tick.dt_s, own, bodies);
                 if exploring {
-                    own
+                    (own, idle)
                 } else {
-                    capped
+                    (capped, idle.min(p.cap_mps()))
                 }
             }
-            None => own,
+            None => (own, idle),
         };
+        if base_drives {
+            self.judge.record(t, idle, own);
+        } else {
+            self.judge.record(t, own, idle);
+        }
+        // Shared control logs what the robot drove either way (the actor reads
+        // it beside each command); only outside training may the command drive.
+        let shared = self.shared.reference(t, own);
         if exploring {
             own
         } else {
-            self.shared.reference(t, own)
+            shared
         }
     }
 
@@ -461,8 +484,11 @@ impl SpeedController for DdpgController {
         // the policy's.
         if tick.mode == Mode::Assisted && !tick.dwelling && self.policy_active() {
             if let Some(ver) = self.policy.version() {
-                let other =
-                    self.limited || outcome.rotating || tick.estop || self.operator_drives();
+                let other = self.limited
+                    || outcome.rotating
+                    || tick.estop
+                    || self.operator_drives()
+                    || self.base_drives();
                 if self.stall.observe(
                     ver,
                     tick.dt_s,

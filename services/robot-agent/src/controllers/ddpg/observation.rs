@@ -19,26 +19,41 @@
 //! leaves a standstill (`crate::operator_start`), its later departures rise
 //! on that model instead, and their steps record the gain it amounts to.
 //!
-//! The late operator commands are not inputs of the actor (SPEC §3): 30 s
-//! old, they say little about now, and a policy that reads them learns to
-//! wait for them. The learner turns them into the reward instead; the pace is
-//! and the rate off the mark are what the robot takes from them directly;
-//! both hold all trial, so their lateness does not matter to them. Time since arrival is not an
-//! input either: it describes one world's timetable, not the ward ahead.
+//! The actor also reads the operator (SPEC §3, shared control): their newest
+//! command and how far it departs from what the robot itself drove when it
+//! was issued (its own logged reference then), each weighted by how fresh
+//! the command is, and that freshness, from how late it arrived (the
+//! measured uplink delay) and how old it is now: `exp(−d / 2 s)`. Fresh, the
+//! command is what the operator wants now; 10 s old it says little about now
+//! (the identified models the gain scales, `crate::operator_pace` and
+//! the others, take what lasts from the late commands), and its features are
+//! then ≈ 0, as they are before any command arrived: a policy never meets a
+//! state at the start of a trial that training showed it only once. Trained
+//! over a mix of delays, one policy learns both. The reward is still the late
+//! commands joined with the steps (`ward_learner::reward`).
+
+use crate::controllers::TickContext;
+use crate::progress::PLAN_LOOKAHEAD_M;
+use crate::shared_control::SharedControl;
 
 /// Observation size; see [`Observation::to_vec`] for the order.
-pub const STATE_DIM: usize = 13;
+pub const STATE_DIM: usize = 17;
 /// The name of [`Observation::to_vec`]'s order and scaling. Weights and experience carry
 /// it, and a robot drives only weights trained on its own layout: change the order, a
 /// feature or a normaliser and this name must change with it (the shipped policy's probe
 /// in `services/ward/tests/shipped_policy.rs` fails until both are done).
-pub const OBS_LAYOUT: &str = "ward-obs-v1";
+pub const OBS_LAYOUT: &str = "ward-obs-v2";
 pub const ACTION_DIM: usize = 1;
 /// Gain on the planned speed that action +1 stands for (action 0: 1, action −1: standstill).
 pub const GAIN_MAX: f64 = 1.1;
 /// Normalisers, so every feature is O(1).
 const RANGE_NORM_M: f64 = 8.0;
 const PERSON_NORM_M: f64 = 4.0;
+/// A command's freshness is exp(−delay / this), s: 0.37 at 2 s, 0.08 at 5 s.
+pub const FRESH_TAU_S: f64 = 2.0;
+/// The plan ahead is sampled at 1, 2, 3 s of travel at the planned speed now,
+/// but at least at this speed, so a robot at rest still sees the plan ahead, m/s.
+const PLAN_REACH_MIN_MPS: f64 = 0.3;
 /// Doors are looked for this far ahead, m (also the normaliser of their distance).
 pub const DOOR_LOOK_M: f64 = 10.0;
 
@@ -60,9 +75,69 @@ pub struct Observation {
     pub beacon_range_m: Option<f64>,
     /// People counted in the robot's zone.
     pub zone_occupancy: Option<u32>,
+    /// The operator's newest command (none received yet: none).
+    pub command: Option<CommandView>,
+}
+
+/// The operator's newest command as the robot knows it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct CommandView {
+    pub v_mps: f64,
+    /// How late it was when it arrived (the uplink delay), s.
+    pub uplink_s: f64,
+    /// How old it is now, s.
+    pub age_s: f64,
+    /// The robot's own reference when it was issued (none: before the log), m/s.
+    pub robot_then_mps: Option<f64>,
+}
+
+impl CommandView {
+    /// The operator's newest command at `t_s`, how late it came and is, and
+    /// what this robot drove when it was issued (none received: none).
+    pub fn of(shared: &SharedControl, t_s: f64) -> Option<Self> {
+        let c = shared.newest()?;
+        let age_s = shared.delay_s(t_s)?;
+        Some(CommandView {
+            v_mps: c.v_mps,
+            uplink_s: shared.uplink_s().unwrap_or(age_s),
+            age_s,
+            robot_then_mps: shared.model_at(c.issued_at_s),
+        })
+    }
+}
+
+/// How fresh a command `d_s` late is, 1 (now) … 0 (never).
+fn freshness(d_s: f64) -> f64 {
+    if d_s.is_nan() {
+        return 0.0;
+    }
+    (-d_s.max(0.0) / FRESH_TAU_S).exp()
 }
 
 impl Observation {
+    /// What the robot knows at this tick; `person_range_prev_m` is the
+    /// detector one RL step ago, `shared` holds the operator's commands and
+    /// the robot's log of what it drove.
+    pub fn of(tick: &TickContext, person_range_prev_m: f64, shared: &SharedControl) -> Self {
+        let (leg, s) = (tick.leg, tick.s_m);
+        let v_now = leg.profile.at(s + PLAN_LOOKAHEAD_M);
+        let reach = v_now.max(PLAN_REACH_MIN_MPS);
+        let plan = |k: f64| leg.profile.at(s + PLAN_LOOKAHEAD_M + reach * k);
+        let hw = tick.hw;
+        Observation {
+            v_mps: tick.v_mps,
+            accel_mps2: tick.accel_mps2,
+            v_plan_mps: [v_now, plan(1.0), plan(2.0), plan(3.0)],
+            door_ahead: tick.surroundings.door_ahead(tick.leg_index, s),
+            person_range_m: hw.person_range_m,
+            person_range_prev_m,
+            front_range_m: hw.front_range_m,
+            beacon_range_m: tick.surroundings.beacon_reading_ahead(tick.leg_index, s),
+            zone_occupancy: tick.surroundings.zone_occupancy([hw.pose.x_m, hw.pose.y_m]),
+            command: CommandView::of(shared, hw.t_s),
+        }
+    }
+
     /// The actor's input, in this order (documented for anyone reading weights).
     pub fn to_vec(&self) -> [f32; STATE_DIM] {
         let (door_d, door_open) = self.door_ahead.unwrap_or((DOOR_LOOK_M, 1.0));
@@ -80,6 +155,13 @@ impl Observation {
             (self.front_range_m / RANGE_NORM_M).clamp(0.0, 1.0),
             (self.beacon_range_m.unwrap_or(RANGE_NORM_M) / RANGE_NORM_M).clamp(0.0, 1.0),
             f64::from(self.zone_occupancy.unwrap_or(0)).min(10.0) / 5.0,
+            // No command yet reads as one that is infinitely late.
+            self.command.map_or(0.0, |c| freshness(c.age_s) * c.v_mps),
+            self.command.map_or(0.0, |c| {
+                freshness(c.age_s) * (c.v_mps - c.robot_then_mps.unwrap_or(c.v_mps))
+            }),
+            self.command.map_or(0.0, |c| freshness(c.uplink_s)),
+            self.command.map_or(0.0, |c| freshness(c.age_s)),
         ];
         f.map(|x| if x.is_finite() { x as f32 } else { 0.0 })
     }
@@ -124,5 +206,48 @@ mod tests {
         assert_eq!(action_to_gain(f32::NAN), 0.0);
         assert_eq!(action_to_gain(7.0), GAIN_MAX);
         assert_eq!(gain_to_action(1.0), 0.0);
+    }
+
+    #[test]
+    fn the_operator_reads_as_fresh_command_and_departure_from_what_the_robot_drove() {
+        let base = Observation {
+            v_plan_mps: [0.8, 0.8, 0.8, 0.8],
+            ..Observation::default()
+        };
+        let none = base.to_vec();
+        let with = |uplink_s: f64, age_s: f64, robot_then_mps: Option<f64>| {
+            Observation {
+                command: Some(CommandView {
+                    v_mps: 0.55,
+                    uplink_s,
+                    age_s,
+                    robot_then_mps,
+                }),
+                ..base
+            }
+            .to_vec()
+        };
+        // No command yet reads as one infinitely late: every operator feature 0.
+        assert_eq!(&none[13..], &[0.0; 4]);
+        // Fresh: the command, how far it departs from what the robot drove then, freshness.
+        let fresh = with(0.5, 0.6, Some(0.7));
+        let w = (-0.6f64 / FRESH_TAU_S).exp();
+        for (got, want) in
+            fresh[13..]
+                .iter()
+                .zip([w * 0.55, w * (0.55 - 0.7), (-0.5f64 / FRESH_TAU_S).exp(), w])
+        {
+            assert!((f64::from(*got) - want).abs() < 1e-6, "{fresh:?}");
+        }
+        // 30 s late reads as (nearly) no command: what is learnt at long delays holds.
+        let late = with(30.0, 30.0, Some(0.7));
+        assert!(late[13..].iter().all(|x| x.abs() < 1e-6), "{late:?}");
+        // An outage: arrived fresh, then silent for 10 s; the age weights the command.
+        let silent = with(0.5, 10.5, Some(0.7));
+        assert!(silent[15] > 0.7 && silent[16] < 0.01, "{silent:?}");
+        // Before the robot's own log: no departure is claimed.
+        assert_eq!(with(0.5, 0.5, None)[14], 0.0);
+        assert_eq!(with(f64::NAN, f64::NAN, Some(0.7))[13..], [0.0; 4]);
+        assert_eq!(&base.to_vec()[..13], &none[..13]);
     }
 }

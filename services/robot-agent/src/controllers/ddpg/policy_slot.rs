@@ -276,13 +276,19 @@ pub(crate) mod tests {
             unnamed.to_string().contains("train the policy again"),
             "{unnamed}"
         );
+        // The first layout's policies (13 inputs, no operator) are refused by name.
+        let v1 = slot.offer(&update_for("ward-obs-v1", 6, &[13, 40, 40, ACTION_DIM]));
+        assert!(
+            matches!(&v1, Err(PolicyRejected::Layout { got }) if got == "ward-obs-v1"),
+            "{v1:?}"
+        );
         assert_eq!(slot.swap(), None);
         assert_eq!(
             slot.version(),
             Some(1),
             "rejections leave the good policy in use"
         );
-        assert_eq!(slot.rejected, 5);
+        assert_eq!(slot.rejected, 6);
 
         // After a restart the last good policy is back.
         let again = PolicySlot::new(Some(store.clone()));

@@ -139,8 +139,7 @@ fn main() -> anyhow::Result<()> {
         Cmd::Eval(a) => {
             let world = load_world(&a.scenario)?;
             let mut train = a.train_episodes.map(|n| {
-                let delay = a.train_delay.clone().unwrap_or_else(|| a.delay.clone());
-                let mut t = ward::train::TrainConfig::paper(n, delay);
+                let mut t = ward::train::TrainConfig::paper(n, a.train_delay.clone());
                 t.world = world.clone();
                 a.learner.apply(&mut t);
                 t.progress = true;

@@ -20,12 +20,13 @@ pub(crate) struct EvalArgs {
     /// Delay profile of uplink and downlink (see `ward up --help`).
     #[arg(long, default_value = "30")]
     pub(crate) delay: DelayProfile,
-    /// The delay `ddpg` is trained at with `--train-episodes` (default: `--delay`).
-    #[arg(long)]
-    pub(crate) train_delay: Option<DelayProfile>,
+    /// The delay `ddpg` is trained at with `--train-episodes` (default: the
+    /// mix of delays one policy is trained on to serve them all).
+    #[arg(long, default_value = ward::train::TRAIN_DELAY_MIX)]
+    pub(crate) train_delay: DelayProfile,
     /// Instead of one delay: every controller at each of these constant
     /// delays (s), on the same seeds; `ddpg` is trained once before, at
-    /// `--train-delay` or else `--delay`.
+    /// `--train-delay`.
     #[arg(long, value_delimiter = ',')]
     pub(crate) delay_sweep: Vec<f64>,
     /// Comma-separated controllers.
@@ -87,7 +88,8 @@ pub(crate) struct TrainArgs {
     /// Training episodes (mission legs, ~2 min simulated each).
     #[arg(long, default_value_t = 60)]
     pub(crate) episodes: u32,
-    #[arg(long, default_value = "30")]
+    /// The delay trained at (default: the mix of delays, `ward eval --train-delay`'s).
+    #[arg(long, default_value = ward::train::TRAIN_DELAY_MIX)]
     pub(crate) delay: DelayProfile,
     #[arg(long, default_value_t = ward::train::TRAIN_SEED)]
     pub(crate) seed: u64,

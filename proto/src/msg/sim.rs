@@ -1,0 +1,114 @@
+//! What only simulation publishes (the truth), and the lockstep watermark.
+
+use serde::{Deserialize, Serialize};
+
+use super::*;
+use crate::envelope::Message;
+use crate::error::{check, Invalid};
+use crate::keys::{Id, KeyKind};
+
+/// The simulated robot's true state (not what its sensors say).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RobotTruth {
+    pub robot: Id,
+    pub pose: Pose2,
+    pub v_mps: f64,
+    pub omega_radps: f64,
+    /// Contacts with walls, doors or people since the trial began.
+    pub collisions: u32,
+    /// Smallest distance between the robot's and a person's outline so far, m.
+    pub min_clearance_m: f64,
+    /// Time spent so far with a person's outline within [`NEAR_PERSON_M`] of the robot's, s.
+    #[serde(default)]
+    pub near_person_s: f64,
+}
+
+/// What counts as near a person for [`RobotTruth::near_person_s`], m (outline to outline):
+/// inside it a person can touch the robot by raising an arm.
+pub const NEAR_PERSON_M: f64 = 0.5;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PersonTruth {
+    pub id: u32,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub vx_mps: f64,
+    pub vy_mps: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DoorTruth {
+    pub door: Id,
+    pub open_frac: f64,
+}
+
+/// Simulator → sensor emulation, scripted operator, dashboard, on `sim/truth`,
+/// once per tick. Only simulation publishes it; the robot agent never reads it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Truth {
+    pub tick: u64,
+    pub t_s: f64,
+    pub robots: Vec<RobotTruth>,
+    pub people: Vec<PersonTruth>,
+    pub doors: Vec<DoorTruth>,
+}
+
+impl Message for Truth {
+    const KIND: &'static str = "truth";
+    const MAX_BYTES: usize = 64 * 1024;
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
+        check::len("robots", self.robots.len(), 64)?;
+        check::len("people", self.people.len(), MAX_PEOPLE)?;
+        check::len("doors", self.doors.len(), MAX_DOORS)?;
+        for r in &self.robots {
+            r.pose.validate()?;
+            check::range("v_mps", r.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+            check::range("omega_radps", r.omega_radps, -20.0, 20.0)?;
+            check::range("min_clearance_m", r.min_clearance_m, 0.0, 1.0e6)?;
+            check::range("near_person_s", r.near_person_s, 0.0, MAX_TIME_S)?;
+        }
+        for p in &self.people {
+            check::range("x_m", p.x_m, -MAX_COORD_M, MAX_COORD_M)?;
+            check::range("y_m", p.y_m, -MAX_COORD_M, MAX_COORD_M)?;
+            check::range("vx_mps", p.vx_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+            check::range("vy_mps", p.vy_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+        }
+        for d in &self.doors {
+            check::range("open_frac", d.open_frac, 0.0, 1.0)?;
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::SimTruth => Ok(()),
+            other => Err(format!("{other:?} is not the truth key")),
+        }
+    }
+}
+
+/// Lockstep progress marker, on `sync/<service>/<instance>`: "everything I
+/// publish for ticks ≤ `tick` has been published". Only lockstep runs use it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Watermark {
+    pub service: Id,
+    pub instance: Id,
+    pub tick: u64,
+}
+
+impl Message for Watermark {
+    const KIND: &'static str = "watermark";
+    fn validate(&self) -> Result<(), Invalid> {
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::Sync { service, instance }
+                if *service == self.service && *instance == self.instance =>
+            {
+                Ok(())
+            }
+            other => Err(format!("{other:?} is not this watermark's key")),
+        }
+    }
+}
