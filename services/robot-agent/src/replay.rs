@@ -43,6 +43,12 @@ impl LateCommands {
         }
     }
 
+    /// The command in effect at `t_s` (the newest issued by then), while
+    /// `t_s` is within the commands kept.
+    pub fn at(&self, t_s: f64) -> Option<f64> {
+        crate::operator_pace::value_at(&self.q, t_s)
+    }
+
     /// Issue time of the newest command, s.
     pub fn newest_s(&self) -> Option<f64> {
         self.q.back().map(|&(t, _)| t)

@@ -18,12 +18,10 @@ use std::collections::VecDeque;
 use ward_proto::CommandSample;
 
 use crate::operator_pace::value_at;
+use crate::replay::{LateCommands, KEEP_S};
 use crate::shared_control::{
     ERROR_MPS, HYSTERESIS, JUDGE_EVERY_S, JUDGE_MIN_SAMPLES, JUDGE_SAMPLE_S, JUDGE_WINDOW_S,
 };
-
-/// What is kept: the window plus the longest delay, s.
-const KEEP_S: f64 = JUDGE_WINDOW_S + 60.0;
 
 /// The last judgement: the share of samples each reference missed by more
 /// than [`ERROR_MPS`].
@@ -41,7 +39,7 @@ pub struct GainJudge {
     /// (robot time, the base's reference) per tick.
     base: VecDeque<(f64, f64)>,
     /// Commands received, by issue time.
-    commands: VecDeque<CommandSample>,
+    commands: LateCommands,
     policy_drives: bool,
     next_judge_s: f64,
     judged: Option<GainJudgement>,
@@ -52,7 +50,7 @@ impl Default for GainJudge {
         GainJudge {
             policy: VecDeque::new(),
             base: VecDeque::new(),
-            commands: VecDeque::new(),
+            commands: LateCommands::default(),
             policy_drives: true,
             next_judge_s: 0.0,
             judged: None,
@@ -83,27 +81,12 @@ impl GainJudge {
 
     /// A command received; out-of-order and non-finite ones are dropped.
     pub fn on_command(&mut self, cmd: CommandSample) {
-        if !(cmd.issued_at_s.is_finite() && cmd.v_mps.is_finite())
-            || self
-                .commands
-                .back()
-                .is_some_and(|n| cmd.issued_at_s < n.issued_at_s)
-        {
-            return;
-        }
-        self.commands.push_back(cmd);
-        while self
-            .commands
-            .front()
-            .is_some_and(|c| c.issued_at_s < cmd.issued_at_s - KEEP_S)
-        {
-            self.commands.pop_front();
-        }
+        self.commands.push(cmd.issued_at_s, cmd.v_mps, KEEP_S);
     }
 
     /// Another operator: their hand is judged afresh (the logs are the robot's own).
     pub fn new_operator(&mut self) {
-        self.commands.clear();
+        self.commands = LateCommands::default();
         self.judged = None;
         self.policy_drives = true;
         self.next_judge_s = 0.0;
@@ -137,19 +120,13 @@ impl GainJudge {
         }
     }
 
-    /// The command in effect at `t_s` (the newest issued by then).
-    fn command_at(&self, t_s: f64) -> Option<f64> {
-        let i = self.commands.partition_point(|c| c.issued_at_s <= t_s);
-        self.commands.get(i.checked_sub(1)?).map(|c| c.v_mps)
-    }
-
     fn judge(&self) -> Option<GainJudgement> {
-        let newest = self.commands.back()?.issued_at_s;
+        let newest = self.commands.newest_s()?;
         let (mut policy, mut base, mut n) = (0usize, 0usize, 0usize);
         let mut s = newest;
         while s >= newest - JUDGE_WINDOW_S {
             if let (Some(truth), Some(p), Some(b)) = (
-                self.command_at(s),
+                self.commands.at(s),
                 value_at(&self.policy, s),
                 value_at(&self.base, s),
             ) {
