@@ -7,12 +7,20 @@
 #                                  the same pair serves both ends of mutual TLS)
 #   users.txt                      zenoh user/password dictionary (routers read it)
 #   pw/<user>                      one password file per zenoh user
+#   operator-ops.key               the ops node's operator key (Ed25519): the teleop
+#                                  gateway seals E-stop releases and mode changes
+#   learner.key                    the learner's key: it seals every policy
+#   robot-<robot>.key              each robot's key: it seals its experience
+#   trust/operators/*.pub          the operator public keys the robots trust
+#   trust/learners/*.pub           the learner public keys the robots trust
+#   trust/robots/<robot>.pub       the robot public keys the learner trusts
 # Users: one per router, one per service and `monitor` (read-only probes).
 # Idempotent: keeps what exists; FORCE=1 regenerates everything.
 set -euo pipefail
 cd "$(dirname "$0")"
 OUT=secrets
 NODES=(ops ward compute)
+ROBOTS=(r1)
 USERS=(router-ops router-ward router-compute sim sensor-gateway teleop-gateway robot-agent learner monitor)
 DAYS="${CERT_DAYS:-825}"
 if [[ "${FORCE:-0}" == 1 ]]; then rm -rf "$OUT"; fi
@@ -45,6 +53,18 @@ for n in "${NODES[@]}"; do
     rm -f "$OUT/$name.csr" "$OUT/$name.ext"
     echo "certs: $name certificate signed"
 done
+# Ed25519 signing keys (openssl's PKCS#8 / SPKI PEM, which `ward` reads):
+# signing_key FILE TRUST_DIR NAME makes FILE and TRUST_DIR/NAME.pub.
+signing_key() {
+    mkdir -p "$OUT/trust/$2"
+    [[ -f "$OUT/$1" ]] && return 0
+    openssl genpkey -algorithm ed25519 -out "$OUT/$1" 2>/dev/null
+    openssl pkey -in "$OUT/$1" -pubout -out "$OUT/trust/$2/$3.pub"
+    echo "certs: signing key $1 made (public half in trust/$2/$3.pub)"
+}
+signing_key operator-ops.key operators operator-ops
+signing_key learner.key learners learner
+for r in "${ROBOTS[@]}"; do signing_key "robot-$r.key" robots "$r"; done
 for u in "${USERS[@]}"; do
     [[ -f "$OUT/pw/$u" ]] || { openssl rand -hex 24 >"$OUT/pw/$u"; }
 done
@@ -58,9 +78,9 @@ mv "$OUT/users.txt.tmp" "$OUT/users.txt"
 # (a developer's own checkout) make them readable.
 if [[ $EUID == 0 ]]; then
     chown -R 10001:10001 "$OUT"
-    chmod 700 "$OUT" "$OUT/pw"; chmod 600 "$OUT"/*.pem "$OUT"/*.key "$OUT/users.txt" "$OUT"/pw/*
+    chmod 700 "$OUT" "$OUT/pw" "$OUT/trust" "$OUT"/trust/*; chmod 600 "$OUT"/*.pem "$OUT"/*.key "$OUT/users.txt" "$OUT"/pw/* "$OUT"/trust/*/*
 else
-    chmod 755 "$OUT" "$OUT/pw"; chmod 644 "$OUT"/*.pem "$OUT"/router-*.key "$OUT/users.txt" "$OUT"/pw/*
+    chmod 755 "$OUT" "$OUT/pw" "$OUT/trust" "$OUT"/trust/*; chmod 644 "$OUT"/*.pem "$OUT"/router-*.key "$OUT"/operator-*.key "$OUT"/learner.key "$OUT"/robot-*.key "$OUT/users.txt" "$OUT"/pw/* "$OUT"/trust/*/*
 fi
 chmod 600 "$OUT/ca.key"
 echo "certs: secrets in deploy/$OUT (CA, ${#NODES[@]} router certificates, ${#USERS[@]} users)"

@@ -104,6 +104,7 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ops.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/teleop-gateway:/run/secrets/zenoh-password:ro
+      - ./secrets/operator-ops.key:/run/secrets/operator.key:ro
       - audit:/var/lib/ward/audit
     ports:
       # The only port published to the host: the operator dashboard.
@@ -194,6 +195,9 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/robot-agent:/run/secrets/zenoh-password:ro
+      - ./secrets/robot-r1.key:/run/secrets/robot.key:ro
+      - ./secrets/trust/operators:/etc/ward/trust/operators:ro
+      - ./secrets/trust/learners:/etc/ward/trust/learners:ro
       - agent-state:/var/lib/ward/agent
     networks: [ward]
     depends_on: [router-ward]
@@ -251,6 +255,8 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/compute.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/learner:/run/secrets/zenoh-password:ro
+      - ./secrets/learner.key:/run/secrets/learner.key:ro
+      - ./secrets/trust/robots:/etc/ward/trust/robots:ro
       - checkpoints:/var/lib/ward/learner
     networks: [compute]
     depends_on: [router-compute]

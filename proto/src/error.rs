@@ -69,10 +69,13 @@ pub enum RejectReason {
     BadEnvelope,
     /// Decoded and valid, but stale or duplicated (sequence number not increasing).
     Sequence,
+    /// Decoded and valid, but without the authority it needs: an unsealed,
+    /// forged, replayed or out-of-date release or mode change.
+    Unauthorized,
 }
 
 impl RejectReason {
-    pub const ALL: [RejectReason; 9] = [
+    pub const ALL: [RejectReason; 10] = [
         RejectReason::Oversized,
         RejectReason::Malformed,
         RejectReason::UnknownVersion,
@@ -82,6 +85,7 @@ impl RejectReason {
         RejectReason::KeyMismatch,
         RejectReason::BadEnvelope,
         RejectReason::Sequence,
+        RejectReason::Unauthorized,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -95,6 +99,7 @@ impl RejectReason {
             RejectReason::KeyMismatch => "key_mismatch",
             RejectReason::BadEnvelope => "bad_envelope",
             RejectReason::Sequence => "sequence",
+            RejectReason::Unauthorized => "unauthorized",
         }
     }
 }

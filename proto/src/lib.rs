@@ -11,9 +11,11 @@ pub mod envelope;
 pub mod error;
 pub mod keys;
 pub mod msg;
+pub mod seal;
 
 pub use depth::*;
 pub use envelope::{decode, encode, Envelope, Message, SCHEMA_VERSION};
 pub use error::{DecodeError, Invalid, RejectReason};
 pub use keys::{Id, IdError, KeyError, KeyKind, Keys, ParsedKey, SensorKind};
 pub use msg::*;
+pub use seal::{PublicKey, Seal, SealError, SealKey, Sealable};

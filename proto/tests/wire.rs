@@ -16,6 +16,7 @@ fn cmd(v: f64) -> OperatorCommand {
         operator: "script".into(),
         issued_at_s: 12.5,
         action: Action::Speed { v_mps: v },
+        seal: None,
     }
 }
 

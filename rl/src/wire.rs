@@ -30,6 +30,7 @@ impl PolicyWeights {
             params: self.params.clone(),
             checksum: self.checksum.to_vec(),
             stats,
+            seal: None,
         }
     }
 

@@ -4,6 +4,7 @@
 //! evaluation. Tasks never know which one drives them.
 
 pub mod counters;
+pub mod inbox;
 pub mod inproc;
 pub mod qos;
 pub mod seq;
@@ -11,6 +12,7 @@ pub mod task;
 pub mod zenoh_rt;
 
 pub use counters::{Counter, Rejections};
+pub use inbox::Inbox;
 pub use inproc::InProc;
 pub use qos::Qos;
 pub use seq::{SeqEvent, SeqTracker};

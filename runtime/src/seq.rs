@@ -14,20 +14,41 @@ pub enum SeqEvent {
     Stale,
 }
 
+/// Most (source, key) streams tracked: sources are named by the bus, so a
+/// flood of new names must not grow the map. Beyond, the stream heard from
+/// longest ago is forgotten (if it speaks again, it starts afresh).
+pub const MAX_STREAMS: usize = 4096;
+
 #[derive(Debug, Default, Clone)]
 pub struct SeqTracker {
-    next: HashMap<(String, String), u64>,
+    /// Per stream: the next number expected, and when it was last heard (in observations).
+    next: HashMap<(String, String), (u64, u64)>,
+    heard: u64,
     pub gaps: u64,
     pub missing: u64,
     pub stale: u64,
+    /// Streams forgotten to stay within [`MAX_STREAMS`].
+    pub forgotten: u64,
 }
 
 impl SeqTracker {
     pub fn observe(&mut self, src: &str, key: &str, seq: u64) -> SeqEvent {
-        let slot = self
-            .next
-            .entry((src.to_string(), key.to_string()))
-            .or_insert(seq);
+        self.heard += 1;
+        let id = (src.to_string(), key.to_string());
+        if self.next.len() >= MAX_STREAMS && !self.next.contains_key(&id) {
+            let oldest = self
+                .next
+                .iter()
+                .min_by_key(|(_, (_, at))| *at)
+                .map(|(k, _)| k.clone());
+            if let Some(k) = oldest {
+                self.next.remove(&k);
+                self.forgotten += 1;
+            }
+        }
+        let heard = self.heard;
+        let (slot, at) = self.next.entry(id).or_insert((seq, heard));
+        *at = heard;
         let expected = *slot;
         if seq == expected {
             *slot = seq + 1;
@@ -50,7 +71,7 @@ impl SeqTracker {
     /// `seq` is its newest number now.
     pub fn rebase(&mut self, src: &str, key: &str, seq: u64) {
         self.next
-            .insert((src.to_string(), key.to_string()), seq + 1);
+            .insert((src.to_string(), key.to_string()), (seq + 1, self.heard));
         self.stale = self.stale.saturating_sub(1);
     }
 }
@@ -73,5 +94,25 @@ mod tests {
         t.rebase("a", "k", 0);
         assert_eq!(t.observe("a", "k", 1), SeqEvent::InOrder);
         assert_eq!((t.gaps, t.stale), (1, 1));
+    }
+
+    #[test]
+    fn a_flood_of_new_sources_is_bounded_and_forgets_the_quietest() {
+        let mut t = SeqTracker::default();
+        assert_eq!(t.observe("gateway", "k", 0), SeqEvent::InOrder);
+        for i in 0..MAX_STREAMS {
+            t.observe(&format!("flood/{i}"), "k", 0);
+            if i % 100 == 0 {
+                t.observe("gateway", "k", (i / 100 + 1) as u64);
+            }
+        }
+        assert_eq!(t.next.len(), MAX_STREAMS);
+        assert_eq!(t.forgotten, 1, "one flood stream made room");
+        let n = (MAX_STREAMS / 100 + 1) as u64;
+        assert_eq!(
+            t.observe("gateway", "k", n + 1),
+            SeqEvent::InOrder,
+            "the live stream kept its place"
+        );
     }
 }

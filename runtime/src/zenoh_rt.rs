@@ -1,5 +1,6 @@
-//! The Zenoh runner: one real Zenoh session per task, subscribers feeding one
-//! FIFO inbox (so arrival order is kept across keys), declared publishers with
+//! The Zenoh runner: one real Zenoh session per task, subscribers feeding the
+//! task's bounded, prioritized [`Inbox`] (one FIFO lane in lockstep runs, so
+//! arrival order is kept across keys there), declared publishers with
 //! the QoS of [`crate::qos`], and a liveliness token for presence (SPEC §7).
 
 use std::collections::HashMap;
@@ -7,10 +8,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context};
 use serde::{Deserialize, Serialize};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::watch;
 use zenoh::qos::{CongestionControl, Priority as ZPriority};
 use zenoh::Session;
 
+use crate::inbox::Inbox;
 use crate::qos::{Priority, Qos};
 use crate::task::{Outbox, Task};
 
@@ -168,17 +170,17 @@ pub async fn run_task<T: Task + 'static>(
     opts: RunOptions,
     mut shutdown: watch::Receiver<bool>,
 ) -> anyhow::Result<T> {
-    let (tx, mut rx) = mpsc::unbounded_channel::<(String, Vec<u8>)>();
+    let inbox = Inbox::new(opts.lockstep);
     let mut subs = Vec::new();
     for ke in task.subscriptions() {
-        let tx = tx.clone();
+        let inbox = inbox.clone();
         let sub = session
             .declare_subscriber(ke.clone())
             .callback(move |sample| {
-                let _ = tx.send((
+                inbox.push(
                     sample.key_expr().as_str().to_string(),
                     sample.payload().to_bytes().into_owned(),
-                ));
+                );
             })
             .await
             .map_err(|e| anyhow!("subscribe {ke}: {e}"))?;
@@ -214,8 +216,8 @@ pub async fn run_task<T: Task + 'static>(
     let wake = task.wake();
     while !task.finished() {
         tokio::select! {
-            msg = rx.recv() => {
-                let Some((key, payload)) = msg else { break };
+            // Completes in the poll that pops the sample: nothing is lost when another branch wins.
+            (key, payload) = inbox.next() => {
                 task.on_message(&key, &payload, &mut out);
             }
             _ = async { match timer.as_mut() { Some(t) => { t.tick().await; } None => std::future::pending().await } } => {
@@ -236,7 +238,13 @@ pub async fn run_task<T: Task + 'static>(
     for s in subs {
         let _ = s.undeclare().await;
     }
-    tracing::info!(service = %id.service, instance = %id.instance, "down");
+    tracing::info!(
+        service = %id.service,
+        instance = %id.instance,
+        inbox_dropped = inbox.dropped().get(),
+        inbox_superseded = inbox.superseded().get(),
+        "down"
+    );
     Ok(task)
 }
 

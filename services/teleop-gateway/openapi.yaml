@@ -119,6 +119,8 @@ components:
             human_sent: { type: integer }
             acks: { type: integer }
             sensor_readings: { type: integer, description: IoT sensor readings received }
+            sensors_ignored: { type: integer, description: readings of sensors beyond the view's bound (1024 sensors) not shown }
+            login_throttled: { type: integer, description: login attempts turned away by the limiter (growing delay per address and per address and username) }
             policies: { type: integer, description: policy updates received from the learner }
         audit:
           type: object

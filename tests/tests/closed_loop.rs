@@ -109,6 +109,7 @@ fn estop_stops_the_robot_on_the_next_tick_whatever_the_controller() {
             operator: "t".into(),
             issued_at_s: 99.0,
             action: ward_proto::Action::Speed { v_mps: 0.8 },
+            seal: None,
         };
         agent.on_message(
             &keys.robot_cmd(&id("r1")),
@@ -136,6 +137,7 @@ fn estop_stops_the_robot_on_the_next_tick_whatever_the_controller() {
             operator: "t".into(),
             issued_at_s: 100.3,
             reason: "test".into(),
+            seal: None,
         };
         agent.on_message(
             &keys.robot_estop(&id("r1")),
@@ -186,6 +188,7 @@ fn estop_brings_the_simulated_robot_to_rest() {
         operator: "t".into(),
         issued_at_s: t_stop,
         reason: "test".into(),
+        seal: None,
     };
     bus.inject(
         &keys.robot_estop(&id("r1")),

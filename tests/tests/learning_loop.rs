@@ -1,7 +1,8 @@
 //! The learning loop end to end, in-process: the `ddpg` robot drives on its
 //! SPID fallback while it has no policy, streams experience; the learner
 //! joins it with the late operator commands, trains, publishes weights; the
-//! robot validates them and swaps them in between ticks, and drives on them.
+//! robot validates them (sealed by the learner key it pins, among the rest)
+//! and swaps them in between ticks, and drives on them.
 
 use std::sync::{Arc, Mutex};
 
@@ -54,6 +55,9 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
         checkpoint_every_updates: 1000,
         checkpoint_every_batches: 6,
         max_updates_per_batch: 50,
+        // The trial's keys: its robot trusts this learner, and it the robot.
+        key: Some(sc.trust.learner_key()),
+        robots: sc.trust.trusted_robots(&sc.robot),
     })
     .expect("learner");
     let published = learner.published.clone();

@@ -112,6 +112,7 @@ fn nan_payload(keys: &Keys, key: &str) -> Vec<u8> {
                 operator: "x".into(),
                 issued_at_s: 0.0,
                 action: Action::Speed { v_mps: nan },
+                seal: None,
             },
         )
     } else if key.ends_with("/estop") {
@@ -125,6 +126,7 @@ fn nan_payload(keys: &Keys, key: &str) -> Vec<u8> {
                 operator: "x".into(),
                 issued_at_s: nan,
                 reason: String::new(),
+                seal: None,
             },
         )
     } else if key.contains("/iot/") {
@@ -246,6 +248,9 @@ async fn services_survive_and_count_bad_input_on_every_key() {
             vec![0u8; 70_000],
         ] {
             attacker.put(key.clone(), payload).await.expect("put");
+            // Paced: on telemetry-like keys an inbox keeps only the newest
+            // sample, so a burst would be looked at (and counted) only once.
+            tokio::time::sleep(Duration::from_millis(30)).await;
         }
     }
     // Expected rejections per reason (one payload of each kind per decoding key).

@@ -6,6 +6,7 @@ use super::*;
 use crate::envelope::Message;
 use crate::error::{check, Invalid};
 use crate::keys::{Id, KeyKind};
+use crate::seal::{Seal, Sealable};
 
 /// What an operator asks of a robot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -44,6 +45,10 @@ pub struct OperatorCommand {
     /// When the operator issued it, Ward clock s. The robot measures command age from it.
     pub issued_at_s: f64,
     pub action: Action,
+    /// An operator's seal: required on a mode change (it gives motion
+    /// authority to someone), absent on speed commands, stops and goals.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal: Option<Seal>,
 }
 
 impl Message for OperatorCommand {
@@ -51,6 +56,9 @@ impl Message for OperatorCommand {
     fn validate(&self) -> Result<(), Invalid> {
         check::len("operator", self.operator.len(), MAX_TEXT)?;
         check::range("issued_at_s", self.issued_at_s, 0.0, MAX_TIME_S)?;
+        if let Some(s) = &self.seal {
+            s.validate()?;
+        }
         self.action.validate()
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
@@ -66,7 +74,8 @@ impl Message for OperatorCommand {
 }
 
 /// Emergency stop, on `robot/<robot>/estop` (express, highest priority).
-/// Overrides every controller from the first control tick after it arrives.
+/// An engage overrides every controller from the first control tick after it
+/// arrives, whoever sent it, and latches; only a sealed release frees it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EStop {
     pub robot: Id,
@@ -75,6 +84,9 @@ pub struct EStop {
     pub operator: String,
     pub issued_at_s: f64,
     pub reason: String,
+    /// An operator's seal: required on a release, ignored on an engage.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal: Option<Seal>,
 }
 
 impl Message for EStop {
@@ -82,6 +94,9 @@ impl Message for EStop {
     fn validate(&self) -> Result<(), Invalid> {
         check::len("operator", self.operator.len(), MAX_TEXT)?;
         check::len("reason", self.reason.len(), MAX_TEXT)?;
+        if let Some(s) = &self.seal {
+            s.validate()?;
+        }
         check::range("issued_at_s", self.issued_at_s, 0.0, MAX_TIME_S)
     }
     fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
@@ -90,6 +105,24 @@ impl Message for EStop {
             &self.robot,
             &[|k| matches!(k, KeyKind::RobotEstop { .. })],
         )
+    }
+}
+
+impl Sealable for OperatorCommand {
+    fn seal(&self) -> Option<&Seal> {
+        self.seal.as_ref()
+    }
+    fn seal_mut(&mut self) -> &mut Option<Seal> {
+        &mut self.seal
+    }
+}
+
+impl Sealable for EStop {
+    fn seal(&self) -> Option<&Seal> {
+        self.seal.as_ref()
+    }
+    fn seal_mut(&mut self) -> &mut Option<Seal> {
+        &mut self.seal
     }
 }
 

@@ -6,6 +6,7 @@ use super::*;
 use crate::envelope::Message;
 use crate::error::{check, Invalid};
 use crate::keys::{Id, KeyKind};
+use crate::seal::{Seal, Sealable};
 
 /// Most state/action dimensions a learning message may carry.
 pub const MAX_RL_DIM: usize = 64;
@@ -47,6 +48,25 @@ pub struct ExperienceBatch {
     pub steps: Vec<ExperienceStep>,
     /// Operator speed commands received since the previous batch.
     pub commands: Vec<CommandSample>,
+    /// The robot's seal, tied to the envelope's `src` and `seq`
+    /// ([`experience_bound`]): a learner that pins robot keys takes no other.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal: Option<Seal>,
+}
+
+/// What an experience batch's seal is tied to: its stream and number, so a
+/// sealed batch replayed under another number is refused.
+pub fn experience_bound(src: &str, seq: u64) -> String {
+    format!("{src}#{seq}")
+}
+
+impl Sealable for ExperienceBatch {
+    fn seal(&self) -> Option<&Seal> {
+        self.seal.as_ref()
+    }
+    fn seal_mut(&mut self) -> &mut Option<Seal> {
+        &mut self.seal
+    }
 }
 
 /// Longest observation layout name, bytes.
@@ -79,6 +99,9 @@ impl Message for ExperienceBatch {
         for c in &self.commands {
             check::range("issued_at_s", c.issued_at_s, 0.0, MAX_TIME_S)?;
             check::range("v_mps", c.v_mps, 0.0, MAX_SPEED_MPS)?;
+        }
+        if let Some(s) = &self.seal {
+            s.validate()?;
         }
         Ok(())
     }
@@ -160,6 +183,19 @@ pub struct PolicyUpdate {
     /// SHA-256 over the `ward-rl` canonical encoding of version, shapes and params.
     pub checksum: Vec<u8>,
     pub stats: TrainingStats,
+    /// The learner's seal: robots take a policy from the bus only when a
+    /// learner key they pin has sealed it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seal: Option<Seal>,
+}
+
+impl Sealable for PolicyUpdate {
+    fn seal(&self) -> Option<&Seal> {
+        self.seal.as_ref()
+    }
+    fn seal_mut(&mut self) -> &mut Option<Seal> {
+        &mut self.seal
+    }
 }
 
 impl Message for PolicyUpdate {
@@ -200,6 +236,9 @@ impl Message for PolicyUpdate {
             self.stats.critic_loss,
         ] {
             check::finite("stats", x)?;
+        }
+        if let Some(s) = &self.seal {
+            s.validate()?;
         }
         Ok(())
     }

@@ -3,7 +3,8 @@
 //! rewarded transitions, trains, publishes versioned actor weights on
 //! `learner/policy`, and checkpoints atomically so a restart resumes.
 //!
-//! Experience is taken strictly in `seq` order per stream and acknowledged on
+//! Experience is taken only under the seal of its own robot's pinned key (tied
+//! to the batch's stream and number), strictly in `seq` order per stream, and acknowledged on
 //! `learner/ack/<robot>` (received, and durable = in the last checkpoint), so
 //! a robot keeps and resends what a partition or a restart lost: no batch is
 //! lost and none is trained on twice.
@@ -12,7 +13,10 @@ use std::path::PathBuf;
 
 use std::collections::BTreeMap;
 
-use ward_proto::{decode, ExperienceAck, ExperienceBatch, Id, Keys, RejectReason, TrainingStats};
+use ward_proto::{
+    decode, experience_bound, ExperienceAck, ExperienceBatch, Id, Keys, PublicKey, RejectReason,
+    SealKey, TrainingStats,
+};
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::checkpoint;
@@ -39,6 +43,11 @@ pub struct LearnerTaskConfig {
     /// Also checkpoint once this many accepted batches are not yet in a checkpoint,
     /// so robots need not hold unacknowledged experience for long.
     pub checkpoint_every_batches: u64,
+    /// Seals every policy published; none: unsealed (robots refuse them).
+    pub key: Option<SealKey>,
+    /// The fleet's robot keys, by robot id: a batch is taken only sealed by
+    /// its own robot's key. A robot not here has its experience refused.
+    pub robots: BTreeMap<Id, PublicKey>,
 }
 
 /// How often acks are repeated without new experience, s (real-time runs).
@@ -197,7 +206,11 @@ impl LearnerTask {
             self.stats.avg_reward = r;
         }
         if let Some(w) = self.trainer.due_policy() {
-            out.publish(&self.key_policy, stamp_s, &w.to_update(self.stats));
+            let mut u = w.to_update(self.stats);
+            if let Some(k) = &self.cfg.key {
+                k.seal(&mut u, rand::random());
+            }
+            out.publish(&self.key_policy, stamp_s, &u);
             self.published.inc();
         }
         self.batches_since_checkpoint += 1;
@@ -271,6 +284,23 @@ impl Task for LearnerTask {
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
         match decode::<ExperienceBatch>(key, payload) {
             Ok(env) => {
+                let bound = experience_bound(&env.src, env.seq);
+                let sealed = self
+                    .cfg
+                    .robots
+                    .get(&env.body.robot)
+                    .ok_or_else(|| format!("no key is pinned for robot `{}`", env.body.robot))
+                    .and_then(|k| {
+                        ward_proto::seal::verify_bound(&env.body, std::slice::from_ref(k), &bound)
+                            .map_err(|e| e.to_string())
+                    });
+                if let Err(why) = sealed {
+                    // Not acknowledged: the stream is not this sender's to move.
+                    let why = format!("experience batch {bound} refused: {why}");
+                    self.rejections
+                        .reject_reason(SERVICE, key, RejectReason::Unauthorized, &why);
+                    return;
+                }
                 self.stream_robot
                     .insert(env.src.clone(), env.body.robot.clone());
                 // A stream never seen (not even in the checkpoint) starts where it is.

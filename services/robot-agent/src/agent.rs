@@ -20,6 +20,7 @@ use ward_proto::{
 };
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
 
+use crate::authority::Authority;
 use crate::config::AgentConfig;
 use crate::controllers::ddpg::PolicySlot;
 use crate::controllers::{self, SpeedController, TickContext, TickOutcome};
@@ -130,7 +131,10 @@ impl RobotAgent {
             ),
             odometry: Odometry::default(),
             progress: MissionProgress::default(),
-            operator: OperatorLink::default(),
+            operator: OperatorLink::new(Authority::new(
+                cfg.trusted_operators.clone(),
+                cfg.estop_store.clone(),
+            )),
             surroundings: Surroundings::new(&mission),
             sight: Sight::new(&mission, &cfg),
             last_hw_s: None,
@@ -144,7 +148,7 @@ impl RobotAgent {
     }
 
     pub fn estop_engaged(&self) -> bool {
-        self.operator.estop
+        self.operator.estop()
     }
 
     pub fn cmd_gaps(&self) -> u64 {
@@ -158,6 +162,17 @@ impl RobotAgent {
     /// The learned controller's policy slot (`ddpg` only).
     pub fn policy(&self) -> Option<&PolicySlot> {
         self.controller.policy()
+    }
+
+    /// Releases and mode changes refused since start.
+    pub fn refused_authority(&self) -> u64 {
+        self.operator.refused()
+    }
+
+    fn unauthorized(&self, key: &str, r: &crate::authority::Refusal) {
+        let why = r.to_string();
+        self.rejections
+            .reject_reason(SERVICE, key, RejectReason::Unauthorized, &why);
     }
 
     fn reject(&self, key: &str, e: &DecodeError) {
@@ -191,6 +206,7 @@ impl RobotAgent {
                         self.controller.on_speed_command(sample)
                     }
                     Applied::Goal(goal) => self.progress.set_goal(goal),
+                    Applied::Refused(r) => self.unauthorized(key, &r),
                     Applied::Nothing => {}
                 },
                 Err(e) => self.reject(key, &e),
@@ -202,7 +218,12 @@ impl RobotAgent {
             }
         } else if key == self.k.estop {
             match decode::<EStop>(key, payload) {
-                Ok(env) => self.operator.on_estop(env),
+                Ok(env) => {
+                    let now_s = self.last_hw_s.unwrap_or(0.0);
+                    if let Err(r) = self.operator.on_estop(env, now_s) {
+                        self.unauthorized(key, &r);
+                    }
+                }
                 Err(e) => self.reject(key, &e),
             }
         } else if !self.controller.on_message(key, payload) {
@@ -281,7 +302,7 @@ impl RobotAgent {
             person_path_m: people.path_m,
             sensor_age_s: est.sensor_age_s,
             camera_age_s: self.sight.perception().age_s(hw.t_s),
-            estop: self.operator.estop,
+            estop: self.operator.estop(),
             battery_v: hw.battery_v,
         }
     }
@@ -310,7 +331,7 @@ impl RobotAgent {
             v_mps: est.v_mps,
             accel_mps2: est.accel_mps2,
             mode: self.operator.mode,
-            estop: self.operator.estop,
+            estop: self.operator.estop(),
             command_mps: self.operator.command_mps(),
             leg,
             leg_index,
@@ -397,7 +418,7 @@ impl RobotAgent {
                 route_s_m: self.progress.s_m().clamp(0.0, 1.0e5),
                 route_len_m: r.leg_len_m,
                 last_cmd: self.operator.last_command(t),
-                estop: self.operator.estop,
+                estop: self.operator.estop(),
                 safety: safe.limit,
                 policy_version: self.controller.policy_version(),
                 cmd_gaps: self.operator.gaps(),

@@ -2,7 +2,7 @@
 //! is documented where the setting's own type lives (gains, safety, pursuit,
 //! drive model); the agent-level ones here.
 
-use ward_proto::{ControllerKind, Id, PolicyUpdate};
+use ward_proto::{ControllerKind, Id, PolicyUpdate, PublicKey, SealKey};
 
 use crate::controllers::ddpg::Explore;
 use crate::drive_model::DriveModel;
@@ -48,6 +48,17 @@ pub struct AgentConfig {
     pub experience_spool: Option<std::path::PathBuf>,
     /// `ddpg`: what the controller identifies of this operator from the late commands.
     pub operator: OperatorModel,
+    /// Operator keys whose seal releases the E-stop and changes the mode
+    /// ([`crate::authority`]); none: the robot can be stopped but not released.
+    pub trusted_operators: Vec<PublicKey>,
+    /// Where the E-stop latch is kept across restarts; none: in memory only.
+    pub estop_store: Option<std::path::PathBuf>,
+    /// `ddpg`: learner keys whose seal a policy from the bus must carry; none:
+    /// only the policy it starts with drives.
+    pub trusted_learners: Vec<PublicKey>,
+    /// `ddpg`: the robot's key, sealing its experience batches; none: unsealed
+    /// (a learner that pins robot keys refuses them).
+    pub robot_key: Option<SealKey>,
 }
 
 /// The parts of the operator model (identified online from the late commands)
@@ -110,6 +121,10 @@ impl AgentConfig {
             initial_policy: None,
             experience_spool: None,
             operator: OperatorModel::default(),
+            trusted_operators: Vec::new(),
+            estop_store: None,
+            trusted_learners: Vec::new(),
+            robot_key: None,
         }
     }
 }

@@ -9,6 +9,7 @@
 //! task that wires them to the bus.
 
 pub mod agent;
+pub mod authority;
 pub mod config;
 pub mod controllers;
 pub mod drive_model;

@@ -1,7 +1,8 @@
 //! [`OperatorLink`]: the robot's side of the operator's commands — the mode,
-//! the latest speed command and its age, the E-stop, the staleness check that
+//! the latest speed command and its age, the E-stop (latched, released only
+//! as [`crate::authority`] allows, like a mode change), the staleness check that
 //! keeps a late command from rolling the robot back, and the acks owed for
-//! every command and E-stop taken in. Pure: the agent decodes, this decides.
+//! every command and E-stop taken in. The agent decodes, this decides.
 //!
 //! A command numbered below the newest taken from its sender is stale (late
 //! or a duplicate), unless the sender issued it later (Ward clock): then the
@@ -16,6 +17,8 @@ use ward_proto::{
 };
 
 use ward_runtime::{SeqEvent, SeqTracker};
+
+use crate::authority::{Authority, Refusal};
 
 /// A speed command as received: what was asked, and when it was issued.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,7 +51,7 @@ impl PendingAck {
 }
 
 /// What an accepted command asks of the rest of the robot.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Applied {
     /// A speed command (the controller may learn from it); `new_operator`:
     /// the first from this operator since another's (or the first at all).
@@ -60,7 +63,12 @@ pub enum Applied {
     Goal(Goal),
     /// Taken in here (stop, mode) or rejected as stale.
     Nothing,
+    /// A mode change without the authority it needs (acked as rejected).
+    Refused(Refusal),
 }
+
+/// Most command senders whose clocks are kept.
+pub const MAX_SENDERS: usize = 1024;
 
 /// When one sender's commands were issued, Ward clock s.
 #[derive(Debug, Clone, Copy, Default)]
@@ -74,7 +82,7 @@ struct SenderClock {
 #[derive(Debug)]
 pub struct OperatorLink {
     pub mode: Mode,
-    pub estop: bool,
+    authority: Authority,
     last_cmd: Option<ReceivedCommand>,
     /// Who issued the last speed command taken (the command's `operator`).
     speed_operator: Option<String>,
@@ -86,11 +94,12 @@ pub struct OperatorLink {
     pub sender_restarts: u64,
 }
 
-impl Default for OperatorLink {
-    fn default() -> Self {
+impl OperatorLink {
+    /// Gives motion back as `authority` allows.
+    pub fn new(authority: Authority) -> Self {
         OperatorLink {
             mode: Mode::Assisted,
-            estop: false,
+            authority,
             last_cmd: None,
             speed_operator: None,
             pending_acks: Vec::new(),
@@ -99,33 +108,63 @@ impl Default for OperatorLink {
             sender_restarts: 0,
         }
     }
-}
 
-impl OperatorLink {
+    /// The E-stop holds the robot.
+    pub fn estop(&self) -> bool {
+        self.authority.engaged()
+    }
+
+    /// Releases and mode changes refused since start.
+    pub fn refused(&self) -> u64 {
+        self.authority.refused
+    }
+
     /// Sequence gaps seen in the command stream.
     pub fn gaps(&self) -> u64 {
         self.seq.gaps
     }
 
-    /// An E-stop: takes effect on the very next control tick, whatever the controller.
-    pub fn on_estop(&mut self, env: Envelope<EStop>) {
-        self.estop = env.body.engaged;
+    /// An E-stop that arrived when the robot's clock read `now_s`: an engage
+    /// takes effect on the very next control tick, whatever the controller;
+    /// a release only if [`Authority::release`] takes it.
+    pub fn on_estop(&mut self, env: Envelope<EStop>, now_s: f64) -> Result<(), Refusal> {
+        let e = &env.body;
+        let r = match e.engaged {
+            true => {
+                self.authority.engage(e.issued_at_s, now_s);
+                Ok(())
+            }
+            false => self.authority.release(e, e.issued_at_s),
+        };
         self.pending_acks.push(PendingAck {
             cmd_src: env.src,
             cmd_seq: env.seq,
-            issued_at_s: env.body.issued_at_s,
-            outcome: AckOutcome::Applied,
+            issued_at_s: e.issued_at_s,
+            outcome: outcome_of(&r),
         });
+        r
     }
 
     /// A command that arrived on `key`.
     pub fn on_command(&mut self, key: &str, env: Envelope<OperatorCommand>) -> Applied {
         let ev = self.seq.observe(&env.src, key, env.seq);
         let cmd = env.body;
-        let clock = self
-            .senders
-            .entry((env.src.clone(), key.to_string()))
-            .or_default();
+        let id = (env.src.clone(), key.to_string());
+        if self.senders.len() >= MAX_SENDERS && !self.senders.contains_key(&id) {
+            // Sender names come from the bus: forget the one that issued least recently.
+            let quietest = self
+                .senders
+                .iter()
+                .min_by(|a, b| {
+                    let t = |c: &SenderClock| c.newest_issued_s.unwrap_or(f64::NEG_INFINITY);
+                    t(a.1).total_cmp(&t(b.1))
+                })
+                .map(|(k, _)| k.clone());
+            if let Some(k) = quietest {
+                self.senders.remove(&k);
+            }
+        }
+        let clock = self.senders.entry(id).or_default();
         let (newest, run_start) = (clock.newest_issued_s, clock.run_start_s);
         // A command older than one already applied must not roll the robot
         // back: numbered below the newest and not issued later (late or
@@ -175,13 +214,20 @@ impl OperatorLink {
                         });
                         Applied::Nothing
                     }
-                    Action::SetMode { mode } => {
-                        self.mode = mode;
-                        Applied::Nothing
-                    }
+                    Action::SetMode { mode } => match self.authority.grant(&cmd, cmd.issued_at_s) {
+                        Ok(()) => {
+                            self.mode = mode;
+                            Applied::Nothing
+                        }
+                        Err(r) => Applied::Refused(r),
+                    },
                     Action::SetGoal { goal } => Applied::Goal(goal),
                 };
-                (AckOutcome::Applied, applied)
+                let outcome = match &applied {
+                    Applied::Refused(r) => outcome_of(&Err(r.clone())),
+                    _ => AckOutcome::Applied,
+                };
+                (outcome, applied)
             }
         };
         if let SeqEvent::Gap { missing } = ev {
@@ -216,6 +262,15 @@ impl OperatorLink {
     }
 }
 
+fn outcome_of(r: &Result<(), Refusal>) -> AckOutcome {
+    match r {
+        Ok(()) => AckOutcome::Applied,
+        Err(e) => AckOutcome::Rejected {
+            reason: format!("unauthorized: {e}"),
+        },
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -231,6 +286,7 @@ mod tests {
                 operator: "op".into(),
                 issued_at_s,
                 action: Action::Speed { v_mps },
+                seal: None,
             },
         }
     }
@@ -241,7 +297,7 @@ mod tests {
 
     #[test]
     fn a_late_command_is_stale_but_a_restarted_sender_is_heard() {
-        let mut link = OperatorLink::default();
+        let mut link = OperatorLink::new(Authority::new(Vec::new(), None));
         let k = "ward/gh1/robot/r1/cmd";
         for i in 0..5 {
             assert!(taken(link.on_command(k, speed(i, 10.0 + i as f64, 0.5))));
@@ -263,5 +319,68 @@ mod tests {
             .collect();
         assert_eq!(outcomes.iter().filter(|a| !**a).count(), 3);
         assert_eq!(outcomes.len(), 10);
+    }
+
+    #[test]
+    fn a_mode_change_needs_a_trusted_seal_and_a_release_too() {
+        let key = ward_proto::SealKey::from_secret([1; 32]);
+        let mut link = OperatorLink::new(Authority::new(vec![key.public()], None));
+        let k = "ward/gh1/robot/r1/cmd";
+        let mode = |seq: u64, at: f64, sealed: bool| {
+            let mut e = speed(seq, at, 0.0);
+            e.body.action = Action::SetMode { mode: Mode::Manual };
+            if sealed {
+                key.seal(&mut e.body, [seq as u8; 16]);
+            }
+            e
+        };
+        assert!(matches!(
+            link.on_command(k, mode(0, 1.0, false)),
+            Applied::Refused(_)
+        ));
+        assert_eq!(link.mode, Mode::Assisted);
+        assert_eq!(link.on_command(k, mode(1, 2.0, true)), Applied::Nothing);
+        assert_eq!(link.mode, Mode::Manual);
+        let stop = |engaged: bool, at: f64, sealed: bool| {
+            let mut body = EStop {
+                robot: Id::new("r1").expect("id"),
+                engaged,
+                operator: "op".into(),
+                issued_at_s: at,
+                reason: String::new(),
+                seal: None,
+            };
+            if sealed {
+                key.seal(&mut body, [at as u8; 16]);
+            }
+            Envelope {
+                v: 1,
+                src: "x/1".into(),
+                seq: 0,
+                stamp_s: at,
+                body,
+            }
+        };
+        assert_eq!(link.on_estop(stop(true, 10.0, false), 10.0), Ok(()));
+        assert!(link.estop());
+        assert!(link.on_estop(stop(false, 11.0, false), 11.0).is_err());
+        assert!(link.estop());
+        assert_eq!(link.on_estop(stop(false, 12.0, true), 12.0), Ok(()));
+        assert!(!link.estop());
+        assert_eq!(link.refused(), 2);
+        let rejected: Vec<String> = link
+            .take_acks()
+            .filter_map(|a| match a.outcome {
+                AckOutcome::Rejected { reason } => Some(reason),
+                AckOutcome::Applied => None,
+            })
+            .collect();
+        assert_eq!(rejected.len(), 2);
+        assert!(
+            rejected
+                .iter()
+                .all(|r| r.starts_with("unauthorized: not sealed")),
+            "{rejected:?}"
+        );
     }
 }

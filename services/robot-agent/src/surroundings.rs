@@ -32,10 +32,15 @@ struct BeaconOnLeg {
     looks_along: bool,
 }
 
+/// Most sensors whose latest reading is kept.
+pub const MAX_SENSORS: usize = 1024;
+
 #[derive(Debug)]
 pub struct Surroundings {
     layout: Arc<Layout>,
     iot: HashMap<Id, IotReading>,
+    /// Readings of sensors beyond [`MAX_SENSORS`] not kept.
+    pub ignored: u64,
     /// Arc length of each door / beacon along each leg.
     door_s: [Vec<(Id, f64)>; 2],
     beacons: [Vec<BeaconOnLeg>; 2],
@@ -47,6 +52,7 @@ impl Surroundings {
         Surroundings {
             layout: mission.layout.clone(),
             iot: HashMap::new(),
+            ignored: 0,
             door_s: [0, 1].map(|l| {
                 mission
                     .layout
@@ -76,8 +82,16 @@ impl Surroundings {
         }
     }
 
-    /// Keeps the latest reading of each sensor.
+    /// Keeps the latest reading of each sensor (of at most [`MAX_SENSORS`]:
+    /// sensor ids come from the bus, so a flood of new ones must not grow the map).
     pub fn on_reading(&mut self, r: IotReading) {
+        if self.iot.len() >= MAX_SENSORS && !self.iot.contains_key(&r.sensor) {
+            self.ignored += 1;
+            if self.ignored <= 5 || self.ignored % 1000 == 0 {
+                tracing::warn!(sensor = %r.sensor, ignored = self.ignored, "more sensors than {MAX_SENSORS}: reading not kept");
+            }
+            return;
+        }
         self.iot.insert(r.sensor.clone(), r);
     }
 

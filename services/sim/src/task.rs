@@ -186,6 +186,7 @@ impl SimTask {
             action: Action::Speed {
                 v_mps: intent.v_ref_mps,
             },
+            seal: None,
         };
         out.publish(&self.keys.sim_operator(&self.cfg.robot), t, &cmd);
         // Before the body's state: the agent's tick k sees frame k.

@@ -152,8 +152,15 @@ pub struct Counts {
     pub human_sent: u64,
     pub acks: u64,
     pub sensor_readings: u64,
+    /// Readings of sensors beyond [`MAX_SENSORS`], not kept.
+    pub sensors_ignored: u64,
+    /// Login attempts turned away by the limiter (not checked, not audited one by one).
+    pub login_throttled: u64,
     pub policies: u64,
 }
+
+/// Most sensors the dashboard's view keeps (their ids come from the bus).
+pub const MAX_SENSORS: usize = 1024;
 
 #[derive(Debug, Clone)]
 pub struct View {

@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use ward_proto::{
     decode, AckOutcome, Action, CommandAck, EStop, Id, IotReading, Keys, OperatorCommand,
-    PolicyUpdate, RejectReason, Telemetry, Truth, Watermark,
+    PolicyUpdate, RejectReason, SealKey, Sealable, Telemetry, Truth, Watermark,
 };
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
@@ -45,6 +45,10 @@ pub struct TeleopConfig {
     pub lockstep: bool,
     /// Control tick of the lockstep clock, s (maps intent stamps to ticks).
     pub tick_s: f64,
+    /// The operator key that seals E-stop releases and mode changes (the
+    /// robot pins its public half); none: this gateway can stop the robot but
+    /// not release it or change its mode.
+    pub operator_key: Option<SealKey>,
 }
 
 pub struct TeleopGateway {
@@ -62,6 +66,8 @@ pub struct TeleopGateway {
     link: Option<TaskLink>,
     /// Where the robot is now, predicted from its late reports.
     display: Option<PredictiveDisplay>,
+    /// Other senders' releases and mode changes the robot refused.
+    foreign_refused: u64,
 }
 
 impl TeleopGateway {
@@ -98,6 +104,7 @@ impl TeleopGateway {
             sent: Counter::default(),
             link: None,
             display: None,
+            foreign_refused: 0,
         })
     }
 
@@ -128,17 +135,39 @@ impl TeleopGateway {
         self.link.take()
     }
 
-    /// Sends one operator action to the robot; returns its envelope sequence number.
+    /// Sends one operator action to the robot (a mode change sealed, when this
+    /// gateway holds an operator key); returns its envelope sequence number.
     pub fn submit(&mut self, operator: &str, now_s: f64, action: Action, out: &mut Outbox) -> u64 {
-        let cmd = OperatorCommand {
+        let mut cmd = OperatorCommand {
             robot: self.cfg.robot.clone(),
             operator: operator.to_string(),
             issued_at_s: now_s,
             action,
+            seal: None,
         };
+        if matches!(action, Action::SetMode { .. }) {
+            self.seal(&mut cmd);
+        }
         let seq = out.publish_numbered(&self.cmd_key, now_s, &cmd);
         self.sent.inc();
         seq
+    }
+
+    /// Seals `msg` with the operator key, if this gateway holds one.
+    fn seal<T: Sealable>(&self, msg: &mut T) {
+        if let Some(k) = &self.cfg.operator_key {
+            k.seal(msg, rand::random());
+        }
+    }
+
+    /// Refuses what the robot would refuse unsealed, when there is no key to seal it.
+    fn check_sealable(&self, needs_seal: bool) -> Result<(), Refusal> {
+        match (needs_seal, &self.cfg.operator_key) {
+            (true, None) => Err(Refusal::NotReady(
+                "this gateway holds no operator key (--operator-key): the robot takes an E-stop release or a mode change only when an operator key it trusts has sealed it".into(),
+            )),
+            _ => Ok(()),
+        }
     }
 
     fn on_intent(&mut self, env: ward_proto::Envelope<OperatorCommand>, out: &mut Outbox) {
@@ -263,6 +292,30 @@ impl TeleopGateway {
                 acked_at_s,
                 outcome,
             });
+        } else if let AckOutcome::Rejected { reason } = &ack.outcome {
+            if reason.starts_with("unauthorized") {
+                // Someone else's release or mode change, refused at the robot:
+                // the first few, then every 1000th, so a flood cannot fill the trail.
+                self.foreign_refused += 1;
+                let n = self.foreign_refused;
+                if n <= 5 || n % 1000 == 0 {
+                    l.shared.audit.record(AuditEvent::Note {
+                        user: ack.cmd_src.clone(),
+                        role: None,
+                        kind: "authority",
+                        action: "refused at the robot".into(),
+                        detail: serde_json::json!({
+                            "src": ack.cmd_src,
+                            "seq": ack.cmd_seq,
+                            "issued_at_s": ack.issued_at_s,
+                            "refused_so_far": n,
+                        })
+                        .to_string(),
+                        outcome: format!("rejected: {reason}"),
+                        wall_unix_s: unix_now_s(),
+                    });
+                }
+            }
         }
     }
 
@@ -303,14 +356,20 @@ impl TeleopGateway {
                 shared.control().check_estop(user, *role, *engaged),
             ),
         };
-        let stamp = check.and_then(|()| {
-            shared.view().clock.issue(now).ok_or_else(|| {
-                Refusal::NotReady(
-                    "the gateway has not learnt the Ward clock yet (no simulator stamp seen)"
-                        .into(),
-                )
-            })
-        });
+        let needs_seal = match &input {
+            Input::Command { action, .. } => matches!(action, Action::SetMode { .. }),
+            Input::EStop { engaged, .. } => !engaged,
+        };
+        let stamp = check
+            .and_then(|()| self.check_sealable(needs_seal))
+            .and_then(|()| {
+                shared.view().clock.issue(now).ok_or_else(|| {
+                    Refusal::NotReady(
+                        "the gateway has not learnt the Ward clock yet (no simulator stamp seen)"
+                            .into(),
+                    )
+                })
+            });
         let result = stamp.map(|issued_at_s| {
             let (key, seq) = match &input {
                 Input::Command { action, .. } => {
@@ -320,13 +379,17 @@ impl TeleopGateway {
                 Input::EStop {
                     engaged, reason, ..
                 } => {
-                    let e = EStop {
+                    let mut e = EStop {
                         robot: self.cfg.robot.clone(),
                         engaged: *engaged,
                         operator: user.clone(),
                         issued_at_s,
                         reason: reason.clone(),
+                        seal: None,
                     };
+                    if !engaged {
+                        self.seal(&mut e);
+                    }
                     let seq = out.publish_numbered(&self.estop_key, issued_at_s, &e);
                     self.sent.inc();
                     (self.estop_key.clone(), seq)
@@ -463,6 +526,14 @@ impl Task for TeleopGateway {
                     Ok(env) => {
                         let mut v = l.shared.view();
                         v.counts.sensor_readings += 1;
+                        // Sensor ids come from the bus: the view keeps at most MAX_SENSORS.
+                        let id = env.body.sensor.to_string();
+                        if v.sensors.len() >= crate::state::MAX_SENSORS
+                            && !v.sensors.contains_key(&id)
+                        {
+                            v.counts.sensors_ignored += 1;
+                            return;
+                        }
                         v.sensors.insert(
                             env.body.sensor.to_string(),
                             SensorView {

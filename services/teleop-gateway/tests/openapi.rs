@@ -4,7 +4,7 @@
 //! allowed calls the documented success status with the schema's required
 //! fields; driving needs control (409 without); bad input is a 4xx JSON
 //! error; the WebSocket checks the cookie and the Origin; logins are
-//! throttled (429). Every command lands in the SQLite audit trail. The
+//! throttled (429, counted). Every command lands in the SQLite audit trail. The
 //! document has no key without a value (the mark of an unquoted comma).
 
 mod common;
@@ -568,7 +568,9 @@ async fn openapi_matches_the_running_server() {
     .await;
 
     // Login throttling.
-    for i in 0..ward_teleop_gateway::auth::MAX_FAILURES_PER_USER {
+    // From one address, after the free failures, that address waits for
+    // that user (a growing delay) even with the right password.
+    for i in 0..ward_teleop_gateway::auth::FREE_PAIR_FAILURES {
         let r = http
             .post(s.url("/api/v1/login"))
             .json(&serde_json::json!({"username": "op", "password": format!("wrong{i}")}))
@@ -589,6 +591,21 @@ async fn openapi_matches_the_running_server() {
     );
     let v = error_json(r, 429, "throttled even with the right password").await;
     assert_eq!(v["code"], "rate_limited");
+    // Counted, not written one audit row each.
+    let st: serde_json::Value = http
+        .get(s.url("/api/v1/state"))
+        .header("Cookie", &adm)
+        .send()
+        .await
+        .expect("state")
+        .json()
+        .await
+        .expect("state json");
+    assert!(
+        st["counts"]["login_throttled"].as_u64() >= Some(1),
+        "throttled logins counted: {}",
+        st["counts"]
+    );
 
     // The audit trail has what happened, refusals included. Rows are written
     // behind the answers (the audit writer commits in batches): read until
@@ -599,7 +616,6 @@ async fn openapi_matches_the_running_server() {
         ("nurse", "command", "refused"),
         ("op", "command", "refused"),
         ("op", "login", "failed"),
-        ("op", "login", "throttled"),
         ("adm", "control", "ok"),
     ];
     let matches = |rows: &[serde_json::Value], (user, kind, outcome): (&str, &str, &str)| {
@@ -638,7 +654,10 @@ async fn openapi_matches_the_running_server() {
         "op's refused (no control) drive audited"
     );
     assert!(has("op", "login", "failed"), "failed logins audited");
-    assert!(has("op", "login", "throttled"), "throttled logins audited");
+    assert!(
+        !has("op", "login", "throttled"),
+        "throttled logins are counted, not rows"
+    );
     assert!(has("adm", "control", "ok"), "control changes audited");
     s.stop().await;
 }

@@ -12,6 +12,7 @@
 //! - [`train`]: online DDPG training in the loop, per-episode curves;
 //! - [`tune`]: the reproducible SPID gain search;
 //! - [`router`]: `ward router`, a hospital node's Zenoh router, counting ACL denials;
+//! - [`keys`]: `ward keys`, operator keys on disk and the robot's trust folder;
 //! - [`probe`]: `ward probe`, health checks, waits and the chaos test's monitor;
 //! - [`bench_dash`]: `ward bench-dashboard`, dashboard clients against the live control loop.
 
@@ -21,6 +22,7 @@ pub mod display_error;
 pub mod embedded;
 pub mod eval;
 pub mod figures;
+pub mod keys;
 pub mod metrics;
 pub mod plots;
 pub mod probe;

@@ -8,8 +8,9 @@
 //!   is alive, the simulator's ground truth (collisions), the robot's own and
 //!   the operator-side (delayed) telemetry, arrivals at B, the learner's
 //!   experience acks and which command sources the robot acknowledged.
-//! - `put-cmd`: publishes one operator command (set_mode assisted, harmless)
-//!   under this client's credentials, to test that the ACL drops it.
+//! - `put-cmd`: publishes one operator command (set_mode assisted, unsealed:
+//!   harmless, the robot acknowledges and refuses it) under this client's
+//!   credentials, to test that the ACL drops it.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
@@ -388,6 +389,7 @@ pub async fn run(
                     action: Action::SetMode {
                         mode: Mode::Assisted,
                     },
+                    seal: None,
                 };
                 let bytes = encode(&src, u64::from(i), unix_s(), &cmd);
                 publisher

@@ -55,6 +55,8 @@ pub struct Trial {
     pub operator: ward_robot_agent::config::OperatorModel,
     /// The robot keeps clear of people (`ward_robot_agent::separation`).
     pub separation: bool,
+    /// Who seals what, and whom each service trusts ([`crate::keys::Trust`]).
+    pub trust: crate::keys::Trust,
 }
 
 impl Trial {
@@ -82,6 +84,7 @@ impl Trial {
             agent_state_dir: None,
             operator: Default::default(),
             separation: false,
+            trust: crate::keys::Trust::default(),
         }
     }
 
@@ -99,6 +102,8 @@ impl Trial {
             checkpoint_every_updates: 1000,
             checkpoint_every_batches: 6,
             max_updates_per_batch: 100,
+            key: Some(self.trust.learner_key()),
+            robots: self.trust.trusted_robots(&self.robot),
         })
     }
 }
@@ -172,6 +177,7 @@ impl Trial {
             scripted: true,
             lockstep: self.lockstep,
             tick_s: ward_sim::TICK_S,
+            operator_key: Some(self.trust.operator_key()),
         })?;
         let mut acfg = AgentConfig::new(self.site.clone(), self.robot.clone(), self.controller);
         acfg.spid = self.spid.clone();
@@ -179,7 +185,11 @@ impl Trial {
         acfg.policy_store = self.policy_store.clone();
         acfg.operator = self.operator;
         acfg.separation.enabled = self.separation;
+        acfg.trusted_operators = self.trust.trusted_operators();
+        acfg.trusted_learners = self.trust.trusted_learners();
+        acfg.robot_key = Some(self.trust.robot_key());
         if let Some(d) = &self.agent_state_dir {
+            acfg.estop_store = Some(d.join("estop.json"));
             acfg.policy_store = Some(d.join("policy.json"));
             acfg.experience_spool = Some(d.join("experience"));
         }

@@ -16,7 +16,7 @@ use ward_proto::Action;
 
 use super::{ApiError, App, Authed, Body};
 use crate::audit::AuditEvent;
-use crate::auth::{COOKIE, LIFETIME};
+use crate::auth::{Gate, COOKIE, LIFETIME};
 use crate::control::{self, Refusal, Role};
 use crate::state::{self, unix_now_s, Input, Sent};
 
@@ -89,32 +89,40 @@ pub async fn login(
         ));
     }
     let now = Instant::now();
-    if let Err(wait) = app.limiter().attempt(peer.ip(), &req.username, now) {
-        note(
-            &app,
-            &req.username,
-            None,
-            "login",
-            "login",
-            format!("{{\"from\":\"{}\"}}", peer.ip()),
-            "throttled".into(),
-        );
-        let mut e = ApiError::new(
-            StatusCode::TOO_MANY_REQUESTS,
-            "rate_limited",
-            format!("too many login attempts; try again in {} s", wait.as_secs()),
-        );
-        e.retry_after_s = Some(wait.as_secs().max(1));
-        return Err(e);
-    }
+    let gate = app.limiter().attempt(peer.ip(), &req.username, now);
+    let wait = match gate {
+        Gate::Check { wait } => wait,
+        // Counted, not written one row each: a flood must not grow the trail.
+        Gate::Throttled { retry_after } => {
+            app.shared.view().counts.login_throttled += 1;
+            let mut e = ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "rate_limited",
+                format!(
+                    "too many login attempts from this address; try again in {} s",
+                    retry_after.as_secs()
+                ),
+            );
+            e.retry_after_s = Some(retry_after.as_secs().max(1));
+            return Err(e);
+        }
+    };
+    tokio::time::sleep(wait).await;
     let users = app.users();
     let (name, pw) = (req.username.clone(), req.password);
     // argon2 is deliberately slow: keep it off the async threads.
-    let role = tokio::task::spawn_blocking(move || users.authenticate(&name, &pw))
-        .await
-        .map_err(|e| ApiError::internal(format!("login check failed: {e}")))?;
-    let Some(role) = role else {
-        app.limiter().failed(&req.username, now);
+    let checked = tokio::task::spawn_blocking(move || {
+        users.authenticate(&name, &pw).map(|role| {
+            (
+                role,
+                users.get(&name).map(|u| u.hash.clone()).unwrap_or_default(),
+            )
+        })
+    })
+    .await
+    .map_err(|e| ApiError::internal(format!("login check failed: {e}")))?;
+    let Some((role, credential)) = checked else {
+        app.limiter().failed(peer.ip(), &req.username, now);
         note(
             &app,
             &req.username,
@@ -130,8 +138,8 @@ pub async fn login(
             "wrong username or password",
         ));
     };
-    app.limiter().succeeded(&req.username);
-    let token = app.sessions().create(&req.username, role, now);
+    app.limiter().succeeded(peer.ip(), &req.username);
+    let token = app.sessions().create(&req.username, role, &credential, now);
     note(
         &app,
         &req.username,

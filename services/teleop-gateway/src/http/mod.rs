@@ -116,7 +116,7 @@ impl App {
     }
 
     /// The users as the file says now (re-read when it changed); sessions
-    /// of users removed or given another role end, and so does their control.
+    /// of users removed or given another role or password end, and so does their control.
     pub fn users(&self) -> Users {
         let stamp = mtime(&self.cfg.users_file);
         let mut c = lock(&self.users);
@@ -128,7 +128,7 @@ impl App {
                     let users = c.users.clone();
                     let gone = self
                         .sessions()
-                        .revoke_changed(|name| users.get(name).map(|u| u.role));
+                        .revoke_changed(|name| users.get(name).map(|u| (u.role, u.hash.clone())));
                     for user in gone {
                         if self.shared.control().drop_user(&user) {
                             tracing::info!(user, "control released: user removed or role changed");

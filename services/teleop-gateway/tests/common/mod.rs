@@ -59,6 +59,7 @@ impl Server {
             scripted: false,
             lockstep: false,
             tick_s: 0.1,
+            operator_key: Some(ward_proto::SealKey::from_secret([11; 32])),
         })
         .expect("gateway");
         let dash = DashboardConfig::new(

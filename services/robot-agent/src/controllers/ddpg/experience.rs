@@ -19,7 +19,7 @@
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
-use ward_proto::{encode, ExperienceAck, ExperienceBatch};
+use ward_proto::{encode, experience_bound, ExperienceAck, ExperienceBatch, SealKey};
 use ward_runtime::{Counter, Outbox};
 
 /// Send again what the learner has not received after this long without progress, s.
@@ -31,6 +31,8 @@ pub const MAX_PENDING: usize = 4096;
 pub struct ExperienceOutbox {
     src: String,
     spool: Option<PathBuf>,
+    /// The robot's key: every batch is sealed, tied to its stream and number.
+    key: Option<SealKey>,
     /// `(seq, encoded envelope)`, oldest first.
     pending: VecDeque<(u64, Vec<u8>)>,
     next_seq: u64,
@@ -52,10 +54,11 @@ impl ExperienceOutbox {
     /// `src` is the envelope source of the stream (`robot-agent/<robot>`).
     /// With a spool folder, batches left by a previous run are loaded and the
     /// numbering goes on after them.
-    pub fn new(src: String, spool: Option<PathBuf>) -> Self {
+    pub fn new(src: String, spool: Option<PathBuf>, key: Option<SealKey>) -> Self {
         let mut o = ExperienceOutbox {
             src,
             spool,
+            key,
             pending: VecDeque::new(),
             next_seq: 0,
             acked: None,
@@ -90,7 +93,13 @@ impl ExperienceOutbox {
         found.sort();
         for (seq, p) in found {
             match std::fs::read(&p) {
-                Ok(bytes) => self.pending.push_back((seq, bytes)),
+                // Sealed again with this run's key (it may have been rotated).
+                Ok(bytes) => match reencode(&self.src, seq, &bytes, self.key.as_ref()) {
+                    Some(b) => self.pending.push_back((seq, b)),
+                    None => {
+                        tracing::warn!(path = %p.display(), "spooled batch undecodable; dropped")
+                    }
+                },
                 Err(e) => tracing::warn!(path = %p.display(), "spooled batch unreadable: {e}"),
             }
         }
@@ -137,7 +146,7 @@ impl ExperienceOutbox {
     pub fn push(&mut self, key: &str, t_s: f64, batch: &ExperienceBatch, out: &mut Outbox) {
         let seq = self.next_seq;
         self.next_seq += 1;
-        let bytes = encode(&self.src, seq, t_s, batch);
+        let bytes = sealed(&self.src, seq, t_s, batch.clone(), self.key.as_ref());
         self.spool_write(seq, &bytes);
         // Its steps are in the numbered file now.
         if let Some(dir) = &self.spool {
@@ -177,7 +186,7 @@ impl ExperienceOutbox {
             self.next_seq = base;
             for (s, bytes) in old {
                 self.spool_remove(s);
-                if let Some(b) = reencode(&self.src, self.next_seq, &bytes) {
+                if let Some(b) = reencode(&self.src, self.next_seq, &bytes, self.key.as_ref()) {
                     self.spool_write(self.next_seq, &b);
                     self.pending.push_back((self.next_seq, b));
                     self.next_seq += 1;
@@ -307,14 +316,30 @@ impl ExperienceOutbox {
 }
 
 /// The same envelope with another `seq` (renumbering after an earlier run).
-fn reencode(src: &str, seq: u64, bytes: &[u8]) -> Option<Vec<u8>> {
+/// The envelope of `batch` as number `seq` of stream `src`, sealed with `key`.
+fn sealed(
+    src: &str,
+    seq: u64,
+    t_s: f64,
+    mut batch: ExperienceBatch,
+    key: Option<&SealKey>,
+) -> Vec<u8> {
+    match key {
+        Some(k) => k.seal_bound(&mut batch, rand::random(), &experience_bound(src, seq)),
+        None => batch.seal = None,
+    }
+    encode(src, seq, t_s, &batch)
+}
+
+/// A kept envelope renumbered as `seq` (and sealed again for that number).
+fn reencode(src: &str, seq: u64, bytes: &[u8], key: Option<&SealKey>) -> Option<Vec<u8>> {
     #[derive(serde::Deserialize)]
     struct Env {
         stamp_s: f64,
         body: ExperienceBatch,
     }
     let e: Env = ciborium::from_reader(bytes).ok()?;
-    Some(encode(src, seq, e.stamp_s, &e.body))
+    Some(sealed(src, seq, e.stamp_s, e.body, key))
 }
 
 #[cfg(test)]
@@ -332,6 +357,7 @@ mod tests {
             episode,
             steps: Vec::new(),
             commands: Vec::new(),
+            seal: None,
         }
     }
 
@@ -359,7 +385,7 @@ mod tests {
 
     #[test]
     fn keeps_until_durable_and_resends_what_the_learner_lacks() {
-        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None);
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None, None);
         let mut out = outbox();
         for e in 0..4 {
             o.push(KEY, e as f64, &batch(e), &mut out);
@@ -384,9 +410,30 @@ mod tests {
     }
 
     #[test]
+    fn batches_are_sealed_for_their_number_and_again_when_renumbered() {
+        let k = SealKey::from_secret([12; 32]);
+        let trusted = [k.public()];
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None, Some(k));
+        let mut out = outbox();
+        o.push(KEY, 0.0, &batch(5), &mut out);
+        let first = out.drain().next().expect("sent");
+        let env = decode::<ExperienceBatch>(KEY, &first.payload).expect("batch");
+        let at = |seq| experience_bound("robot-agent/r1", seq);
+        assert!(ward_proto::seal::verify_bound(&env.body, &trusted, &at(0)).is_ok());
+        assert!(ward_proto::seal::verify_bound(&env.body, &trusted, &at(7)).is_err());
+        o.on_ack(&ack(7, 7));
+        o.resend_due(KEY, 1.0, &mut out);
+        o.resend_due(KEY, 2.0 + RESEND_AFTER_S, &mut out);
+        let again = out.drain().next().expect("resent");
+        let env = decode::<ExperienceBatch>(KEY, &again.payload).expect("batch");
+        assert_eq!(env.seq, 7);
+        assert!(ward_proto::seal::verify_bound(&env.body, &trusted, &at(7)).is_ok());
+    }
+
+    #[test]
     fn continues_after_the_learners_numbering() {
         // A restarted agent without a spool starts at 0; the learner already holds 0..7.
-        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None);
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), None, None);
         let mut out = outbox();
         o.push(KEY, 0.0, &batch(5), &mut out);
         let _ = sent(&mut out);
@@ -407,14 +454,14 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         let mut out = outbox();
         {
-            let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+            let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()), None);
             for e in 0..3 {
                 o.push(KEY, e as f64, &batch(e), &mut out);
             }
             o.on_ack(&ack(1, 1));
         }
         let _ = sent(&mut out);
-        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()), None);
         assert_eq!(o.pending(), 2, "batches 1 and 2 were not durable");
         assert_eq!(o.next_seq(), 3, "numbering goes on");
         o.on_ack(&ack(1, 1));
@@ -439,13 +486,13 @@ mod tests {
             done: false,
         });
         {
-            let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+            let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()), None);
             assert_eq!(o.resume_episode(), 0, "first start");
             o.note_episode(2);
             o.keep_open(&open);
             // Killed here: nothing else written.
         }
-        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()), None);
         assert_eq!(
             o.resume_episode(),
             3,
@@ -462,11 +509,11 @@ mod tests {
             o.take_open().is_none(),
             "a pushed batch clears the open one"
         );
-        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()));
+        let mut o = ExperienceOutbox::new("robot-agent/r1".into(), Some(dir.clone()), None);
         assert_eq!(o.resume_episode(), 4);
         assert_eq!(o.pending(), 1, "the numbered batch waits for the learner");
         // Without a spool: always episode 0, nothing kept.
-        let mut n = ExperienceOutbox::new("robot-agent/r1".into(), None);
+        let mut n = ExperienceOutbox::new("robot-agent/r1".into(), None, None);
         n.keep_open(&open);
         assert_eq!((n.resume_episode(), n.take_open()), (0, None));
         let _ = std::fs::remove_dir_all(&dir);

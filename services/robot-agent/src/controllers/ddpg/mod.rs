@@ -115,8 +115,10 @@ impl DdpgController {
     /// Reads the policy store and the experience spool `cfg` names (a
     /// restarted agent goes on from them); `src` is the agent's envelope source.
     pub fn new(cfg: &AgentConfig, keys: &Keys, src: String, rejections: Rejections) -> Self {
-        let mut experience = ExperienceOutbox::new(src, cfg.experience_spool.clone());
+        let mut experience =
+            ExperienceOutbox::new(src, cfg.experience_spool.clone(), cfg.robot_key.clone());
         let mut policy = PolicySlot::new(cfg.policy_store.clone());
+        policy.learners = cfg.trusted_learners.clone();
         if let Some(u) = &cfg.initial_policy {
             match policy.version() {
                 // A restart keeps what the learner sent since (the store).
@@ -263,6 +265,7 @@ impl DdpgController {
                 episode: self.episode,
                 steps: self.steps.clone(),
                 commands: self.cmd_samples.clone(),
+                seal: None,
             });
         }
     }
@@ -277,21 +280,26 @@ impl DdpgController {
             episode: self.episode,
             steps: std::mem::take(&mut self.steps),
             commands: std::mem::take(&mut self.cmd_samples),
+            seal: None,
         };
         // Numbered and kept by the outbox until the learner has it durably.
         self.experience.push(&self.k_experience, t_s, &batch, out);
     }
 
     fn on_policy(&mut self, key: &str, u: &PolicyUpdate) {
-        match self.policy.offer(u) {
+        match self.policy.offer_received(u) {
             Ok(v) => tracing::debug!(version = v, "policy accepted; swapping in at the next tick"),
             Err(e) => {
-                tracing::warn!("policy rejected: {e}");
+                let reason = match e {
+                    PolicyRejected::Seal(_) => RejectReason::Unauthorized,
+                    _ => RejectReason::OutOfRange,
+                };
+                // Counted and logged, rate-limited, by the rejections.
                 self.rejections.reject_reason(
                     SERVICE,
                     key,
-                    RejectReason::OutOfRange,
-                    &e.to_string(),
+                    reason,
+                    &format!("policy rejected: {e}"),
                 );
             }
         }

@@ -1,12 +1,16 @@
 //! [`PolicySlot`]: the robot's policy, the one in use and one waiting to be
-//! swapped in between control ticks. A received policy is checked (observation
-//! layout, version, shape, finite, checksum) before it may drive (SPEC §7), and the last good
-//! one is kept on disk, beside the version the stall guard benched, so a
-//! restarted agent goes on with it.
+//! swapped in between control ticks. A policy from the bus must carry the seal
+//! of a learner key the robot pins and a version newer than, but not
+//! implausibly far ahead of, the one it has; every policy is checked
+//! (observation layout, version, shape, finite, checksum) before it may drive
+//! (SPEC §7), and the last good one is kept on disk, beside the version the
+//! stall guard benched, so a restarted agent goes on with it. A policy the
+//! robot starts with (shipped, or its own store) is local, not from the bus,
+//! and needs no seal.
 
 use std::path::PathBuf;
 
-use ward_proto::PolicyUpdate;
+use ward_proto::{PolicyUpdate, PublicKey, SealError};
 use ward_rl::{Mlp, PolicyError, PolicyWeights};
 
 use super::observation::{ACTION_DIM, OBS_LAYOUT, STATE_DIM};
@@ -22,7 +26,16 @@ pub enum PolicyRejected {
     Shape { got_in: usize, got_out: usize },
     #[error("version {got} is not newer than the one in use ({have})")]
     Old { got: u64, have: u64 },
+    #[error("version {got} is implausibly far ahead of the one in use ({have}; at most {MAX_VERSION_AHEAD} ahead)")]
+    FarAhead { got: u64, have: u64 },
+    #[error("not from a trusted learner: {0}")]
+    Seal(SealError),
 }
+
+/// How far ahead of the robot's version a policy from the bus may be: a
+/// version beyond it (`u64::MAX`, say) would block every later update. At the
+/// learner's default pace (a policy every 200 updates) this is 2·10⁸ updates.
+pub const MAX_VERSION_AHEAD: u64 = 1_000_000;
 
 fn layout_mismatch(got: &str) -> String {
     if got.is_empty() {
@@ -50,6 +63,9 @@ pub struct PolicySlot {
     pending: Option<(u64, Mlp, PolicyWeights)>,
     /// Where the last good policy is kept across restarts.
     pub store: Option<PathBuf>,
+    /// The learner keys whose seal a policy from the bus must carry; none: the
+    /// robot takes no policy from the bus.
+    pub learners: Vec<PublicKey>,
     pub swaps: u64,
     pub rejected: u64,
 }
@@ -130,7 +146,41 @@ impl PolicySlot {
         self.active.as_ref().map(|(_, m)| m)
     }
 
-    /// Checks a received policy; a good one waits for [`PolicySlot::swap`].
+    /// Checks a policy from the bus: sealed by a pinned learner, not too far
+    /// ahead, then as [`PolicySlot::offer`].
+    pub fn offer_received(&mut self, u: &PolicyUpdate) -> Result<u64, PolicyRejected> {
+        let have = self.newest();
+        let res = ward_proto::seal::verify(u, &self.learners)
+            .map_err(PolicyRejected::Seal)
+            .and_then(
+                |_| match u.version > have.saturating_add(MAX_VERSION_AHEAD) {
+                    true => Err(PolicyRejected::FarAhead {
+                        got: u.version,
+                        have,
+                    }),
+                    false => Ok(()),
+                },
+            );
+        match res {
+            Ok(()) => self.offer(u),
+            Err(e) => {
+                self.rejected += 1;
+                Err(e)
+            }
+        }
+    }
+
+    /// The newest version held, pending or in use (0: none).
+    fn newest(&self) -> u64 {
+        self.pending
+            .as_ref()
+            .map(|p| p.0)
+            .or(self.version())
+            .unwrap_or(0)
+    }
+
+    /// Checks a policy (one the robot starts with, or one [`PolicySlot::offer_received`]
+    /// let through); a good one waits for [`PolicySlot::swap`].
     pub fn offer(&mut self, u: &PolicyUpdate) -> Result<u64, PolicyRejected> {
         let res = (|| {
             check_layout(&u.obs_layout)?;
@@ -142,12 +192,7 @@ impl PolicySlot {
                     got_out: m.output_dim(),
                 });
             }
-            let have = self
-                .pending
-                .as_ref()
-                .map(|p| p.0)
-                .or(self.version())
-                .unwrap_or(0);
+            let have = self.newest();
             if w.version <= have {
                 return Err(PolicyRejected::Old {
                     got: w.version,
@@ -223,6 +268,58 @@ pub(crate) mod tests {
             .collect();
         let mlp = Mlp::new(sizes, &acts, &mut rng).expect("net");
         PolicyWeights::from_mlp(version, layout, &mlp).to_update(TrainingStats::default())
+    }
+
+    #[test]
+    fn a_policy_from_the_bus_needs_a_pinned_learner_seal_and_a_plausible_version() {
+        let learner = ward_proto::SealKey::from_secret([21; 32]);
+        let rogue = ward_proto::SealKey::from_secret([22; 32]);
+        let sizes = [STATE_DIM, 40, 40, ACTION_DIM];
+        let sealed = |k: &ward_proto::SealKey, v: u64| {
+            let mut u = update(v, &sizes);
+            k.seal(&mut u, [v as u8; 16]);
+            u
+        };
+        let mut slot = PolicySlot {
+            learners: vec![learner.public()],
+            ..PolicySlot::default()
+        };
+        let unsealed = update(1, &sizes);
+        assert!(matches!(
+            slot.offer_received(&unsealed),
+            Err(PolicyRejected::Seal(SealError::Unsigned))
+        ));
+        assert!(matches!(
+            slot.offer_received(&sealed(&rogue, 1)),
+            Err(PolicyRejected::Seal(SealError::UnknownKey(_)))
+        ));
+        // Sealed, then changed (here its stats; weights alike).
+        let mut altered = sealed(&learner, 1);
+        altered.stats.avg_q = 1.0;
+        assert!(matches!(
+            slot.offer_received(&altered),
+            Err(PolicyRejected::Seal(SealError::Forged))
+        ));
+        assert_eq!(slot.offer_received(&sealed(&learner, 5)), Ok(5));
+        assert_eq!(slot.swap(), Some(5));
+        // Older, and far ahead (u64::MAX would block every later update), refused.
+        assert!(matches!(
+            slot.offer_received(&sealed(&learner, 4)),
+            Err(PolicyRejected::Old { .. })
+        ));
+        let mut max = update(6, &sizes);
+        max.version = u64::MAX;
+        learner.seal(&mut max, [0; 16]);
+        assert!(matches!(
+            slot.offer_received(&max),
+            Err(PolicyRejected::FarAhead { .. })
+        ));
+        assert_eq!(slot.version(), Some(5), "the last good policy stays");
+        assert_eq!(slot.offer_received(&sealed(&learner, 6)), Ok(6));
+        assert_eq!(slot.rejected, 5);
+        // With no learner pinned, nothing from the bus is taken.
+        let mut closed = PolicySlot::default();
+        assert!(closed.offer_received(&sealed(&learner, 1)).is_err());
     }
 
     #[test]

@@ -177,3 +177,54 @@ pub(crate) fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[derive(Subcommand)]
+pub(crate) enum KeysCmd {
+    /// Make an operator key pair: DIR/NAME.key (private, 0600) for the teleop
+    /// gateway's --operator-key, and DIR/NAME.pub for the robots to trust.
+    New {
+        name: String,
+        #[arg(long, default_value = "ward-data/keys")]
+        dir: std::path::PathBuf,
+    },
+    /// Register an operator's public key (or the public half of a key file)
+    /// with a robot: copies it to DIR/NAME.pub, the robot's
+    /// --trusted-operator-keys folder (read at the robot agent's start).
+    Trust {
+        key_file: std::path::PathBuf,
+        #[arg(long)]
+        name: String,
+        #[arg(long)]
+        dir: std::path::PathBuf,
+    },
+    /// Print the id (public key, hex) of a key file, as seals name it.
+    Show { key_file: std::path::PathBuf },
+}
+
+pub(crate) fn keys_cmd(c: KeysCmd) -> anyhow::Result<()> {
+    match c {
+        KeysCmd::New { name, dir } => {
+            let (k, p, public) = ward::keys::write_new(&dir, &name)?;
+            println!(
+                "operator key {} (private, give it to the teleop gateway) and {} (public, `ward keys trust` it on each robot); id {}",
+                k.display(),
+                p.display(),
+                public.id()
+            );
+        }
+        KeysCmd::Trust {
+            key_file,
+            name,
+            dir,
+        } => {
+            let (path, public) = ward::keys::trust(&key_file, &dir, &name)?;
+            println!(
+                "trusted {} as {} (restart the robot agent to take it in)",
+                public.id(),
+                path.display()
+            );
+        }
+        KeysCmd::Show { key_file } => println!("{}", ward::keys::load_public(&key_file)?.id()),
+    }
+    Ok(())
+}

@@ -14,7 +14,7 @@ use ward::embedded;
 use ward::eval::{self, EvalConfig};
 use ward::probe;
 
-use admin::{audit_cmd, user_cmd, AuditArgs, UserArgs};
+use admin::{audit_cmd, keys_cmd, user_cmd, AuditArgs, KeysCmd, UserArgs};
 use service_args::{
     run_service, scenario, shutdown_on_ctrl_c, ProbeArgs, RouterArgs, ServiceArgs, TeleopArgs,
     UpArgs,
@@ -103,6 +103,9 @@ enum Cmd {
     User(UserArgs),
     /// Check the audit trail: sequence-number accounting of every command stream.
     Audit(AuditArgs),
+    /// Operator keys: make them, and register their public halves with a robot.
+    #[command(subcommand)]
+    Keys(KeysCmd),
     /// Benchmark: many dashboard clients on the WebSocket while the control loop runs.
     BenchDashboard(ward::bench_dash::BenchArgs),
 }
@@ -182,6 +185,7 @@ fn main() -> anyhow::Result<()> {
         }
         Cmd::User(a) => user_cmd(a),
         Cmd::Audit(a) => audit_cmd(a),
+        Cmd::Keys(c) => keys_cmd(c),
         Cmd::Train(a) => {
             let mut cfg = ward::train::TrainConfig::paper(a.episodes, a.delay);
             cfg.world = load_world(&a.scenario)?;
@@ -286,7 +290,8 @@ fn main() -> anyhow::Result<()> {
                     | Cmd::TuneSpid(_)
                     | Cmd::Train(_)
                     | Cmd::User(_)
-                    | Cmd::Audit(_) => {
+                    | Cmd::Audit(_)
+                    | Cmd::Keys(_) => {
                         unreachable!("handled above")
                     }
                 }

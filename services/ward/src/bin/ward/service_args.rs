@@ -132,6 +132,30 @@ pub(crate) struct Common {
     /// 1 m of a person ahead, a stop 0.25 m short of one in the way).
     #[arg(long, env = "WARD_SEPARATION")]
     pub(crate) separation: bool,
+    /// Teleop gateway: the operator key (PKCS#8 PEM, `ward keys new`) that seals
+    /// E-stop releases and mode changes. With neither this nor
+    /// --trusted-operator-keys (`ward up`), a key is made at start and the
+    /// in-process robot trusts it.
+    #[arg(long, env = "WARD_OPERATOR_KEY")]
+    pub(crate) operator_key: Option<std::path::PathBuf>,
+    /// Robot agent: the folder of operator public keys (`*.pub`, `ward keys
+    /// trust`) whose seal releases the E-stop and changes the mode.
+    #[arg(long, env = "WARD_TRUSTED_OPERATOR_KEYS")]
+    pub(crate) trusted_operator_keys: Option<std::path::PathBuf>,
+    /// Learner: the key (PKCS#8 PEM) that seals every policy it publishes.
+    #[arg(long, env = "WARD_LEARNER_KEY")]
+    pub(crate) learner_key: Option<std::path::PathBuf>,
+    /// Robot agent: the folder of learner public keys (`*.pub`) whose seal a
+    /// policy from the bus must carry.
+    #[arg(long, env = "WARD_TRUSTED_LEARNER_KEYS")]
+    pub(crate) trusted_learner_keys: Option<std::path::PathBuf>,
+    /// Robot agent: the robot's key (PKCS#8 PEM) that seals its experience.
+    #[arg(long, env = "WARD_ROBOT_KEY")]
+    pub(crate) robot_key: Option<std::path::PathBuf>,
+    /// Learner: the folder of the fleet's robot public keys, one `<robot>.pub`
+    /// per robot id; a batch is taken only under its own robot's key.
+    #[arg(long, env = "WARD_TRUSTED_ROBOT_KEYS")]
+    pub(crate) trusted_robot_keys: Option<std::path::PathBuf>,
 }
 
 #[derive(Args)]
@@ -231,6 +255,27 @@ pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
     s.learner_checkpoint = c.learner_checkpoint.clone();
     s.agent_state_dir = c.agent_state_dir.clone();
     s.separation = c.separation;
+    let t = &mut s.trust;
+    let key = |f: &Option<std::path::PathBuf>| f.as_deref().map(ward::keys::load_key).transpose();
+    let folder = |d: &Option<std::path::PathBuf>, what: &str| {
+        d.as_deref()
+            .map(|d| {
+                let keys = ward::keys::load_trusted(d)?;
+                tracing::info!(dir = %d.display(), keys = keys.len(), "{what} keys trusted");
+                anyhow::Ok(keys)
+            })
+            .transpose()
+    };
+    t.operator_key = key(&c.operator_key)?;
+    t.learner_key = key(&c.learner_key)?;
+    t.robot_key = key(&c.robot_key)?;
+    t.trusted_operators = folder(&c.trusted_operator_keys, "operator")?;
+    t.trusted_learners = folder(&c.trusted_learner_keys, "learner")?;
+    t.trusted_robots = c
+        .trusted_robot_keys
+        .as_deref()
+        .map(ward::keys::load_trusted_robots)
+        .transpose()?;
     let mut lc = ward::train::learner_config();
     lc.publish_every_updates = c.publish_every_updates;
     if let Some(n) = c.learner_warmup_transitions {

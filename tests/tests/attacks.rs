@@ -1,0 +1,425 @@
+//! Attacks on a running platform, each by an intruder with a Zenoh session on
+//! the bus (as a foreign client of `ward up` is): the platform in real time,
+//! every service on its own session, and one more session for the intruder.
+//!
+//! - The E-stop latches: the intruder can stop the robot (stopping is always
+//!   safe), but neither an unsealed release, nor one sealed by a key the robot
+//!   does not trust, nor the operator's genuine release replayed, frees it; an
+//!   unsealed mode change is refused too. Each refusal is acknowledged as
+//!   such, counted in the robot's rejections and written to the gateway's
+//!   audit trail; the operator's own release (sealed by the gateway) frees
+//!   it, so the test tells refusal from breakage.
+//! - Weights the learner did not seal never drive: a valid network published
+//!   by the intruder under the next version, or under `u64::MAX`, is refused
+//!   and counted, and the robot keeps its last good policy.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::watch;
+use ward::embedded;
+use ward_proto::{
+    decode, encode, AckOutcome, Action, CommandAck, ControllerKind, EStop, Id, Keys, Mode,
+    OperatorCommand, SealKey, Telemetry,
+};
+use ward_runtime::{open_session, ZenohConfig};
+use ward_teleop_gateway::control::Role;
+use ward_tests::scenario;
+
+/// What the intruder hears on the bus.
+#[derive(Default)]
+struct Heard {
+    tel: Option<Telemetry>,
+    acks: Vec<CommandAck>,
+    /// E-stop messages as they travelled, raw (to replay them byte for byte).
+    estops: Vec<Vec<u8>>,
+}
+
+struct Intruder {
+    session: zenoh::Session,
+    heard: Arc<Mutex<Heard>>,
+    estop_key: String,
+    cmd_key: String,
+    seq: u64,
+    _subs: Vec<zenoh::pubsub::Subscriber<()>>,
+}
+
+const SRC: &str = "intruder/x";
+
+impl Intruder {
+    async fn join(cfg: &ZenohConfig, keys: &Keys, robot: &Id) -> Intruder {
+        let session = open_session(cfg).await.expect("intruder session");
+        let heard = Arc::new(Mutex::new(Heard::default()));
+        let mut subs = Vec::new();
+        let tel_key = keys.robot_telemetry(robot);
+        let h = heard.clone();
+        let k = tel_key.clone();
+        subs.push(
+            session
+                .declare_subscriber(&tel_key)
+                .callback(move |s| {
+                    if let Ok(env) = decode::<Telemetry>(&k, &s.payload().to_bytes()) {
+                        h.lock().expect("heard").tel = Some(env.body);
+                    }
+                })
+                .await
+                .expect("telemetry sub"),
+        );
+        let ack_key = keys.robot_ack(robot);
+        let h = heard.clone();
+        let k = ack_key.clone();
+        subs.push(
+            session
+                .declare_subscriber(&ack_key)
+                .callback(move |s| {
+                    if let Ok(env) = decode::<CommandAck>(&k, &s.payload().to_bytes()) {
+                        h.lock().expect("heard").acks.push(env.body);
+                    }
+                })
+                .await
+                .expect("ack sub"),
+        );
+        let estop_key = keys.robot_estop(robot);
+        let h = heard.clone();
+        subs.push(
+            session
+                .declare_subscriber(&estop_key)
+                .callback(move |s| {
+                    h.lock()
+                        .expect("heard")
+                        .estops
+                        .push(s.payload().to_bytes().to_vec());
+                })
+                .await
+                .expect("estop sub"),
+        );
+        Intruder {
+            session,
+            heard,
+            estop_key,
+            cmd_key: keys.robot_cmd(robot),
+            seq: 0,
+            _subs: subs,
+        }
+    }
+
+    fn tel(&self) -> Option<Telemetry> {
+        self.heard.lock().expect("heard").tel.clone()
+    }
+
+    async fn put(&self, key: &str, bytes: Vec<u8>) {
+        self.session.put(key, bytes).await.expect("put");
+    }
+
+    async fn estop(&mut self, engaged: bool, issued_at_s: f64, seal_with: Option<&SealKey>) {
+        let mut e = EStop {
+            robot: Id::new("r1").expect("id"),
+            engaged,
+            operator: "intruder".into(),
+            issued_at_s,
+            reason: String::new(),
+            seal: None,
+        };
+        if let Some(k) = seal_with {
+            k.seal(&mut e, [9; 16]);
+        }
+        self.seq += 1;
+        let b = encode(SRC, self.seq, issued_at_s, &e);
+        let key = self.estop_key.clone();
+        self.put(&key, b).await;
+    }
+
+    async fn set_mode(&mut self, mode: Mode, issued_at_s: f64) {
+        let c = OperatorCommand {
+            robot: Id::new("r1").expect("id"),
+            operator: "intruder".into(),
+            issued_at_s,
+            action: Action::SetMode { mode },
+            seal: None,
+        };
+        self.seq += 1;
+        let b = encode(SRC, self.seq, issued_at_s, &c);
+        let key = self.cmd_key.clone();
+        self.put(&key, b).await;
+    }
+
+    /// Rejections of this intruder's messages the robot acknowledged, and their reasons.
+    fn refused(&self) -> Vec<String> {
+        self.heard
+            .lock()
+            .expect("heard")
+            .acks
+            .iter()
+            .filter(|a| a.cmd_src == SRC)
+            .filter_map(|a| match &a.outcome {
+                AckOutcome::Rejected { reason } => Some(reason.clone()),
+                AckOutcome::Applied => None,
+            })
+            .collect()
+    }
+
+    async fn until<T>(&self, what: &str, secs: u64, f: impl Fn(&Self) -> Option<T>) -> T {
+        let t0 = Instant::now();
+        loop {
+            if let Some(v) = f(self) {
+                return v;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(secs),
+                "{what} (within {secs} s); robot: {:?}",
+                self.tel().map(|t| (t.t_s, t.v_mps, t.estop, t.mode))
+            );
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+}
+
+async fn admin_release(http: &reqwest::Client, base: &str, cookie: &str) {
+    let r = http
+        .post(format!("{base}/api/v1/estop"))
+        .header(reqwest::header::COOKIE, cookie)
+        .json(&serde_json::json!({"engaged": false}))
+        .send()
+        .await
+        .expect("release");
+    assert_eq!(r.status(), 202, "admin release: {:?}", r.text().await);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
+    let (_dir, dash) = ward_tests::dashboard("attacks-estop", &[("adm", Role::Admin, "admin-pw")]);
+    let bound = dash.bound.clone();
+    let mut sc = scenario(5, ControllerKind::Spid, 0.2, 1.0e6);
+    sc.lockstep = false;
+    sc.duration_s = None;
+    sc.dashboard = Some(dash);
+    let keys = Keys::new(sc.site.clone());
+    let robot = sc.robot.clone();
+    let (stop, rx) = watch::channel(false);
+    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
+    let intruder_cfg = mesh[embedded::PEERS].clone();
+    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
+    let addr = {
+        let t0 = Instant::now();
+        loop {
+            assert!(
+                !platform.is_finished(),
+                "the platform stopped during start-up"
+            );
+            if let Some(a) = bound.get() {
+                break *a;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "dashboard not listening"
+            );
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    };
+    let base = format!("http://{addr}");
+    let http = reqwest::Client::new();
+    let r = http
+        .post(format!("{base}/api/v1/login"))
+        .json(&serde_json::json!({"username": "adm", "password": "admin-pw"}))
+        .send()
+        .await
+        .expect("login");
+    assert!(r.status().is_success(), "login: {}", r.status());
+    let cookie = r
+        .headers()
+        .get(reqwest::header::SET_COOKIE)
+        .and_then(|c| c.to_str().ok())
+        .and_then(|c| c.split(';').next())
+        .expect("cookie")
+        .to_string();
+
+    let mut x = Intruder::join(&intruder_cfg, &keys, &robot).await;
+    let moving = |x: &Intruder| x.tel().filter(|t| t.v_mps > 0.3 && !t.estop);
+    let stopped = |x: &Intruder| x.tel().filter(|t| t.estop && t.v_mps.abs() < 0.01);
+    x.until("the robot drives", 90, moving).await;
+
+    // The intruder stops the robot: obeyed.
+    let t = x.tel().expect("tel").t_s;
+    x.estop(true, t, None).await;
+    let held = x
+        .until("the intruder's stop brings the robot to rest", 10, stopped)
+        .await;
+    let rejected_before = held.rejected;
+
+    // An unsealed release stamped 0 (the one that used to free it), one
+    // sealed by the intruder's own key, and an unsealed mode change.
+    let rogue = SealKey::from_secret([42; 32]);
+    let t = x.tel().expect("tel").t_s;
+    x.estop(false, 0.0, None).await;
+    x.estop(false, t + 1.0, Some(&rogue)).await;
+    x.set_mode(Mode::Autonomous, t + 1.0).await;
+    let reasons = x
+        .until("three refusals acknowledged", 10, |x| {
+            let r = x.refused();
+            (r.len() >= 3).then_some(r)
+        })
+        .await;
+    assert!(
+        reasons.iter().all(|r| r.starts_with("unauthorized")),
+        "{reasons:?}"
+    );
+    assert!(reasons[0].contains("not sealed"), "{reasons:?}");
+    assert!(reasons[1].contains("not trusted"), "{reasons:?}");
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let tel = x.tel().expect("tel");
+    assert!(tel.estop && tel.v_mps.abs() < 0.01, "still held: {tel:?}");
+    assert_eq!(tel.mode, Mode::Assisted, "the mode did not change");
+    assert!(
+        tel.rejected >= rejected_before + 3,
+        "counted: {} → {}",
+        rejected_before,
+        tel.rejected
+    );
+
+    // The operator releases through the dashboard: the gateway seals it, the
+    // robot takes it, and the intruder captures it off the bus.
+    let captured_before = x.heard.lock().expect("heard").estops.len();
+    admin_release(&http, &base, &cookie).await;
+    x.until("the operator's sealed release frees the robot", 20, moving)
+        .await;
+    let sealed_release = {
+        let h = x.heard.lock().expect("heard");
+        h.estops[captured_before..]
+            .iter()
+            .find(|b| {
+                decode::<EStop>(&keys.robot_estop(&robot), b)
+                    .is_ok_and(|e| !e.body.engaged && e.body.seal.is_some())
+            })
+            .cloned()
+            .expect("the gateway's sealed release crossed the bus")
+    };
+    let issued = decode::<EStop>(&keys.robot_estop(&robot), &sealed_release)
+        .expect("decode")
+        .body
+        .issued_at_s;
+
+    // Stopped again, with an engage stamped just before the captured release
+    // (so only the nonce tells the replay), then the release replayed byte for byte.
+    x.estop(true, issued - 0.05, None).await;
+    x.until("stopped again", 10, stopped).await;
+    let n = x.refused().len();
+    x.put(&keys.robot_estop(&robot), sealed_release.clone())
+        .await;
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let tel = x.tel().expect("tel");
+    assert!(
+        tel.estop && tel.v_mps.abs() < 0.01,
+        "a replayed release freed the robot: {tel:?}"
+    );
+    // Replayed under the gateway's own name: its ack is the gateway's, so look at the robot's count.
+    assert!(
+        tel.rejected >= rejected_before + 4,
+        "the replay was counted: {tel:?}"
+    );
+    assert_eq!(
+        x.refused().len(),
+        n,
+        "no ack of the intruder's was produced by the replay"
+    );
+    let replay_ack = {
+        let h = x.heard.lock().expect("heard");
+        h.acks
+            .iter()
+            .rev()
+            .find(|a| matches!(&a.outcome, AckOutcome::Rejected { reason } if reason.contains("replayed")))
+            .cloned()
+    };
+    assert!(
+        replay_ack.is_some(),
+        "the replay was acknowledged as refused"
+    );
+
+    // The audit trail shows the refusals at the robot.
+    let rows: Vec<serde_json::Value> = http
+        .get(format!("{base}/api/v1/audit?limit=200"))
+        .header(reqwest::header::COOKIE, &cookie)
+        .send()
+        .await
+        .expect("audit")
+        .json()
+        .await
+        .expect("audit json");
+    let refusals = rows
+        .iter()
+        .filter(|r| r["kind"] == "authority" && r["user"] == SRC)
+        .count();
+    assert!(
+        refusals >= 3,
+        "audit rows of the intruder's refusals: {rows:?}"
+    );
+
+    // And the operator can still free it.
+    admin_release(&http, &base, &cookie).await;
+    x.until("the operator frees it again", 20, moving).await;
+
+    let _ = stop.send(true);
+    let out = tokio::time::timeout(Duration::from_secs(30), platform)
+        .await
+        .expect("platform stops")
+        .expect("join");
+    out.expect("platform ran");
+}
+
+/// An intruder's weights — a valid network under the next version, and one
+/// under `u64::MAX` that would block every later update — are refused: they
+/// carry no seal of the learner the robot pins. The robot keeps driving its
+/// last good policy, and counts both.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
+    let mut sc = scenario(6, ControllerKind::Ddpg, 0.2, 1.0e6);
+    let (policy, seed) = ward::shipped::for_scenario(&sc.world.name)
+        .expect("manifest")
+        .expect("a policy is shipped for the busy ward");
+    let shipped = policy.version;
+    sc.policy = Some(policy.clone());
+    sc.learner_seed = Some(seed);
+    sc.lockstep = false;
+    sc.duration_s = None;
+    let keys = Keys::new(sc.site.clone());
+    let robot = sc.robot.clone();
+    let (stop, rx) = watch::channel(false);
+    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
+    let intruder_cfg = mesh[embedded::PEERS].clone();
+    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
+    let x = Intruder::join(&intruder_cfg, &keys, &robot).await;
+    let before = x
+        .until("the robot drives its shipped policy", 90, |x| {
+            x.tel().filter(|t| t.policy_version == Some(shipped))
+        })
+        .await;
+    let net = ward_rl::PolicyWeights::from_update(&policy)
+        .and_then(|w| w.to_mlp())
+        .expect("shipped weights");
+    for version in [shipped + 1, u64::MAX] {
+        let u = ward_rl::PolicyWeights::from_mlp(version, &policy.obs_layout, &net)
+            .to_update(policy.stats);
+        x.put(
+            &keys.learner_policy(),
+            encode("learner/main", version, before.t_s, &u),
+        )
+        .await;
+    }
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(3) {
+        let t = x.tel().expect("tel");
+        assert_eq!(t.policy_version, Some(shipped), "an unsealed policy drove");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let after = x
+        .until("both counted", 10, |x| {
+            x.tel().filter(|t| t.rejected >= before.rejected + 2)
+        })
+        .await;
+    assert_eq!(after.policy_version, Some(shipped));
+    let _ = stop.send(true);
+    let out = tokio::time::timeout(Duration::from_secs(30), platform)
+        .await
+        .expect("platform stops")
+        .expect("join");
+    out.expect("platform ran");
+}
