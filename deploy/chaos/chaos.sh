@@ -248,6 +248,12 @@ say "acl: sensor-gateway's robot commands acknowledged by the robot: ${sensor_ac
 (( deny_after > deny_before )) || fail "router-ward did not count the denied command"
 kv acl_sensor_cmd_acked "${sensor_acks:-0}"
 kv acl_teleop_cmd_acked "${teleop_acks:-0}"
+# Attack: the teleop gateway's credentials, but no operator seal — its mode
+# changes reach the robot (the control above) and every one is refused there.
+teleop_refused="$(g -o '"refused_cmd_srcs":{[^}]*}' <<<"$w" | g -o '"acl-test/teleop":[0-9]*' | cut -d: -f2)"
+say "attack: unsealed mode changes from acl-test/teleop refused at the robot: ${teleop_refused:-0} of ${teleop_acks:-0} acknowledged"
+[[ -n "$teleop_refused" && "$teleop_refused" == "$teleop_acks" ]] || fail "the robot took an unsealed mode change (refused ${teleop_refused:-0} of ${teleop_acks:-0})"
+kv attack_unsealed_mode_change_refused "${teleop_refused:-0}"
 kv acl_router_denials_logged "$((deny_after - deny_before))"
 
 wardnet="$(net ward)"

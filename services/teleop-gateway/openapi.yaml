@@ -121,6 +121,7 @@ components:
             sensor_readings: { type: integer, description: IoT sensor readings received }
             sensors_ignored: { type: integer, description: readings of sensors beyond the view's bound (1024 sensors) not shown }
             login_throttled: { type: integer, description: login attempts turned away by the limiter (growing delay per address and per address and username) }
+            bad_host: { type: integer, description: "requests refused (421) for a Host that is not this server's: an IP address, localhost or --http-allowed-host" }
             policies: { type: integer, description: policy updates received from the learner }
         audit:
           type: object

@@ -9,6 +9,7 @@
 //!   such, counted in the robot's rejections and written to the gateway's
 //!   audit trail; the operator's own release (sealed by the gateway) frees
 //!   it, so the test tells refusal from breakage.
+//! - DNS rebinding: a request naming another host than this server's is refused.
 //! - Weights the learner did not seal never drive: a valid network published
 //!   by the intruder under the next version, or under `u64::MAX`, is refused
 //!   and counted, and the robot keeps its last good policy.
@@ -232,6 +233,17 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
         .and_then(|c| c.split(';').next())
         .expect("cookie")
         .to_string();
+
+    // DNS rebinding: the intruder's page on its own name, resolving to the
+    // gateway, is not served even with the operator's cookie.
+    let r = http
+        .get(format!("{base}/api/v1/state"))
+        .header(reqwest::header::HOST, "rebind.intruder.example")
+        .header(reqwest::header::COOKIE, &cookie)
+        .send()
+        .await
+        .expect("state");
+    assert_eq!(r.status(), 421, "served for a foreign Host");
 
     let mut x = Intruder::join(&intruder_cfg, &keys, &robot).await;
     let moving = |x: &Intruder| x.tel().filter(|t| t.v_mps > 0.3 && !t.estop);

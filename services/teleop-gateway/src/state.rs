@@ -156,6 +156,8 @@ pub struct Counts {
     pub sensors_ignored: u64,
     /// Login attempts turned away by the limiter (not checked, not audited one by one).
     pub login_throttled: u64,
+    /// Requests refused for a `Host` that is not this server's (DNS rebinding).
+    pub bad_host: u64,
     pub policies: u64,
 }
 

@@ -209,17 +209,49 @@ fn dummy_hash() -> &'static str {
     H.get_or_init(|| hash_password("not a real password").unwrap_or_default())
 }
 
-/// Creates `admin` with a random password when the file has no users; returns
-/// the password (to print once) if it did.
-pub fn bootstrap_admin(path: &Path) -> Result<Option<String>, UsersError> {
+/// Where [`bootstrap_admin`] leaves the first admin's password: beside the users file.
+pub fn admin_password_file(users_file: &Path) -> std::path::PathBuf {
+    users_file.with_file_name("admin-password")
+}
+
+/// Creates `admin` with a random password when the file has no users, and
+/// writes that password to [`admin_password_file`] (owner-only, never to a
+/// log); returns that file's path if it did.
+pub fn bootstrap_admin(path: &Path) -> Result<Option<std::path::PathBuf>, UsersError> {
     let mut users = Users::load(path)?;
     if !users.users.is_empty() {
         return Ok(None);
     }
     let pw = random_password();
+    let file = admin_password_file(path);
+    let io = |source| UsersError::Io {
+        path: file.clone(),
+        source,
+    };
+    if let Some(dir) = file.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io)?;
+    }
+    // A file left by an earlier first start whose users file is gone says nothing true now.
+    match std::fs::remove_file(&file) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io(e)),
+        _ => {}
+    }
+    {
+        use std::io::Write;
+        let mut opts = std::fs::OpenOptions::new();
+        opts.write(true).create_new(true);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::OpenOptionsExt;
+            opts.mode(0o600);
+        }
+        let mut f = opts.open(&file).map_err(io)?;
+        f.write_all(format!("{pw}\n").as_bytes()).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
     users.upsert("admin", Role::Admin, &pw)?;
     users.save(path)?;
-    Ok(Some(pw))
+    Ok(Some(file))
 }
 
 #[cfg(test)]
@@ -231,8 +263,16 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ward-users-{}", std::process::id()));
         let path = dir.join("users.toml");
         let _ = std::fs::remove_file(&path);
-        let pw = bootstrap_admin(&path).expect("bootstrap").expect("created");
+        let file = bootstrap_admin(&path).expect("bootstrap").expect("created");
+        let pw = std::fs::read_to_string(&file).expect("password file");
+        let pw = pw.trim_end().to_string();
         assert_eq!(pw.len(), 20);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(&file).expect("meta").permissions().mode();
+            assert_eq!(mode & 0o777, 0o600, "owner-only");
+        }
         assert!(
             bootstrap_admin(&path).expect("again").is_none(),
             "only once"

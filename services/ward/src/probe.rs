@@ -152,6 +152,9 @@ struct Seen {
     policy_version: Option<u64>,
     /// Command sources the robot acknowledged, with how many acks (applied or rejected).
     acked_cmd_srcs: BTreeMap<String, u64>,
+    /// Of those, the acks refusing a command as unauthorized (an unsealed
+    /// release or mode change), per source.
+    refused_cmd_srcs: BTreeMap<String, u64>,
     /// The robot's acks since the previous line: (source, seq, issued_at_s),
     /// so a reader of all lines has every ack seen, to match against the audit trail.
     new_acks: Vec<(String, u64, f64)>,
@@ -228,6 +231,9 @@ async fn subscribe_all(
                             let a = e.body;
                             s.new_acks
                                 .push((a.cmd_src.clone(), a.cmd_seq, a.issued_at_s));
+                            if matches!(&a.outcome, ward_proto::AckOutcome::Rejected { reason } if reason.starts_with("unauthorized")) {
+                                *s.refused_cmd_srcs.entry(a.cmd_src.clone()).or_insert(0) += 1;
+                            }
                             *s.acked_cmd_srcs.entry(a.cmd_src).or_insert(0) += 1;
                         })
                         .is_ok(),

@@ -6,6 +6,7 @@
 pub mod api;
 pub mod assets;
 pub mod error;
+pub mod host;
 pub mod ws;
 
 use std::net::SocketAddr;
@@ -38,6 +39,9 @@ pub struct DashboardConfig {
     pub allowed_origins: Vec<String>,
     /// Mark the cookie `Secure` (behind a TLS-terminating proxy).
     pub secure_cookie: bool,
+    /// Host names the dashboard answers to besides IP addresses and
+    /// `localhost` ([`host`]: the guard against DNS rebinding).
+    pub allowed_hosts: Vec<String>,
     /// Filled with the address actually bound (port 0 picks a free one).
     pub bound: Arc<OnceLock<SocketAddr>>,
 }
@@ -50,6 +54,7 @@ impl DashboardConfig {
             audit_db,
             allowed_origins: Vec::new(),
             secure_cookie: false,
+            allowed_hosts: Vec::new(),
             bound: Arc::new(OnceLock::new()),
         }
     }
@@ -266,6 +271,10 @@ pub fn router(app: App) -> Router {
     }
     r.fallback(api::fallback)
         .layer(DefaultBodyLimit::max(16 * 1024))
+        .layer(axum::middleware::from_fn_with_state(
+            app.clone(),
+            host::guard,
+        ))
         .with_state(app)
 }
 

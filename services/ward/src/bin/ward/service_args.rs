@@ -31,13 +31,18 @@ pub(crate) struct DashArgs {
     /// Further origins the dashboard accepts (e.g. a reverse proxy's https://host); repeatable.
     #[arg(long, env = "WARD_HTTP_ALLOWED_ORIGINS", value_delimiter = ',')]
     pub(crate) http_allowed_origin: Vec<String>,
+    /// Host names the dashboard answers to besides IP addresses and localhost
+    /// (e.g. `ward.hospital.local`); a request for any other `Host` gets 421
+    /// (the guard against DNS rebinding); repeatable.
+    #[arg(long, env = "WARD_HTTP_ALLOWED_HOSTS", value_delimiter = ',')]
+    pub(crate) http_allowed_host: Vec<String>,
     /// Mark the session cookie Secure (when served behind TLS).
     #[arg(long, env = "WARD_HTTP_SECURE_COOKIE")]
     pub(crate) http_secure_cookie: bool,
 }
 
 impl DashArgs {
-    /// The dashboard's config; creates the first admin (printing its password once) if there are no users.
+    /// The dashboard's config; creates the first admin (its password in an owner-only file) if there are no users.
     pub(crate) fn config(&self) -> anyhow::Result<Option<ward_teleop_gateway::DashboardConfig>> {
         if self.no_dashboard {
             return Ok(None);
@@ -49,10 +54,11 @@ impl DashArgs {
                 self.http_listen
             )
         })?);
-        if let Some(pw) = ward_teleop_gateway::users::bootstrap_admin(&self.users_file)? {
+        if let Some(file) = ward_teleop_gateway::users::bootstrap_admin(&self.users_file)? {
+            // The password goes to an owner-only file, never to a log (`docker logs` keeps stdout).
             println!(
-                "Dashboard first start: created user `admin` with password  {pw}\n  (shown only this once; stored as an argon2 hash in {}; change it with `ward user add admin --role admin`)",
-                self.users_file.display()
+                "Dashboard first start: created user `admin`; its password is in {} (owner-only).\n  Change it with `ward user add admin --role admin`, then delete that file.",
+                file.display()
             );
         }
         println!("Dashboard: http://{}/", self.http_listen);
@@ -62,6 +68,7 @@ impl DashArgs {
             self.audit_db.clone(),
         );
         c.allowed_origins = self.http_allowed_origin.clone();
+        c.allowed_hosts = self.http_allowed_host.clone();
         c.secure_cookie = self.http_secure_cookie;
         Ok(Some(c))
     }
