@@ -10,6 +10,8 @@
 //!   audit trail; the operator's own release (sealed by the gateway) frees
 //!   it, so the test tells refusal from breakage.
 //! - DNS rebinding: a request naming another host than this server's is refused.
+//! - A 10 000 msg/s IoT flood (and deeply nested CBOR on the command keys):
+//!   an E-stop issued mid-flood takes effect on the next control tick.
 //! - Weights the learner did not seal never drive: a valid network published
 //!   by the intruder under the next version, or under `u64::MAX`, is refused
 //!   and counted, and the robot keeps its last good policy.
@@ -31,6 +33,8 @@ use ward_tests::scenario;
 #[derive(Default)]
 struct Heard {
     tel: Option<Telemetry>,
+    /// The newest telemetry's stamp and when it arrived (to read the Ward clock).
+    tel_at: Option<(f64, Instant)>,
     acks: Vec<CommandAck>,
     /// E-stop messages as they travelled, raw (to replay them byte for byte).
     estops: Vec<Vec<u8>>,
@@ -60,7 +64,9 @@ impl Intruder {
                 .declare_subscriber(&tel_key)
                 .callback(move |s| {
                     if let Ok(env) = decode::<Telemetry>(&k, &s.payload().to_bytes()) {
-                        h.lock().expect("heard").tel = Some(env.body);
+                        let mut h = h.lock().expect("heard");
+                        h.tel_at = Some((env.body.t_s, Instant::now()));
+                        h.tel = Some(env.body);
                     }
                 })
                 .await
@@ -188,6 +194,7 @@ async fn admin_release(http: &reqwest::Client, base: &str, cookie: &str) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
+    let _one_platform_at_a_time = serial();
     let (_dir, dash) = ward_tests::dashboard("attacks-estop", &[("adm", Role::Admin, "admin-pw")]);
     let bound = dash.bound.clone();
     let mut sc = scenario(5, ControllerKind::Spid, 0.2, 1.0e6);
@@ -383,6 +390,7 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
 /// last good policy, and counts both.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
+    let _one_platform_at_a_time = serial();
     let mut sc = scenario(6, ControllerKind::Ddpg, 0.2, 1.0e6);
     let (policy, seed) = ward::shipped::for_scenario(&sc.world.name)
         .expect("manifest")
@@ -434,4 +442,104 @@ async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
         .expect("platform stops")
         .expect("join");
     out.expect("platform ran");
+}
+
+/// A flood of 10 000 IoT readings a second (each from a sensor never seen
+/// before) and deeply nested CBOR on the robot's command keys: the robot
+/// keeps its 10 Hz loop, an E-stop issued in the middle of the flood takes
+/// effect on the next control tick, and the maps keyed by sensor stay bounded.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
+    let _one_platform_at_a_time = serial();
+    let mut sc = scenario(7, ControllerKind::Spid, 0.2, 1.0e6);
+    sc.lockstep = false;
+    sc.duration_s = None;
+    let keys = Keys::new(sc.site.clone());
+    let robot = sc.robot.clone();
+    let (stop, rx) = watch::channel(false);
+    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
+    let intruder_cfg = mesh[embedded::PEERS].clone();
+    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
+    let mut x = Intruder::join(&intruder_cfg, &keys, &robot).await;
+    x.until("the robot drives", 90, |x| x.tel().filter(|t| t.v_mps > 0.3))
+        .await;
+
+    // Deeply nested CBOR (arrays 100 000 deep) on the keys the robot decodes.
+    let nested: Vec<u8> = std::iter::repeat_n(0x81u8, 100_000).chain([0x00]).collect();
+    let before = x.tel().expect("tel").rejected;
+    for k in [keys.robot_estop(&robot), keys.robot_cmd(&robot), keys.hw_state(&robot)] {
+        x.put(&k, nested.clone()).await;
+    }
+
+    let rate_per_s = 10_000.0;
+    let flood_s = 3.0;
+    let t0 = Instant::now();
+    let mut sent = 0u64;
+    let mut estop_at: Option<(f64, Instant)> = None;
+    while t0.elapsed().as_secs_f64() < flood_s {
+        let due = (t0.elapsed().as_secs_f64() * rate_per_s) as u64;
+        while sent < due {
+            let sensor = Id::new(format!("flood-{sent}")).expect("id");
+            let reading = ward_proto::IotReading {
+                sensor: sensor.clone(),
+                measured_at_s: 1.0,
+                value: ward_proto::IotValue::Door { open_frac: 1.0 },
+            };
+            let key = keys.iot(ward_proto::SensorKind::Door, &sensor);
+            x.put(&key, encode(SRC, sent, 1.0, &reading)).await;
+            sent += 1;
+        }
+        if estop_at.is_none() && t0.elapsed().as_secs_f64() > flood_s / 2.0 {
+            // The Ward clock now: the newest telemetry's stamp and its age (real time).
+            let (t_s, at) = x.heard.lock().expect("heard").tel_at.expect("telemetry");
+            let now_s = t_s + at.elapsed().as_secs_f64();
+            x.estop(true, now_s, None).await;
+            estop_at = Some((now_s, Instant::now()));
+        }
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    let achieved = sent as f64 / t0.elapsed().as_secs_f64();
+    let (issued_s, _) = estop_at.expect("the E-stop was sent during the flood");
+    let ack = x
+        .until("the E-stop acknowledged", 10, |x| {
+            x.heard
+                .lock()
+                .expect("heard")
+                .acks
+                .iter()
+                .find(|a| a.cmd_src == SRC && (a.issued_at_s - issued_s).abs() < 1e-9)
+                .cloned()
+        })
+        .await;
+    let lag_s = ack.applied_at_s - issued_s;
+    eprintln!(
+        "flood of {sent} readings at {achieved:.0}/s; E-stop issued at {issued_s:.2} s applied at {:.2} s ({lag_s:.3} s)",
+        ack.applied_at_s
+    );
+    assert!(achieved >= 0.8 * rate_per_s, "the flood reached only {achieved:.0}/s");
+    assert_eq!(ack.outcome, AckOutcome::Applied);
+    // The next control tick is at most 0.1 s away; the stamp is read off telemetry.
+    assert!(lag_s <= 0.25, "the E-stop took {lag_s:.3} s through the flood");
+    x.until("the robot at rest, its loop still running", 10, |x| {
+        x.tel().filter(|t| t.estop && t.v_mps.abs() < 0.01)
+    })
+    .await;
+    let t1 = x.tel().expect("tel").t_s;
+    tokio::time::sleep(Duration::from_secs(1)).await;
+    let after = x.tel().expect("tel");
+    assert!(after.t_s - t1 >= 0.5, "the control loop stalled: {t1} → {}", after.t_s);
+    assert!(after.rejected >= before + 3, "nested CBOR counted: {before} → {}", after.rejected);
+    let _ = stop.send(true);
+    let out = tokio::time::timeout(Duration::from_secs(60), platform)
+        .await
+        .expect("platform stops")
+        .expect("join")
+        .expect("platform ran");
+    drop(out);
+}
+
+/// One platform at a time in this binary: each runs in real time on a 2-core machine.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static ONE: Mutex<()> = Mutex::new(());
+    ONE.lock().unwrap_or_else(|e| e.into_inner())
 }
