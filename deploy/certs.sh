@@ -14,14 +14,16 @@
 #   trust/operators/*.pub          the operator public keys the robots trust
 #   trust/learners/*.pub           the learner public keys the robots trust
 #   trust/robots/<robot>.pub       the robot public keys the learner trusts
-# Users: one per router, one per service and `monitor` (read-only probes).
+# Users: one per router, one per service, one per robot (`robot-<id>`, its
+# agent) and `monitor` (read-only probes).
 # Idempotent: keeps what exists; FORCE=1 regenerates everything.
 set -euo pipefail
 cd "$(dirname "$0")"
 OUT=secrets
 NODES=(ops ward compute)
 ROBOTS=(r1)
-USERS=(router-ops router-ward router-compute sim sensor-gateway teleop-gateway robot-agent learner monitor)
+# One Zenoh user per robot (robot-<id>): the ACL gives each only its own robot's keys.
+USERS=(router-ops router-ward router-compute sim sensor-gateway teleop-gateway learner monitor "${ROBOTS[@]/#/robot-}")
 DAYS="${CERT_DAYS:-825}"
 if [[ "${FORCE:-0}" == 1 ]]; then rm -rf "$OUT"; fi
 mkdir -p "$OUT/pw"

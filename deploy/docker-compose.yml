@@ -190,11 +190,12 @@ services:
     command: ["robot-agent"]
     environment:
       <<: *knobs
-      WARD_ZENOH_USER: robot-agent
+      # Its robot's own identity: the ACL gives it robot r1's keys only.
+      WARD_ZENOH_USER: robot-r1
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
-      - ./secrets/pw/robot-agent:/run/secrets/zenoh-password:ro
+      - ./secrets/pw/robot-r1:/run/secrets/zenoh-password:ro
       - ./secrets/robot-r1.key:/run/secrets/robot.key:ro
       - ./secrets/trust/operators:/etc/ward/trust/operators:ro
       - ./secrets/trust/learners:/etc/ward/trust/learners:ro

@@ -4,7 +4,8 @@
 //! `ward`'s own ZenohConfig. Checks that the files parse, that a client
 //! without credentials or with a wrong password cannot connect, and that a
 //! robot command is delivered from the teleop gateway but dropped from a
-//! sensor gateway. The chaos test checks the same against the compose
+//! sensor gateway, and that a robot's agent publishes its own robot's keys
+//! only. The chaos test checks the same against the compose
 //! deployment, with mutual TLS between nodes.
 
 use std::path::{Path, PathBuf};
@@ -38,7 +39,8 @@ impl Fixture {
             ("router-ward", "pw-router"),
             ("sensor-gateway", "pw-sensor"),
             ("teleop-gateway", "pw-teleop"),
-            ("robot-agent", "pw-agent"),
+            ("robot-r1", "pw-agent"),
+            ("monitor", "pw-monitor"),
         ];
         let dict: String = users.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
         std::fs::write(dir.join("users.txt"), dict).expect("users");
@@ -113,7 +115,7 @@ async fn router_refuses_clients_without_valid_credentials() {
 async fn acl_drops_a_sensor_gateways_robot_command() {
     let f = Fixture::new("acl");
     let router = zenoh::open(f.router_config()).await.expect("router opens");
-    let agent = open_session(&f.client(Some("robot-agent"), Some("robot-agent")))
+    let agent = open_session(&f.client(Some("robot-r1"), Some("robot-r1")))
         .await
         .expect("agent");
     let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();
@@ -156,6 +158,52 @@ async fn acl_drops_a_sensor_gateways_robot_command() {
         "the teleop gateway's commands (the control) did not all arrive"
     );
     for s in [sensor, teleop, agent, router] {
+        s.close().await.expect("close");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robots_identity_publishes_only_its_own_robots_keys() {
+    let f = Fixture::new("per-robot");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    let monitor = open_session(&f.client(Some("monitor"), Some("monitor")))
+        .await
+        .expect("monitor");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let _sub = monitor
+        .declare_subscriber("ward/gh1/robot/**")
+        .callback(move |s| {
+            let _ = tx.send(s.key_expr().as_str().to_string());
+        })
+        .await
+        .expect("subscribe");
+    let r1 = open_session(&f.client(Some("robot-r1"), Some("robot-r1")))
+        .await
+        .expect("robot r1's agent");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let own = ["ward/gh1/robot/r1/telemetry", "ward/gh1/robot/r1/hw/actuation"];
+    let other = [
+        "ward/gh1/robot/r2/telemetry",
+        "ward/gh1/robot/r2/hw/actuation",
+        "ward/gh1/robot/r1/cmd",
+        "ward/gh1/robot/r1/estop",
+    ];
+    for _ in 0..3 {
+        for k in own.iter().chain(other.iter()) {
+            r1.put(*k, b"x".to_vec()).await.expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let got: Vec<String> = rx.try_iter().collect();
+    let n = |k: &str| got.iter().filter(|g| g.as_str() == k).count();
+    for k in own {
+        assert_eq!(n(k), 3, "{k}: robot r1's own key (the control) did not arrive: {got:?}");
+    }
+    for k in other {
+        assert_eq!(n(k), 0, "{k}: robot r1 published a key not its own");
+    }
+    for s in [r1, monitor, router] {
         s.close().await.expect("close");
     }
 }
