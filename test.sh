@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test of the workspace, after installing what the tests need and
-# the machine lacks (README "The two commands"). Idempotent: on a machine
-# that has it all, it only runs `cargo test --workspace`. Extra arguments go
+# the machine lacks (README "The two commands"), and a short fuzzing run of
+# every target in fuzz/. Idempotent: on a machine that has it all, it runs
+# the fuzz targets for 20 s each, then `cargo test --workspace`. Extra arguments go
 # to `cargo test` instead of `--workspace` (e.g. `./test.sh -p ward-sim`).
 #
 # From Debian (apt-get, as root or through sudo), only when missing:
@@ -40,4 +41,23 @@ fi
 command -v docker >/dev/null || { echo "test.sh: docker is not installed: the chaos test needs a Docker engine" >&2; exit 1; }
 docker info >/dev/null 2>&1 || { echo "test.sh: the Docker engine is not running (or not reachable by $(id -un)): the chaos test needs it" >&2; exit 1; }
 if (($#)); then exec cargo test "$@"; fi
-exec cargo test --workspace
+# Fuzzing: a short coverage-guided run (20 s) of each target in fuzz/ from
+# the corpus kept in fuzz/corpus/ (read only: new finds go to a scratch
+# folder). Needs the nightly toolchain (these machines have it) and
+# cargo-fuzz (from crates.io, installed when missing). A crash fails here.
+cargo +nightly --version >/dev/null 2>&1 || { echo "test.sh: the nightly toolchain is missing (rustup toolchain install nightly): fuzzing needs it" >&2; exit 1; }
+command -v cargo-fuzz >/dev/null || { echo "== cargo install cargo-fuzz"; cargo install cargo-fuzz --locked --quiet; }
+scratch="$(mktemp -d)"
+trap 'rm -rf "$scratch"' EXIT
+for t in decode_wire seal_tamper json_bodies; do
+    echo "== fuzz $t (20 s)"
+    mkdir -p "$scratch/$t"
+    log="$scratch/$t.log"
+    if ! (cd fuzz && cargo +nightly fuzz run "$t" "$scratch/$t" "corpus/$t" -- -max_total_time=20 -print_final_stats=1) >"$log" 2>&1; then
+        tail -60 "$log" >&2
+        echo "test.sh: fuzz target $t failed (its crashing input: fuzz/artifacts/$t/)" >&2
+        exit 1
+    fi
+    grep -E '^stat::number_of_executed_units' "$log" || true
+done
+cargo test --workspace

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::envelope::Message;
-use crate::error::{check, Invalid};
+use crate::error::Invalid;
 
 /// What every signature starts with: a seal of this scheme signs nothing else.
 pub const SEAL_DOMAIN: &str = "ward-seal-v1";
@@ -33,10 +33,26 @@ pub struct Seal {
 }
 
 impl Seal {
+    /// Exact lengths in lowercase hex: one spelling per seal, so a changed
+    /// spelling is a changed (refused) message, never the same seal again.
     pub fn validate(&self) -> Result<(), Invalid> {
-        check::len("seal.key", self.key.len(), 64)?;
-        check::len("seal.nonce", self.nonce.len(), 2 * NONCE_BYTES)?;
-        check::len("seal.sig", self.sig.len(), 128)
+        for (field, v, len) in [
+            ("seal.key", &self.key, 64),
+            ("seal.nonce", &self.nonce, 2 * NONCE_BYTES),
+            ("seal.sig", &self.sig, 128),
+        ] {
+            if v.len() != len
+                || !v
+                    .bytes()
+                    .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+            {
+                return Err(Invalid::Bad {
+                    field,
+                    why: format!("want {len} lowercase hex digits"),
+                });
+            }
+        }
+        Ok(())
     }
 }
 
@@ -275,6 +291,12 @@ mod tests {
             Err(SealError::Forged)
         );
         assert_eq!(verify(&bound, &trusted), Err(SealError::Forged));
+        // One spelling only: the same signature in capitals is not a valid seal.
+        if let Some(seal) = bound.seal.as_mut() {
+            assert!(seal.validate().is_ok());
+            seal.sig = seal.sig.to_uppercase();
+            assert!(seal.validate().is_err());
+        }
     }
 
     #[test]

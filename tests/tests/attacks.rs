@@ -461,13 +461,19 @@ async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
     let intruder_cfg = mesh[embedded::PEERS].clone();
     let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
     let mut x = Intruder::join(&intruder_cfg, &keys, &robot).await;
-    x.until("the robot drives", 90, |x| x.tel().filter(|t| t.v_mps > 0.3))
-        .await;
+    x.until("the robot drives", 90, |x| {
+        x.tel().filter(|t| t.v_mps > 0.3)
+    })
+    .await;
 
     // Deeply nested CBOR (arrays 100 000 deep) on the keys the robot decodes.
     let nested: Vec<u8> = std::iter::repeat_n(0x81u8, 100_000).chain([0x00]).collect();
     let before = x.tel().expect("tel").rejected;
-    for k in [keys.robot_estop(&robot), keys.robot_cmd(&robot), keys.hw_state(&robot)] {
+    for k in [
+        keys.robot_estop(&robot),
+        keys.robot_cmd(&robot),
+        keys.hw_state(&robot),
+    ] {
         x.put(&k, nested.clone()).await;
     }
 
@@ -516,10 +522,16 @@ async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
         "flood of {sent} readings at {achieved:.0}/s; E-stop issued at {issued_s:.2} s applied at {:.2} s ({lag_s:.3} s)",
         ack.applied_at_s
     );
-    assert!(achieved >= 0.8 * rate_per_s, "the flood reached only {achieved:.0}/s");
+    assert!(
+        achieved >= 0.8 * rate_per_s,
+        "the flood reached only {achieved:.0}/s"
+    );
     assert_eq!(ack.outcome, AckOutcome::Applied);
     // The next control tick is at most 0.1 s away; the stamp is read off telemetry.
-    assert!(lag_s <= 0.25, "the E-stop took {lag_s:.3} s through the flood");
+    assert!(
+        lag_s <= 0.25,
+        "the E-stop took {lag_s:.3} s through the flood"
+    );
     x.until("the robot at rest, its loop still running", 10, |x| {
         x.tel().filter(|t| t.estop && t.v_mps.abs() < 0.01)
     })
@@ -527,8 +539,16 @@ async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
     let t1 = x.tel().expect("tel").t_s;
     tokio::time::sleep(Duration::from_secs(1)).await;
     let after = x.tel().expect("tel");
-    assert!(after.t_s - t1 >= 0.5, "the control loop stalled: {t1} → {}", after.t_s);
-    assert!(after.rejected >= before + 3, "nested CBOR counted: {before} → {}", after.rejected);
+    assert!(
+        after.t_s - t1 >= 0.5,
+        "the control loop stalled: {t1} → {}",
+        after.t_s
+    );
+    assert!(
+        after.rejected >= before + 3,
+        "nested CBOR counted: {before} → {}",
+        after.rejected
+    );
     let _ = stop.send(true);
     let out = tokio::time::timeout(Duration::from_secs(60), platform)
         .await

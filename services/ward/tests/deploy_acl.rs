@@ -181,7 +181,10 @@ async fn a_robots_identity_publishes_only_its_own_robots_keys() {
         .await
         .expect("robot r1's agent");
     tokio::time::sleep(Duration::from_millis(500)).await;
-    let own = ["ward/gh1/robot/r1/telemetry", "ward/gh1/robot/r1/hw/actuation"];
+    let own = [
+        "ward/gh1/robot/r1/telemetry",
+        "ward/gh1/robot/r1/hw/actuation",
+    ];
     let other = [
         "ward/gh1/robot/r2/telemetry",
         "ward/gh1/robot/r2/hw/actuation",
@@ -198,7 +201,11 @@ async fn a_robots_identity_publishes_only_its_own_robots_keys() {
     let got: Vec<String> = rx.try_iter().collect();
     let n = |k: &str| got.iter().filter(|g| g.as_str() == k).count();
     for k in own {
-        assert_eq!(n(k), 3, "{k}: robot r1's own key (the control) did not arrive: {got:?}");
+        assert_eq!(
+            n(k),
+            3,
+            "{k}: robot r1's own key (the control) did not arrive: {got:?}"
+        );
     }
     for k in other {
         assert_eq!(n(k), 0, "{k}: robot r1 published a key not its own");

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 use ward_proto::Action;
 
+use super::bodies::{EStopReq, GoalReq, LoginReq, ModeReq, SpeedReq};
 use super::{ApiError, App, Authed, Body};
 use crate::audit::AuditEvent;
 use crate::auth::{Gate, COOKIE, LIFETIME};
@@ -51,12 +52,6 @@ fn note(
     });
 }
 
-#[derive(Debug, Deserialize)]
-pub struct LoginReq {
-    pub username: String,
-    pub password: String,
-}
-
 #[derive(Debug, Serialize)]
 pub struct Me {
     pub user: String,
@@ -81,12 +76,8 @@ pub async fn login(
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
     Body(req): Body<LoginReq>,
 ) -> Result<Response, ApiError> {
-    if req.username.len() > 64 || req.password.len() > 1024 {
-        return Err(ApiError::new(
-            StatusCode::BAD_REQUEST,
-            "invalid_body",
-            "username or password too long",
-        ));
+    if let Err(why) = req.check() {
+        return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_body", why));
     }
     let now = Instant::now();
     let gate = app.limiter().attempt(peer.ip(), &req.username, now);
@@ -481,12 +472,6 @@ async fn wait_sent(
     }
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SpeedReq {
-    pub v_mps: f64,
-}
-
 pub async fn cmd_speed(
     State(app): State<App>,
     a: Authed,
@@ -509,12 +494,6 @@ pub async fn cmd_stop(
     send(&app, &a, Ok(Action::Stop), "stop", String::new()).await
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModeReq {
-    pub mode: String,
-}
-
 pub async fn cmd_mode(
     State(app): State<App>,
     a: Authed,
@@ -524,12 +503,6 @@ pub async fn cmd_mode(
     send(&app, &a, control::mode_action(&r.mode), "mode", d).await
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GoalReq {
-    pub goal: String,
-}
-
 pub async fn cmd_goal(
     State(app): State<App>,
     a: Authed,
@@ -537,13 +510,6 @@ pub async fn cmd_goal(
 ) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     let d = serde_json::json!({"goal": r.goal}).to_string();
     send(&app, &a, control::goal_action(&r.goal), "goal", d).await
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EStopReq {
-    pub engaged: bool,
-    pub reason: Option<String>,
 }
 
 pub async fn estop(

@@ -5,6 +5,7 @@
 
 pub mod api;
 pub mod assets;
+pub mod bodies;
 pub mod error;
 pub mod host;
 pub mod ws;
