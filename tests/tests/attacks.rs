@@ -181,6 +181,55 @@ impl Intruder {
     }
 }
 
+/// `ward up`'s services in real time, each on its own Zenoh session, and the
+/// config of one more session on the same mesh for the intruder. One
+/// platform at a time in this binary: each runs in real time on a 2-core machine.
+struct Platform {
+    stop: watch::Sender<bool>,
+    run: tokio::task::JoinHandle<anyhow::Result<embedded::Outcome>>,
+    keys: Keys,
+    robot: Id,
+    intruder_cfg: ZenohConfig,
+    _one_at_a_time: std::sync::MutexGuard<'static, ()>,
+}
+
+impl Platform {
+    fn start(mut sc: ward::trial::Trial) -> Platform {
+        static ONE: Mutex<()> = Mutex::new(());
+        let one = ONE.lock().unwrap_or_else(|e| e.into_inner());
+        sc.lockstep = false;
+        sc.duration_s = None;
+        let keys = Keys::new(sc.site.clone());
+        let robot = sc.robot.clone();
+        let (stop, rx) = watch::channel(false);
+        let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
+        let intruder_cfg = mesh[embedded::PEERS].clone();
+        let run = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
+        Platform {
+            stop,
+            run,
+            keys,
+            robot,
+            intruder_cfg,
+            _one_at_a_time: one,
+        }
+    }
+
+    async fn intruder(&self) -> Intruder {
+        Intruder::join(&self.intruder_cfg, &self.keys, &self.robot).await
+    }
+
+    /// Stops the services; they must shut down cleanly.
+    async fn stop(self) {
+        let _ = self.stop.send(true);
+        tokio::time::timeout(Duration::from_secs(60), self.run)
+            .await
+            .expect("platform stops")
+            .expect("join")
+            .expect("platform ran");
+    }
+}
+
 async fn admin_release(http: &reqwest::Client, base: &str, cookie: &str) {
     let r = http
         .post(format!("{base}/api/v1/estop"))
@@ -194,24 +243,17 @@ async fn admin_release(http: &reqwest::Client, base: &str, cookie: &str) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
-    let _one_platform_at_a_time = serial();
     let (_dir, dash) = ward_tests::dashboard("attacks-estop", &[("adm", Role::Admin, "admin-pw")]);
     let bound = dash.bound.clone();
     let mut sc = scenario(5, ControllerKind::Spid, 0.2, 1.0e6);
-    sc.lockstep = false;
-    sc.duration_s = None;
     sc.dashboard = Some(dash);
-    let keys = Keys::new(sc.site.clone());
-    let robot = sc.robot.clone();
-    let (stop, rx) = watch::channel(false);
-    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
-    let intruder_cfg = mesh[embedded::PEERS].clone();
-    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
+    let platform = Platform::start(sc);
+    let (keys, robot) = (platform.keys.clone(), platform.robot.clone());
     let addr = {
         let t0 = Instant::now();
         loop {
             assert!(
-                !platform.is_finished(),
+                !platform.run.is_finished(),
                 "the platform stopped during start-up"
             );
             if let Some(a) = bound.get() {
@@ -252,7 +294,7 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
         .expect("state");
     assert_eq!(r.status(), 421, "served for a foreign Host");
 
-    let mut x = Intruder::join(&intruder_cfg, &keys, &robot).await;
+    let mut x = platform.intruder().await;
     let moving = |x: &Intruder| x.tel().filter(|t| t.v_mps > 0.3 && !t.estop);
     let stopped = |x: &Intruder| x.tel().filter(|t| t.estop && t.v_mps.abs() < 0.01);
     x.until("the robot drives", 90, moving).await;
@@ -375,13 +417,7 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
     // And the operator can still free it.
     admin_release(&http, &base, &cookie).await;
     x.until("the operator frees it again", 20, moving).await;
-
-    let _ = stop.send(true);
-    let out = tokio::time::timeout(Duration::from_secs(30), platform)
-        .await
-        .expect("platform stops")
-        .expect("join");
-    out.expect("platform ran");
+    platform.stop().await;
 }
 
 /// An intruder's weights — a valid network under the next version, and one
@@ -390,7 +426,6 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
 /// last good policy, and counts both.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
-    let _one_platform_at_a_time = serial();
     let mut sc = scenario(6, ControllerKind::Ddpg, 0.2, 1.0e6);
     let (policy, seed) = ward::shipped::for_scenario(&sc.world.name)
         .expect("manifest")
@@ -398,15 +433,9 @@ async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
     let shipped = policy.version;
     sc.policy = Some(policy.clone());
     sc.learner_seed = Some(seed);
-    sc.lockstep = false;
-    sc.duration_s = None;
-    let keys = Keys::new(sc.site.clone());
-    let robot = sc.robot.clone();
-    let (stop, rx) = watch::channel(false);
-    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
-    let intruder_cfg = mesh[embedded::PEERS].clone();
-    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
-    let x = Intruder::join(&intruder_cfg, &keys, &robot).await;
+    let platform = Platform::start(sc);
+    let keys = platform.keys.clone();
+    let x = platform.intruder().await;
     let before = x
         .until("the robot drives its shipped policy", 90, |x| {
             x.tel().filter(|t| t.policy_version == Some(shipped))
@@ -436,12 +465,7 @@ async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
         })
         .await;
     assert_eq!(after.policy_version, Some(shipped));
-    let _ = stop.send(true);
-    let out = tokio::time::timeout(Duration::from_secs(30), platform)
-        .await
-        .expect("platform stops")
-        .expect("join");
-    out.expect("platform ran");
+    platform.stop().await;
 }
 
 /// A flood of 10 000 IoT readings a second (each from a sensor never seen
@@ -450,17 +474,9 @@ async fn weights_not_sealed_by_the_pinned_learner_never_drive() {
 /// effect on the next control tick, and the maps keyed by sensor stay bounded.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
-    let _one_platform_at_a_time = serial();
-    let mut sc = scenario(7, ControllerKind::Spid, 0.2, 1.0e6);
-    sc.lockstep = false;
-    sc.duration_s = None;
-    let keys = Keys::new(sc.site.clone());
-    let robot = sc.robot.clone();
-    let (stop, rx) = watch::channel(false);
-    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS + 1).expect("ports");
-    let intruder_cfg = mesh[embedded::PEERS].clone();
-    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
-    let mut x = Intruder::join(&intruder_cfg, &keys, &robot).await;
+    let platform = Platform::start(scenario(7, ControllerKind::Spid, 0.2, 1.0e6));
+    let (keys, robot) = (platform.keys.clone(), platform.robot.clone());
+    let mut x = platform.intruder().await;
     x.until("the robot drives", 90, |x| {
         x.tel().filter(|t| t.v_mps > 0.3)
     })
@@ -549,17 +565,5 @@ async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
         "nested CBOR counted: {before} → {}",
         after.rejected
     );
-    let _ = stop.send(true);
-    let out = tokio::time::timeout(Duration::from_secs(60), platform)
-        .await
-        .expect("platform stops")
-        .expect("join")
-        .expect("platform ran");
-    drop(out);
-}
-
-/// One platform at a time in this binary: each runs in real time on a 2-core machine.
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static ONE: Mutex<()> = Mutex::new(());
-    ONE.lock().unwrap_or_else(|e| e.into_inner())
+    platform.stop().await;
 }
