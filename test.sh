@@ -46,11 +46,11 @@ if (($#)); then exec cargo test "$@"; fi
 # folder). Needs the nightly toolchain (these machines have it) and
 # cargo-fuzz (from crates.io, installed when missing). A crash fails here.
 cargo +nightly --version >/dev/null 2>&1 || { echo "test.sh: the nightly toolchain is missing (rustup toolchain install nightly): fuzzing needs it" >&2; exit 1; }
-command -v cargo-fuzz >/dev/null || { echo "== cargo install cargo-fuzz"; cargo install cargo-fuzz --locked --quiet; }
+command -v cargo-fuzz >/dev/null || { echo "== [${SECONDS} s] cargo install cargo-fuzz"; cargo install cargo-fuzz --locked --quiet; }
 scratch="$(mktemp -d)"
 trap 'rm -rf "$scratch"' EXIT
 for t in decode_wire seal_tamper json_bodies; do
-    echo "== fuzz $t (20 s)"
+    echo "== [${SECONDS} s] fuzz $t (20 s)"
     mkdir -p "$scratch/$t"
     log="$scratch/$t.log"
     if ! (cd fuzz && cargo +nightly fuzz run "$t" "$scratch/$t" "corpus/$t" -- -max_total_time=20 -print_final_stats=1) >"$log" 2>&1; then
@@ -60,4 +60,5 @@ for t in decode_wire seal_tamper json_bodies; do
     fi
     grep -E '^stat::number_of_executed_units' "$log" || true
 done
+echo "== [${SECONDS} s] cargo test --workspace"
 cargo test --workspace

@@ -18,7 +18,7 @@ fuzz_target!(|data: &[u8]| {
     let Some((&pick, json)) = data.split_first() else {
         return;
     };
-    match pick % 5 {
+    match pick % 6 {
         0 => {
             if let Ok(r) = serde_json::from_slice::<bodies::LoginReq>(json) {
                 if r.check().is_ok() {
@@ -42,6 +42,15 @@ fuzz_target!(|data: &[u8]| {
         3 => {
             if let Ok(r) = serde_json::from_slice::<bodies::GoalReq>(json) {
                 let _ = control::goal_action(&r.goal);
+            }
+        }
+        4 => {
+            if let Ok(r) = serde_json::from_slice::<bodies::PasswordReq>(json) {
+                if r.check().is_ok() {
+                    assert!(r.current.len() <= bodies::MAX_PASSWORD);
+                    assert!(r.new.len() <= bodies::MAX_PASSWORD);
+                    assert_ne!(r.current, r.new);
+                }
             }
         }
         _ => {

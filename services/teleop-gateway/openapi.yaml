@@ -8,8 +8,16 @@ info:
     an HttpOnly, SameSite=Strict cookie `ward_session` that every other
     `/api/v1` call and the WebSocket need (401 otherwise). Roles: `viewer`
     watches; `operator` also drives while holding control and may engage the
-    E-stop at any time; `admin` may also take control from another driver and
-    release an E-stop without holding control. Units are SI with the unit in
+    E-stop at any time; `clinician` is an operator who also sees patients'
+    vitals (each read is audited; other roles get the vitals rows with
+    `value: null, withheld: true`); `admin` may also see vitals, take control
+    from another driver and release an E-stop without holding control.
+
+    A user whose password was given to them (the first admin's, or one set
+    with `ward user add --temporary`; `must_change_password` in `Me`) gets
+    403 `password_change_required` on every call but `me`, `password`,
+    `logout` and engaging the E-stop, until they choose their own with
+    `POST /api/v1/password`. Units are SI with the unit in
     the field name; `*_at_s` times are on the Ward clock (simulated seconds in
     simulation, Unix seconds in a deployment). Every error is
     `{"error": "<message>", "code": "<code>"}`.
@@ -33,13 +41,15 @@ components:
         code: { type: string, example: unauthenticated }
     Me:
       type: object
-      required: [user, role, driver, robot, site]
+      required: [user, role, driver, robot, site, must_change_password, sees_vitals]
       properties:
         user: { type: string }
-        role: { type: string, enum: [viewer, operator, admin] }
+        role: { type: string, enum: [viewer, operator, clinician, admin] }
         driver: { type: boolean, description: this user holds control }
         robot: { type: string }
         site: { type: string }
+        must_change_password: { type: boolean, description: "the password was given to this user: they must choose their own (POST /api/v1/password) before anything else" }
+        sees_vitals: { type: boolean, description: the role sees patients' vitals }
     Driver:
       type: object
       required: [kind]
@@ -150,11 +160,12 @@ components:
         layout: { type: object, description: sim/maps/ward_layout.yaml as JSON }
     Sensor:
       type: object
-      required: [sensor, kind, value, measured_at_s, age_s, stale]
+      required: [sensor, kind, value, withheld, measured_at_s, age_s, stale]
       properties:
         sensor: { type: string }
         kind: { type: string, enum: [occupancy, door, range, vitals] }
-        value: { type: object, description: the IotReading value (proto/README.md) }
+        value: { type: object, nullable: true, description: "the IotReading value (proto/README.md); null when withheld" }
+        withheld: { type: boolean, description: "a patient's vitals, which this role may not see" }
         measured_at_s: { type: number }
         age_s: { type: number, nullable: true }
         stale: { type: boolean }
@@ -274,7 +285,32 @@ paths:
         "401": { description: wrong username or password, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
         "415": { description: body is not JSON, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
         "422": { description: JSON of the wrong shape, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
-        "429": { description: "too many attempts (30 per minute per address, 5 failures per minute per user); `Retry-After` says when", content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "429": { description: "too many attempts (30 per minute per address; after 3 failures of one user from one address, a wait doubling from 1 s to 5 min); `Retry-After` says when", content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+  /api/v1/password:
+    post:
+      summary: Change one's own password; every session of the user ends and the answer sets a fresh cookie
+      x-min-role: viewer
+      requestBody:
+        required: true
+        content:
+          application/json:
+            schema:
+              type: object
+              additionalProperties: false
+              required: [current, new]
+              properties:
+                current: { type: string }
+                new: { type: string, minLength: 8, description: "at least 8 characters, not the current password" }
+      responses:
+        "200":
+          description: changed; `Set-Cookie ward_session=…` (the old session has ended)
+          content: { application/json: { schema: { $ref: "#/components/schemas/Me" } } }
+        "400": { $ref: "#/components/responses/BadRequest" }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+        "403": { description: "the current password is wrong (`bad_credentials`), or the request came from a foreign origin", content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "415": { description: body is not JSON, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "422": { description: JSON of the wrong shape, content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
+        "429": { description: "too many wrong passwords (the login limiter); `Retry-After` says when", content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } } }
   /api/v1/logout:
     post:
       summary: End the session (releases control if this was the user's last session)

@@ -105,6 +105,12 @@ async fn number(c: &Client, css: &str) -> Option<f64> {
 }
 
 async fn login(c: &Client, base: &str, user: &str, pw: &str) {
+    submit_login(c, base, user, pw).await;
+    wait_dash(c).await;
+}
+
+/// Fills in and sends the login form.
+async fn submit_login(c: &Client, base: &str, user: &str, pw: &str) {
     c.goto(base).await.expect("open the page");
     let u = c
         .wait()
@@ -132,6 +138,10 @@ async fn login(c: &Client, base: &str, user: &str, pw: &str) {
         .click()
         .await
         .expect("click");
+}
+
+/// Waits for the dashboard view to show.
+async fn wait_dash(c: &Client) {
     until(
         "the dashboard after login",
         Duration::from_secs(20),
@@ -418,7 +428,57 @@ async fn dashboard_in_a_real_browser() {
         .click()
         .await
         .expect("click");
-    login(&c, &base, "nurse", "nurse-password").await;
+    // The nurse's password was given to her: the page asks for her own first.
+    let users_file = dir.join("users.toml");
+    let mut users = ward_teleop_gateway::users::Users::load(&users_file).expect("users");
+    assert!(users.require_change("nurse"));
+    users.save(&users_file).expect("save users");
+    submit_login(&c, &base, "nurse", "nurse-password").await;
+    until("the password form", Duration::from_secs(20), || async {
+        js(
+            &c,
+            "return !document.getElementById('password-form').classList.contains('hidden') && document.getElementById('dash-view').classList.contains('hidden')",
+        )
+        .await
+        .as_bool()
+        .filter(|b| *b)
+    })
+    .await;
+    shot(&c, "04a-password-change.png").await;
+    for (id, value) in [
+        ("#pw-current", "nurse-password"),
+        ("#pw-new", "nurse-own-password"),
+        ("#pw-again", "nurse-own-password"),
+    ] {
+        c.find(Locator::Css(id))
+            .await
+            .expect("password field")
+            .send_keys(value)
+            .await
+            .expect("type");
+    }
+    c.find(Locator::Css("#pw-btn"))
+        .await
+        .expect("button")
+        .click()
+        .await
+        .expect("click");
+    wait_dash(&c).await;
+    // A viewer sees the bedside monitor's row, not the patient's vitals.
+    until("the vitals withheld", Duration::from_secs(20), || async {
+        let t = text(&c, "#vitals-age").await;
+        t.contains("clinicians only").then_some(())
+    })
+    .await;
+    assert_eq!(text(&c, "#hr").await, "—", "no heart rate for a viewer");
+    assert!(
+        !ward_teleop_gateway::users::Users::load(&users_file)
+            .expect("users")
+            .get("nurse")
+            .expect("nurse")
+            .must_change,
+        "the change reached the users file"
+    );
     assert_eq!(
         js(&c, "return document.getElementById('estop').disabled").await,
         true,

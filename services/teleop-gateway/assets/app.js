@@ -58,6 +58,8 @@ function showLogin(msg) {
   clearInterval(auditTimer);
   $('dash-view').classList.add('hidden');
   $('login-view').classList.remove('hidden');
+  $('login-form').classList.remove('hidden');
+  $('password-form').classList.add('hidden');
   $('logout').classList.add('hidden');
   $('whoami').textContent = '';
   $('login-error').textContent = msg || '';
@@ -70,9 +72,35 @@ $('login-form').addEventListener('submit', async (ev) => {
   try {
     me = await api('POST', '/api/v1/login', { username: $('username').value, password: $('password').value });
     $('password').value = '';
-    await showDash();
+    if (me.must_change_password) showPasswordForm(); else await showDash();
   } catch (e) {
     $('login-error').textContent = e.message;
+  }
+});
+
+// A password given to the user (the first admin's) must be replaced first.
+function showPasswordForm() {
+  $('login-form').classList.add('hidden');
+  $('password-form').classList.remove('hidden');
+  $('logout').classList.remove('hidden');
+  $('whoami').textContent = `${me.user} (${me.role})`;
+  $('pw-error').textContent = '';
+}
+
+$('password-form').addEventListener('submit', async (ev) => {
+  ev.preventDefault();
+  $('pw-error').textContent = '';
+  if ($('pw-new').value !== $('pw-again').value) {
+    $('pw-error').textContent = 'The two new passwords differ.';
+    return;
+  }
+  try {
+    me = await api('POST', '/api/v1/password', { current: $('pw-current').value, new: $('pw-new').value });
+    for (const id of ['pw-current', 'pw-new', 'pw-again']) $(id).value = '';
+    toast('Password changed.');
+    await showDash();
+  } catch (e) {
+    $('pw-error').textContent = e.message;
   }
 });
 
@@ -339,7 +367,10 @@ function onSlow(f) {
   }));
   // Vitals at B.
   const vit = f.sensors.find((r) => r.kind === 'vitals');
-  if (vit) {
+  if (vit && vit.withheld) {
+    for (const id of ['hr', 'spo2', 'rr']) $(id).textContent = '—';
+    $('vitals-age').textContent = `${vit.sensor}: clinicians only`;
+  } else if (vit) {
     $('hr').textContent = fmt(vit.value.heart_rate_bpm, 0);
     $('spo2').textContent = fmt(vit.value.spo2_pct, 0);
     $('rr').textContent = fmt(vit.value.resp_rate_bpm, 0);
@@ -359,6 +390,7 @@ function onSlow(f) {
 }
 
 function sensorValue(v) {
+  if (v === null) return 'withheld (clinicians only)';
   switch (v.type) {
     case 'occupancy': return `${v.count} people in ${v.zone}`;
     case 'door': return v.open_frac < 0.05 ? 'closed' : `open ${fmt(100 * v.open_frac, 0)} %`;
@@ -486,8 +518,14 @@ document.addEventListener('keydown', (ev) => {
 (async () => {
   try {
     me = await api('GET', '/api/v1/me');
-    await showDash();
   } catch (_) {
     showLogin();
+    return;
+  }
+  if (me.must_change_password) {
+    $('login-view').classList.remove('hidden');
+    showPasswordForm();
+  } else {
+    await showDash();
   }
 })();

@@ -18,6 +18,8 @@ pub enum Role {
     Viewer,
     /// Drives (when holding control) and may engage an E-stop at any time.
     Operator,
+    /// An operator who also sees the patients' vitals (each read audited).
+    Clinician,
     /// An operator who may also take control from another driver and release
     /// an E-stop without holding control.
     Admin,
@@ -28,6 +30,7 @@ impl Role {
         match self {
             Role::Viewer => "viewer",
             Role::Operator => "operator",
+            Role::Clinician => "clinician",
             Role::Admin => "admin",
         }
     }
@@ -39,8 +42,11 @@ impl std::str::FromStr for Role {
         match s {
             "viewer" => Ok(Role::Viewer),
             "operator" => Ok(Role::Operator),
+            "clinician" => Ok(Role::Clinician),
             "admin" => Ok(Role::Admin),
-            _ => Err(format!("unknown role `{s}` (viewer, operator or admin)")),
+            _ => Err(format!(
+                "unknown role `{s}` (viewer, operator, clinician or admin)"
+            )),
         }
     }
 }
@@ -210,6 +216,12 @@ impl Control {
 /// record of what was sent to the robot they may drive.
 pub fn may_read_audit(role: Role) -> bool {
     role >= Role::Operator
+}
+
+/// May this role see patients' vitals? Clinicians and admins only; every
+/// read is audited.
+pub fn sees_vitals(role: Role) -> bool {
+    role >= Role::Clinician
 }
 
 /// A speed setpoint request → the wire action.

@@ -411,23 +411,29 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
 pub struct SensorDto {
     pub sensor: String,
     pub kind: &'static str,
-    pub value: IotValue,
+    /// `None` when the reader may not see it (a patient's vitals).
+    pub value: Option<IotValue>,
+    pub withheld: bool,
     pub measured_at_s: f64,
     /// Ward-clock age of the reading, s.
     pub age_s: Option<f64>,
     pub stale: bool,
 }
 
-pub fn sensors_dto(v: &View, now: Instant) -> Vec<SensorDto> {
+/// The sensor table; vitals values only `with_vitals` (the rows stay, so
+/// everyone sees the bedside monitor is alive).
+pub fn sensors_dto(v: &View, now: Instant, with_vitals: bool) -> Vec<SensorDto> {
     let now_s = v.clock.now_s(now);
     v.sensors
         .values()
         .map(|s| {
             let age_s = now_s.map(|n| n - s.reading.measured_at_s);
+            let withheld = !with_vitals && matches!(s.reading.value, IotValue::Vitals { .. });
             SensorDto {
                 sensor: s.reading.sensor.to_string(),
                 kind: s.reading.kind().as_str(),
-                value: s.reading.value.clone(),
+                value: (!withheld).then(|| s.reading.value.clone()),
+                withheld,
                 measured_at_s: s.reading.measured_at_s,
                 age_s,
                 stale: age_s.is_none_or(|a| a > STALE_S),

@@ -38,6 +38,11 @@ pub struct User {
     pub role: Role,
     /// argon2id PHC string; never the password.
     pub hash: String,
+    /// The password was given to the user (the first admin's, or one an admin
+    /// set with `ward user add --temporary`): until they choose their own, the
+    /// dashboard lets them do nothing but that, engage an E-stop and log out.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub must_change: bool,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -61,6 +66,16 @@ pub fn check_username(name: &str) -> Result<(), UsersError> {
             "username `{name}` must be 1–64 characters of a-z, A-Z, 0-9, '.', '_', '-', '@'"
         )))
     }
+}
+
+/// The rule every password meets: at least [`MIN_PASSWORD_LEN`] characters.
+pub fn check_password(password: &str) -> Result<(), UsersError> {
+    if password.chars().count() < MIN_PASSWORD_LEN {
+        return Err(UsersError::Invalid(format!(
+            "password must have at least {MIN_PASSWORD_LEN} characters"
+        )));
+    }
+    Ok(())
 }
 
 pub fn hash_password(password: &str) -> Result<String, UsersError> {
@@ -157,20 +172,18 @@ impl Users {
         self.users.iter().find(|u| u.name == name)
     }
 
-    /// Adds a user or replaces the password and role of an existing one.
-    /// Returns true when the user is new.
+    /// Adds a user or replaces the password and role of an existing one (the
+    /// password is theirs: no change is asked of them). Returns true when the
+    /// user is new.
     pub fn upsert(&mut self, name: &str, role: Role, password: &str) -> Result<bool, UsersError> {
         check_username(name)?;
-        if password.chars().count() < MIN_PASSWORD_LEN {
-            return Err(UsersError::Invalid(format!(
-                "password must have at least {MIN_PASSWORD_LEN} characters"
-            )));
-        }
+        check_password(password)?;
         let hash = hash_password(password)?;
         match self.users.iter_mut().find(|u| u.name == name) {
             Some(u) => {
                 u.role = role;
                 u.hash = hash;
+                u.must_change = false;
                 Ok(false)
             }
             None => {
@@ -178,10 +191,20 @@ impl Users {
                     name: name.to_string(),
                     role,
                     hash,
+                    must_change: false,
                 });
                 Ok(true)
             }
         }
+    }
+
+    /// Asks `name` to choose a new password at their next login (false if no such user).
+    pub fn require_change(&mut self, name: &str) -> bool {
+        self.users
+            .iter_mut()
+            .find(|u| u.name == name)
+            .map(|u| u.must_change = true)
+            .is_some()
     }
 
     pub fn remove(&mut self, name: &str) -> bool {
@@ -216,7 +239,8 @@ pub fn admin_password_file(users_file: &Path) -> std::path::PathBuf {
 
 /// Creates `admin` with a random password when the file has no users, and
 /// writes that password to [`admin_password_file`] (owner-only, never to a
-/// log); returns that file's path if it did.
+/// log); returns that file's path if it did. The admin must change it at the
+/// first login.
 pub fn bootstrap_admin(path: &Path) -> Result<Option<std::path::PathBuf>, UsersError> {
     let mut users = Users::load(path)?;
     if !users.users.is_empty() {
@@ -250,6 +274,7 @@ pub fn bootstrap_admin(path: &Path) -> Result<Option<std::path::PathBuf>, UsersE
         f.sync_all().map_err(io)?;
     }
     users.upsert("admin", Role::Admin, &pw)?;
+    users.require_change("admin");
     users.save(path)?;
     Ok(Some(file))
 }
@@ -278,12 +303,18 @@ mod tests {
             "only once"
         );
         let mut u = Users::load(&path).expect("load");
+        assert!(
+            u.get("admin").expect("admin").must_change,
+            "the first admin must choose a password"
+        );
         assert_eq!(u.authenticate("admin", &pw), Some(Role::Admin));
         assert_eq!(u.authenticate("admin", "wrong-password"), None);
         assert_eq!(u.authenticate("nobody", &pw), None);
         assert!(u.upsert("nurse", Role::Viewer, "short").is_err());
         assert!(u.upsert("bad name", Role::Viewer, "long enough").is_err());
         assert!(u.upsert("nurse", Role::Viewer, "long enough").expect("add"));
+        assert!(u.require_change("nurse") && !u.require_change("nobody"));
+        assert!(text_of(&u).contains("must_change = true"));
         assert!(!u
             .upsert("nurse", Role::Operator, "longer enough")
             .expect("update"));
@@ -296,6 +327,10 @@ mod tests {
             u.authenticate("nurse", "longer enough"),
             Some(Role::Operator)
         );
+        assert!(
+            !u.get("nurse").expect("nurse").must_change,
+            "a password set by upsert is the user's"
+        );
         assert!(u.remove("nurse"));
         assert!(!u.remove("nurse"));
         #[cfg(unix)]
@@ -305,6 +340,10 @@ mod tests {
             assert_eq!(mode & 0o077, 0, "users file is private");
         }
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    fn text_of(u: &Users) -> String {
+        toml::to_string(u).expect("toml")
     }
 
     #[test]

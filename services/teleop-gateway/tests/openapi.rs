@@ -94,7 +94,8 @@ fn role_rank(r: &str) -> u8 {
     match r {
         "viewer" => 0,
         "operator" => 1,
-        "admin" => 2,
+        "clinician" => 2,
+        "admin" => 3,
         other => panic!("unknown x-min-role {other}"),
     }
 }
@@ -227,7 +228,10 @@ async fn openapi_matches_the_running_server() {
             let r = call(&http, &s, o, Some("ward_session=00ff"), body.clone()).await;
             error_json(r, 401, &format!("{what} with a forged cookie")).await;
         }
-        if o.path == "/api/v1/logout" || o.path == "/api/v1/login" || o.path == "/api/v1/ws" {
+        if matches!(
+            o.path.as_str(),
+            "/api/v1/logout" | "/api/v1/login" | "/api/v1/ws" | "/api/v1/password"
+        ) {
             continue; // exercised below
         }
         let min =
@@ -659,5 +663,307 @@ async fn openapi_matches_the_running_server() {
         "throttled logins are counted, not rows"
     );
     assert!(has("adm", "control", "ok"), "control changes audited");
+    s.stop().await;
+}
+
+async fn get_json(
+    http: &reqwest::Client,
+    s: &Server,
+    path: &str,
+    cookie: &str,
+) -> (u16, serde_json::Value) {
+    let r = http
+        .get(s.url(path))
+        .header("Cookie", cookie)
+        .send()
+        .await
+        .expect("request");
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap_or(serde_json::Value::Null))
+}
+
+async fn post_json(
+    http: &reqwest::Client,
+    s: &Server,
+    path: &str,
+    cookie: &str,
+    body: serde_json::Value,
+) -> reqwest::Response {
+    http.post(s.url(path))
+        .header("Cookie", cookie)
+        .json(&body)
+        .send()
+        .await
+        .expect("request")
+}
+
+async fn audit_rows(http: &reqwest::Client, s: &Server, cookie: &str) -> Vec<serde_json::Value> {
+    let (status, v) = get_json(http, s, "/api/v1/audit?limit=1000", cookie).await;
+    assert_eq!(status, 200, "audit: {v}");
+    v.as_array().cloned().unwrap_or_default()
+}
+
+/// A user whose password was given to them can do nothing but change it,
+/// engage the E-stop and log out; the change ends their other sessions and
+/// the old password stops working.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_given_password_must_be_changed_before_anything_else() {
+    let s = Server::start("must-change").await;
+    let http = reqwest::Client::new();
+    let users_file = s.dir.join("users.toml");
+    let mut u = ward_teleop_gateway::users::Users::load(&users_file).expect("users");
+    assert!(u.require_change("op"));
+    u.save(&users_file).expect("save");
+    let old = pw("op");
+    let first = login(&http, &s, "op", old).await;
+    let other = login(&http, &s, "op", old).await;
+    let (status, me) = get_json(&http, &s, "/api/v1/me", &first).await;
+    assert_eq!(
+        (status, &me["must_change_password"]),
+        (200, &serde_json::json!(true))
+    );
+    for path in ["/api/v1/state", "/api/v1/sensors", "/api/v1/audit"] {
+        let (status, v) = get_json(&http, &s, path, &first).await;
+        assert_eq!(status, 403, "GET {path} before the change: {v}");
+        assert_eq!(v["code"], "password_change_required", "{path}");
+    }
+    let r = post_json(
+        &http,
+        &s,
+        "/api/v1/control/take",
+        &first,
+        serde_json::json!({}),
+    )
+    .await;
+    assert_eq!(r.status(), 403, "taking control before the change");
+    // Stopping is always allowed; giving motion back is not.
+    let r = post_json(
+        &http,
+        &s,
+        "/api/v1/estop",
+        &first,
+        serde_json::json!({"engaged": true}),
+    )
+    .await;
+    assert_eq!(r.status(), 202, "engaging the E-stop before the change");
+    let r = post_json(
+        &http,
+        &s,
+        "/api/v1/estop",
+        &first,
+        serde_json::json!({"engaged": false}),
+    )
+    .await;
+    assert_eq!(r.status(), 403, "releasing the E-stop before the change");
+    let change = |current: &str, new: &str| serde_json::json!({"current": current, "new": new});
+    let r = post_json(
+        &http,
+        &s,
+        "/api/v1/password",
+        &first,
+        change("not-my-password", "brand-new-password"),
+    )
+    .await;
+    assert_eq!(r.status(), 403, "wrong current password");
+    let v: serde_json::Value = r.json().await.expect("json");
+    assert_eq!(v["code"], "bad_credentials");
+    let r = post_json(&http, &s, "/api/v1/password", &first, change(old, "short")).await;
+    assert_eq!(r.status(), 400, "a new password under 8 characters");
+    let r = post_json(&http, &s, "/api/v1/password", &first, change(old, old)).await;
+    assert_eq!(r.status(), 400, "the same password again");
+    let r = post_json(
+        &http,
+        &s,
+        "/api/v1/password",
+        &first,
+        change(old, "brand-new-password"),
+    )
+    .await;
+    assert_eq!(r.status(), 200, "the change");
+    let fresh = r
+        .headers()
+        .get(reqwest::header::SET_COOKIE)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|c| c.split(';').next())
+        .expect("a fresh session cookie")
+        .to_string();
+    let me: serde_json::Value = r.json().await.expect("json");
+    assert_eq!(me["must_change_password"], false);
+    for (cookie, what) in [
+        (&first, "the session that changed it"),
+        (&other, "another session"),
+    ] {
+        let (status, _) = get_json(&http, &s, "/api/v1/me", cookie).await;
+        assert_eq!(status, 401, "{what} ended with the old password");
+    }
+    let (status, _) = get_json(&http, &s, "/api/v1/state", &fresh).await;
+    assert_eq!(status, 200, "the fresh session works");
+    let r = http
+        .post(s.url("/api/v1/login"))
+        .json(&serde_json::json!({"username": "op", "password": old}))
+        .send()
+        .await
+        .expect("login");
+    assert_eq!(r.status(), 401, "the old password no longer logs in");
+    login(&http, &s, "op", "brand-new-password").await;
+    let u = ward_teleop_gateway::users::Users::load(&users_file).expect("users");
+    assert!(
+        !u.get("op").expect("op").must_change,
+        "the file says the change is done"
+    );
+    let adm = login(&http, &s, "adm", pw("adm")).await;
+    let rows = audit_rows(&http, &s, &adm).await;
+    let outcomes: Vec<&str> = rows
+        .iter()
+        .filter(|r| r["user"] == "op" && r["action"] == "change password")
+        .filter_map(|r| r["outcome"].as_str())
+        .collect();
+    assert!(
+        outcomes.contains(&"ok"),
+        "the change is audited: {outcomes:?}"
+    );
+    assert!(
+        outcomes.iter().any(|o| o.starts_with("failed")),
+        "the wrong current password is audited: {outcomes:?}"
+    );
+    s.stop().await;
+}
+
+/// Vitals reach clinicians and admins only, over REST and the WebSocket,
+/// and every read by them is an audit row; other roles see the row withheld.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn vitals_are_for_clinicians_and_every_read_is_audited() {
+    use futures_util::StreamExt;
+    let s = Server::start("vitals").await;
+    let http = reqwest::Client::new();
+    let keys = ward_proto::Keys::new(ward_proto::Id::new("gh1").expect("id"));
+    let bed = ward_proto::Id::new("bed-b").expect("id");
+    let reading = ward_proto::IotReading {
+        sensor: bed.clone(),
+        measured_at_s: 1.0,
+        value: ward_proto::IotValue::Vitals {
+            heart_rate_bpm: 72.0,
+            spo2_pct: 97.0,
+            resp_rate_bpm: 14.0,
+        },
+    };
+    let key = keys.iot(ward_proto::SensorKind::Vitals, &bed);
+    let doc = login(&http, &s, "doc", pw("doc")).await;
+    let nurse = login(&http, &s, "nurse", pw("nurse")).await;
+    let op = login(&http, &s, "op", pw("op")).await;
+    let adm = login(&http, &s, "adm", pw("adm")).await;
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let mut seq = 0;
+    let doc_rows = loop {
+        seq += 1;
+        s.session()
+            .put(
+                &key,
+                ward_proto::encode("sensor-gateway/test", seq, 1.0, &reading),
+            )
+            .await
+            .expect("put");
+        let (status, v) = get_json(&http, &s, "/api/v1/sensors", &doc).await;
+        assert_eq!(status, 200);
+        if v.as_array().is_some_and(|a| !a.is_empty()) || std::time::Instant::now() > deadline {
+            break v;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
+    let row = |v: &serde_json::Value| {
+        v.as_array()
+            .and_then(|a| a.iter().find(|r| r["sensor"] == "bed-b").cloned())
+            .unwrap_or_else(|| panic!("the vitals row in {v}"))
+    };
+    let r = row(&doc_rows);
+    assert_eq!(
+        (r["withheld"].clone(), r["value"]["heart_rate_bpm"].clone()),
+        (false.into(), 72.0.into()),
+        "a clinician sees them"
+    );
+    let (_, v) = get_json(&http, &s, "/api/v1/sensors", &adm).await;
+    assert_eq!(row(&v)["value"]["spo2_pct"], 97.0, "an admin sees them");
+    for (cookie, who) in [(&nurse, "viewer"), (&op, "operator")] {
+        let (_, v) = get_json(&http, &s, "/api/v1/sensors", cookie).await;
+        let r = row(&v);
+        assert_eq!(
+            (r["withheld"].clone(), r["value"].clone()),
+            (true.into(), serde_json::Value::Null),
+            "a {who} does not: {r}"
+        );
+        assert!(
+            !v.to_string().contains("heart_rate"),
+            "nothing of them reaches a {who}: {v}"
+        );
+    }
+    // The live channel: the same rule on its once-a-second frames.
+    let ws_frame = |cookie: String| {
+        let url = format!("ws://{}/api/v1/ws", s.addr);
+        let origin = format!("http://{}", s.addr);
+        async move {
+            use tokio_tungstenite::tungstenite::client::IntoClientRequest;
+            let mut req = url.into_client_request().expect("request");
+            req.headers_mut()
+                .insert("Cookie", cookie.parse().expect("cookie"));
+            req.headers_mut()
+                .insert("Origin", origin.parse().expect("origin"));
+            let (mut ws, _) = tokio_tungstenite::connect_async(req).await.expect("ws");
+            let mut slow = None;
+            while slow.is_none() {
+                let m = tokio::time::timeout(std::time::Duration::from_secs(10), ws.next())
+                    .await
+                    .expect("a frame in time")
+                    .expect("open")
+                    .expect("frame");
+                if let Ok(t) = m.to_text() {
+                    let v: serde_json::Value = serde_json::from_str(t).expect("json");
+                    if v["type"] == "slow" {
+                        slow = Some(v);
+                    }
+                }
+            }
+            let _ = ws.close(None).await;
+            slow.expect("slow frame")
+        }
+    };
+    let f = ws_frame(doc.clone()).await;
+    assert_eq!(
+        row(&f["sensors"])["value"]["heart_rate_bpm"],
+        72.0,
+        "a clinician's live frame"
+    );
+    let f = ws_frame(nurse.clone()).await;
+    assert_eq!(
+        row(&f["sensors"])["withheld"],
+        true,
+        "a viewer's live frame"
+    );
+    assert!(!f.to_string().contains("heart_rate"), "{f}");
+    // Every read by a clinician is a row: the REST read and the stream's opening and closing.
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let rows = loop {
+        let rows = audit_rows(&http, &s, &adm).await;
+        let actions: Vec<String> = rows
+            .iter()
+            .filter(|r| r["user"] == "doc" && r["kind"] == "vitals")
+            .filter_map(|r| r["action"].as_str().map(String::from))
+            .collect();
+        if actions.iter().any(|a| a == "stream closed") || std::time::Instant::now() > deadline {
+            break actions;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
+    for a in ["read", "stream opened", "stream closed"] {
+        assert!(
+            rows.iter().any(|r| r == a),
+            "the clinician's `{a}` is audited: {rows:?}"
+        );
+    }
+    let all = audit_rows(&http, &s, &adm).await;
+    assert!(
+        !all.iter()
+            .any(|r| r["kind"] == "vitals" && (r["user"] == "nurse" || r["user"] == "op")),
+        "nothing was read by the others, so nothing is recorded for them"
+    );
     s.stop().await;
 }

@@ -1,23 +1,22 @@
-//! REST handlers: login/logout, state, map, sensors, presence, policy, audit,
-//! control, driving commands and the E-stop. Order of checks on every
+//! REST handlers: state, map, sensors, presence, policy, audit, control,
+//! driving commands and the E-stop (the account's own routes are in
+//! [`super::account`]). Order of checks on every
 //! driving route: session (401) → role (403) → body and range (400) →
 //! control lease (409); every refusal past the session check is audited.
 
-use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
-use axum::extract::{ConnectInfo, Query, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode, Uri};
+use axum::extract::{Query, State};
+use axum::http::{header, HeaderMap, StatusCode, Uri};
 use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
 use ward_proto::Action;
 
-use super::bodies::{EStopReq, GoalReq, LoginReq, ModeReq, SpeedReq};
+use super::bodies::{EStopReq, GoalReq, ModeReq, SpeedReq};
 use super::{ApiError, App, Authed, Body};
 use crate::audit::AuditEvent;
-use crate::auth::{Gate, COOKIE, LIFETIME};
 use crate::control::{self, Refusal, Role};
 use crate::state::{self, unix_now_s, Input, Sent};
 
@@ -32,7 +31,7 @@ pub async fn fallback(uri: Uri) -> ApiError {
     ApiError::not_found(uri.path())
 }
 
-fn note(
+pub(super) fn note(
     app: &App,
     user: &str,
     role: Option<Role>,
@@ -50,146 +49,6 @@ fn note(
         outcome,
         wall_unix_s: unix_now_s(),
     });
-}
-
-#[derive(Debug, Serialize)]
-pub struct Me {
-    pub user: String,
-    pub role: Role,
-    pub driver: bool,
-    pub robot: String,
-    pub site: String,
-}
-
-fn me_of(app: &App, user: &str, role: Role) -> Me {
-    Me {
-        user: user.to_string(),
-        role,
-        driver: app.shared.control().is_driver(user),
-        robot: app.shared.robot.to_string(),
-        site: app.shared.site.to_string(),
-    }
-}
-
-pub async fn login(
-    State(app): State<App>,
-    ConnectInfo(peer): ConnectInfo<SocketAddr>,
-    Body(req): Body<LoginReq>,
-) -> Result<Response, ApiError> {
-    if let Err(why) = req.check() {
-        return Err(ApiError::new(StatusCode::BAD_REQUEST, "invalid_body", why));
-    }
-    let now = Instant::now();
-    let gate = app.limiter().attempt(peer.ip(), &req.username, now);
-    let wait = match gate {
-        Gate::Check { wait } => wait,
-        // Counted, not written one row each: a flood must not grow the trail.
-        Gate::Throttled { retry_after } => {
-            app.shared.view().counts.login_throttled += 1;
-            let mut e = ApiError::new(
-                StatusCode::TOO_MANY_REQUESTS,
-                "rate_limited",
-                format!(
-                    "too many login attempts from this address; try again in {} s",
-                    retry_after.as_secs()
-                ),
-            );
-            e.retry_after_s = Some(retry_after.as_secs().max(1));
-            return Err(e);
-        }
-    };
-    tokio::time::sleep(wait).await;
-    let users = app.users();
-    let (name, pw) = (req.username.clone(), req.password);
-    // argon2 is deliberately slow: keep it off the async threads.
-    let checked = tokio::task::spawn_blocking(move || {
-        users.authenticate(&name, &pw).map(|role| {
-            (
-                role,
-                users.get(&name).map(|u| u.hash.clone()).unwrap_or_default(),
-            )
-        })
-    })
-    .await
-    .map_err(|e| ApiError::internal(format!("login check failed: {e}")))?;
-    let Some((role, credential)) = checked else {
-        app.limiter().failed(peer.ip(), &req.username, now);
-        note(
-            &app,
-            &req.username,
-            None,
-            "login",
-            "login",
-            format!("{{\"from\":\"{}\"}}", peer.ip()),
-            "failed".into(),
-        );
-        return Err(ApiError::new(
-            StatusCode::UNAUTHORIZED,
-            "bad_credentials",
-            "wrong username or password",
-        ));
-    };
-    app.limiter().succeeded(peer.ip(), &req.username);
-    let token = app.sessions().create(&req.username, role, &credential, now);
-    note(
-        &app,
-        &req.username,
-        Some(role),
-        "login",
-        "login",
-        format!("{{\"from\":\"{}\"}}", peer.ip()),
-        "ok".into(),
-    );
-    let cookie = format!(
-        "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
-        LIFETIME.as_secs(),
-        if app.cfg.secure_cookie {
-            "; Secure"
-        } else {
-            ""
-        }
-    );
-    let mut r = Json(me_of(&app, &req.username, role)).into_response();
-    r.headers_mut().insert(
-        header::SET_COOKIE,
-        HeaderValue::from_str(&cookie).map_err(|e| ApiError::internal(e.to_string()))?,
-    );
-    Ok(r)
-}
-
-pub async fn logout(State(app): State<App>, a: Authed) -> Response {
-    app.sessions().remove(&a.token);
-    let still = app.sessions().user_has_session(&a.user);
-    if !still && app.shared.control().drop_user(&a.user) {
-        note(
-            &app,
-            &a.user,
-            Some(a.role),
-            "control",
-            "release (logout)",
-            String::new(),
-            "ok".into(),
-        );
-    }
-    note(
-        &app,
-        &a.user,
-        Some(a.role),
-        "login",
-        "logout",
-        String::new(),
-        "ok".into(),
-    );
-    let mut r = StatusCode::NO_CONTENT.into_response();
-    r.headers_mut().insert(
-        header::SET_COOKIE,
-        HeaderValue::from_static("ward_session=; HttpOnly; SameSite=Strict; Path=/; Max-Age=0"),
-    );
-    r
-}
-
-pub async fn me(State(app): State<App>, a: Authed) -> Json<Me> {
-    Json(me_of(&app, &a.user, a.role))
 }
 
 pub async fn state(State(app): State<App>, _a: Authed) -> Json<state::StateDto> {
@@ -230,8 +89,25 @@ pub async fn map(State(app): State<App>, _a: Authed) -> Response {
     .into_response()
 }
 
-pub async fn sensors(State(app): State<App>, _a: Authed) -> Json<Vec<state::SensorDto>> {
-    Json(state::sensors_dto(&app.shared.view(), Instant::now()))
+/// The sensor table; a role that sees vitals gets their values, and the read is audited.
+pub async fn sensors(State(app): State<App>, a: Authed) -> Json<Vec<state::SensorDto>> {
+    let vitals = control::sees_vitals(a.role);
+    let rows = state::sensors_dto(&app.shared.view(), Instant::now(), vitals);
+    if vitals {
+        let n = rows.iter().filter(|r| r.kind == "vitals").count();
+        if n > 0 {
+            note(
+                &app,
+                &a.user,
+                Some(a.role),
+                "vitals",
+                "read",
+                format!("{{\"via\":\"GET /api/v1/sensors\",\"sensors\":{n}}}"),
+                "ok".into(),
+            );
+        }
+    }
+    Json(rows)
 }
 
 pub async fn presence(State(app): State<App>, _a: Authed) -> Json<Vec<state::Presence>> {
@@ -523,6 +399,22 @@ pub async fn estop(
         "e-stop release"
     };
     let detail = serde_json::json!({"engaged": r.engaged, "reason": r.reason}).to_string();
+    if a.must_change && !r.engaged {
+        note(
+            &app,
+            &a.user,
+            Some(a.role),
+            "estop",
+            what,
+            detail,
+            "refused: password change required".into(),
+        );
+        return Err(ApiError::new(
+            StatusCode::FORBIDDEN,
+            "password_change_required",
+            "choose a new password before releasing an E-stop (POST /api/v1/password)",
+        ));
+    }
     if a.role < Role::Operator {
         return Err(refuse(
             &app,

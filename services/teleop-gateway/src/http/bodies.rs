@@ -48,3 +48,22 @@ pub struct EStopReq {
     pub engaged: bool,
     pub reason: Option<String>,
 }
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PasswordReq {
+    pub current: String,
+    pub new: String,
+}
+
+impl PasswordReq {
+    pub fn check(&self) -> Result<(), &'static str> {
+        if self.current.len() > MAX_PASSWORD || self.new.len() > MAX_PASSWORD {
+            return Err("password too long");
+        }
+        if self.current == self.new {
+            return Err("the new password must differ from the current one");
+        }
+        Ok(())
+    }
+}

@@ -1,8 +1,10 @@
 //! The dashboard's HTTP side (axum): the router, the server's state, the
 //! session-cookie extractor every API route and the WebSocket use, and the
-//! Origin rule. Routes live in [`api`] (REST), [`ws`] (live frames) and
-//! [`assets`] (the page, embedded in the binary, and the floor map).
+//! Origin rule. Routes live in [`account`] (login, password), [`api`]
+//! (REST), [`ws`] (live frames) and [`assets`] (the page, embedded in the
+//! binary, and the floor map).
 
+pub mod account;
 pub mod api;
 pub mod assets;
 pub mod bodies;
@@ -74,6 +76,8 @@ pub struct AppInner {
     limiter: Mutex<LoginLimiter>,
     users: Mutex<UsersCache>,
     map_png: OnceLock<Vec<u8>>,
+    /// The once-a-second frames, with vitals and without.
+    pub slow: ws::SlowFrames,
     /// Turns true when the server shuts down; open WebSockets close on it.
     pub closing: watch::Sender<bool>,
 }
@@ -108,6 +112,7 @@ impl App {
             limiter: Mutex::new(LoginLimiter::default()),
             users: Mutex::new(UsersCache { users, stamp }),
             map_png: OnceLock::new(),
+            slow: ws::SlowFrames::default(),
             closing: watch::channel(false).0,
             cfg,
         })))
@@ -183,14 +188,28 @@ pub fn session_token(headers: &HeaderMap) -> Option<String> {
 
 /// A request with a live session. State-changing requests that carry an
 /// `Origin` must come from an accepted origin (with SameSite=Strict cookies,
-/// a second line against cross-site requests).
+/// a second line against cross-site requests). A user who must change their
+/// password reaches only [`WHILE_MUST_CHANGE`] (403 `password_change_required`
+/// elsewhere).
 #[derive(Debug, Clone)]
 pub struct Authed {
     pub token: String,
     pub user: String,
     pub role: Role,
     pub session: Session,
+    /// The user's password was given to them and not yet changed.
+    pub must_change: bool,
 }
+
+/// The routes a user who must change their password may use: who am I, the
+/// change itself, logging out, and the E-stop (engaging is always allowed;
+/// the handler refuses a release).
+pub const WHILE_MUST_CHANGE: &[&str] = &[
+    "/api/v1/me",
+    "/api/v1/password",
+    "/api/v1/logout",
+    "/api/v1/estop",
+];
 
 impl FromRequestParts<App> for Authed {
     type Rejection = ApiError;
@@ -198,11 +217,19 @@ impl FromRequestParts<App> for Authed {
     async fn from_request_parts(parts: &mut Parts, app: &App) -> Result<Self, Self::Rejection> {
         let token = session_token(&parts.headers).ok_or_else(ApiError::unauthenticated)?;
         // Picks up users removed or changed since the session began.
-        let _ = app.users();
+        let users = app.users();
         let session = app
             .sessions()
             .touch(&token, Instant::now())
             .ok_or_else(ApiError::unauthenticated)?;
+        let must_change = users.get(&session.user).is_some_and(|u| u.must_change);
+        if must_change && !WHILE_MUST_CHANGE.contains(&parts.uri.path()) {
+            return Err(ApiError::new(
+                axum::http::StatusCode::FORBIDDEN,
+                "password_change_required",
+                "choose a new password first (POST /api/v1/password)",
+            ));
+        }
         if !matches!(parts.method, Method::GET | Method::HEAD) {
             if let Some(o) = parts
                 .headers
@@ -219,6 +246,7 @@ impl FromRequestParts<App> for Authed {
             user: session.user.clone(),
             role: session.role,
             session,
+            must_change,
         })
     }
 }
@@ -231,9 +259,14 @@ fn table() -> Vec<(Method, &'static str, MethodRouter<App>)> {
         (Method::GET, "/", get(assets::index)),
         (Method::GET, "/assets/{file}", get(assets::asset)),
         (Method::GET, "/healthz", get(api::healthz)),
-        (Method::POST, "/api/v1/login", post(api::login)),
-        (Method::POST, "/api/v1/logout", post(api::logout)),
-        (Method::GET, "/api/v1/me", get(api::me)),
+        (Method::POST, "/api/v1/login", post(account::login)),
+        (Method::POST, "/api/v1/logout", post(account::logout)),
+        (Method::GET, "/api/v1/me", get(account::me)),
+        (
+            Method::POST,
+            "/api/v1/password",
+            post(account::change_password),
+        ),
         (Method::GET, "/api/v1/state", get(api::state)),
         (Method::GET, "/api/v1/map", get(api::map)),
         (Method::GET, "/api/v1/map.png", get(assets::map_png)),

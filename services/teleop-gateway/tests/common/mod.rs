@@ -1,6 +1,6 @@
 //! A teleop gateway with its dashboard on a real Zenoh session (deployment
 //! shape: no simulator, Unix clock, commands straight to the robot's keys),
-//! three users, and an HTTP client that carries cookies by hand.
+//! four users (one per role), and an HTTP client that carries cookies by hand.
 
 #![allow(dead_code)]
 
@@ -15,10 +15,11 @@ use ward_teleop_gateway::control::Role;
 use ward_teleop_gateway::users::Users;
 use ward_teleop_gateway::{DashboardConfig, TeleopConfig, TeleopGateway};
 
-pub const USERS: [(&str, Role, &str); 3] = [
+pub const USERS: [(&str, Role, &str); 4] = [
     ("adm", Role::Admin, "admin-password-1"),
     ("op", Role::Operator, "operator-password-1"),
     ("nurse", Role::Viewer, "viewer-password-1"),
+    ("doc", Role::Clinician, "clinician-password-1"),
 ];
 
 pub struct Server {
@@ -96,6 +97,11 @@ impl Server {
             handle,
             session,
         }
+    }
+
+    /// The gateway's own Zenoh session (to publish what a sensor would).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
     }
 
     pub fn url(&self, path: &str) -> String {

@@ -27,12 +27,17 @@ pub(crate) enum UserCmd {
     /// Add a user, or set a user's password and role.
     Add {
         name: String,
-        /// viewer, operator or admin.
+        /// viewer, operator, clinician (an operator who also sees patients'
+        /// vitals) or admin.
         #[arg(long, default_value = "operator")]
         role: ward_teleop_gateway::control::Role,
         /// Read the password from this environment variable (otherwise: prompt, or one line of stdin).
         #[arg(long)]
         password_env: Option<String>,
+        /// The password is one you give the user: the dashboard makes them
+        /// choose their own at their first login.
+        #[arg(long)]
+        temporary: bool,
     },
     /// Remove a user (their sessions end).
     Remove { name: String },
@@ -149,14 +154,23 @@ pub(crate) fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
             name,
             role,
             password_env,
+            temporary,
         } => {
             let pw = read_password(&password_env)?;
             let new = users.upsert(&name, role, &pw)?;
+            if temporary {
+                users.require_change(&name);
+            }
             users.save(path)?;
             println!(
-                "{} user `{name}` ({role}) in {}",
+                "{} user `{name}` ({role}) in {}{}",
                 if new { "added" } else { "updated" },
-                path.display()
+                path.display(),
+                if temporary {
+                    "; they choose their own password at their first login"
+                } else {
+                    ""
+                }
             );
         }
         UserCmd::Remove { name } => {
@@ -169,9 +183,14 @@ pub(crate) fn user_cmd(a: UserArgs) -> anyhow::Result<()> {
             println!("removed user `{name}` from {}", path.display());
         }
         UserCmd::List => {
-            println!("{:<24} role", "user");
+            println!("{:<24} {:<10} password", "user", "role");
             for u in &users.users {
-                println!("{:<24} {}", u.name, u.role);
+                let pw = if u.must_change {
+                    "to be changed"
+                } else {
+                    "set"
+                };
+                println!("{:<24} {:<10} {pw}", u.name, u.role.as_str());
             }
         }
     }

@@ -57,7 +57,7 @@ impl DashArgs {
         if let Some(file) = ward_teleop_gateway::users::bootstrap_admin(&self.users_file)? {
             // The password goes to an owner-only file, never to a log (`docker logs` keeps stdout).
             println!(
-                "Dashboard first start: created user `admin`; its password is in {} (owner-only).\n  Change it with `ward user add admin --role admin`, then delete that file.",
+                "Dashboard first start: created user `admin`; its password is in {} (owner-only).\n  The dashboard asks for a new one at the first login; then delete that file.",
                 file.display()
             );
         }
