@@ -8,9 +8,10 @@
 # containers of a node share that node's private network and reach the other
 # nodes only through their router, which alone sits on the `backbone`
 # network: `docker network disconnect <project>_backbone <project>_router-ward_1`
-# cuts the ward node off. Routers talk mutual TLS; services are clients of
-# their node's router with their own user/password, limited by the routers'
-# access control to their own key-spaces (deploy/zenoh/router.json5).
+# cuts the ward node off. Routers talk mutual TLS; services are TLS clients
+# of their node's router (they check its certificate against the hospital CA)
+# with their own user/password, limited by the routers' access control to
+# their own key-spaces (deploy/zenoh/router.json5).
 # monitor-ops and monitor-ward are read-only probes (`ward probe watch`):
 # instruments for operators and the chaos test, not part of the product.
 #
@@ -92,7 +93,7 @@ services:
     healthcheck:
       <<: *health
       test: ["CMD", "ward", "probe", "--zenoh-config", "/etc/ward/zenoh/client.json5", "--mode", "client",
-             "--connect", "tcp/127.0.0.1:7448", "wait", "--timeout-s", "8"]
+             "--connect", "tls/router-ops:7448", "wait", "--timeout-s", "8"]
 
   teleop-gateway:
     <<: *ward
@@ -104,10 +105,13 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ops.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/teleop-gateway:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
       - ./secrets/operator-ops.key:/run/secrets/operator.key:ro
+      - ./secrets/dashboard.pem:/run/secrets/dashboard.pem:ro
+      - ./secrets/dashboard.key:/run/secrets/dashboard.key:ro
       - audit:/var/lib/ward/audit
     ports:
-      # The only port published to the host: the operator dashboard.
+      # The only port published to the host: the operator dashboard (HTTPS).
       - "${WARD_DASHBOARD_BIND:-127.0.0.1}:${WARD_DASHBOARD_PORT:-8080}:8080"
     networks: [ops]
     depends_on: [router-ops]
@@ -121,10 +125,11 @@ services:
     environment:
       <<: *env
       WARD_ZENOH_USER: monitor
-      WARD_ZENOH_CONNECT: tcp/router-ops:7448
+      WARD_ZENOH_CONNECT: tls/router-ops:7448
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./secrets/pw/monitor:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
     networks: [ops]
     depends_on: [router-ops]
 
@@ -151,7 +156,7 @@ services:
     healthcheck:
       <<: *health
       test: ["CMD", "ward", "probe", "--zenoh-config", "/etc/ward/zenoh/client.json5", "--mode", "client",
-             "--connect", "tcp/127.0.0.1:7448", "wait", "--timeout-s", "8"]
+             "--connect", "tls/router-ward:7448", "wait", "--timeout-s", "8"]
 
   sim:
     <<: *ward
@@ -163,6 +168,7 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/sim:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
     networks: [ward]
     depends_on: [router-ward]
     healthcheck:
@@ -179,6 +185,7 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/sensor-gateway:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
     networks: [ward]
     depends_on: [router-ward]
     healthcheck:
@@ -196,6 +203,7 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/ward.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/robot-r1:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
       - ./secrets/robot-r1.key:/run/secrets/robot.key:ro
       - ./secrets/trust/operators:/etc/ward/trust/operators:ro
       - ./secrets/trust/learners:/etc/ward/trust/learners:ro
@@ -212,10 +220,11 @@ services:
     environment:
       <<: *env
       WARD_ZENOH_USER: monitor
-      WARD_ZENOH_CONNECT: tcp/router-ward:7448
+      WARD_ZENOH_CONNECT: tls/router-ward:7448
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./secrets/pw/monitor:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
     networks: [ward]
     depends_on: [router-ward]
 
@@ -242,7 +251,7 @@ services:
     healthcheck:
       <<: *health
       test: ["CMD", "ward", "probe", "--zenoh-config", "/etc/ward/zenoh/client.json5", "--mode", "client",
-             "--connect", "tcp/127.0.0.1:7448", "wait", "--timeout-s", "8"]
+             "--connect", "tls/router-compute:7448", "wait", "--timeout-s", "8"]
 
   learner:
     <<: *ward
@@ -256,6 +265,7 @@ services:
       - ./zenoh:/etc/ward/zenoh:ro
       - ./nodes/compute.toml:/etc/ward/node.toml:ro
       - ./secrets/pw/learner:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
       - ./secrets/learner.key:/run/secrets/learner.key:ro
       - ./secrets/trust/robots:/etc/ward/trust/robots:ro
       - checkpoints:/var/lib/ward/learner

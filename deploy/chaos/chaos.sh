@@ -43,7 +43,9 @@ export WARD_DASHBOARD_PORT="${WARD_DASHBOARD_PORT:-18080}"
 # a learned policy (the script waits for the first one, up to POLICY_WAIT_S).
 export WARD_LEARNER_WARMUP_TRANSITIONS="${WARD_LEARNER_WARMUP_TRANSITIONS:-60}"
 POLICY_WAIT_S="${POLICY_WAIT_S:-120}"
-export DASH_URL="http://127.0.0.1:$WARD_DASHBOARD_PORT"
+# The dashboard is HTTPS, its certificate (localhost) checked against the hospital CA.
+export DASH_URL="https://localhost:$WARD_DASHBOARD_PORT"
+export DASH_CA="$DEPLOY/keystore/ca.pem"
 RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-15}"
 PARTITION_S="${PARTITION_S:-60}"
 PAUSE_S="${PAUSE_S:-30}"
@@ -202,6 +204,9 @@ docker exec -e CHAOS_DASH_PW "$(cname teleop-gateway)" ward user add chaos --rol
     || fail "could not add the dashboard user"
 if out="$(dash login chaos CHAOS_DASH_PW)"; then say "dashboard: logged in as chaos (admin) at $DASH_URL"
 else fail "dashboard login failed: $out"; fi
+if out="$(dash tls)"; then say "dashboard: HTTPS $out"
+else fail "dashboard HTTPS: $out"; fi
+kv dashboard_https "$out"
 dash_back "start"
 human "before faults 1"
 human "before faults 2"
@@ -257,17 +262,33 @@ kv attack_unsealed_mode_change_refused "${teleop_refused:-0}"
 kv acl_router_denials_logged "$((deny_after - deny_before))"
 
 wardnet="$(net ward)"
-if out="$(docker run --rm --network "$wardnet" "$WARD_IMAGE" probe --mode client --connect tcp/router-ward:7448 wait --timeout-s 8 2>&1)"; then
+# Intruders on the ward node's network, with the CA (so only what is tested
+# differs): no credentials; a wrong password; a plain-text client, which finds
+# no plain-text listener; and, the control, the monitor's own credentials.
+# (Not client.json5: it waits for the router forever, and these must give up.)
+probe_cfg="$(mktemp)"; chmod 644 "$probe_cfg"
+echo '{ mode: "client", transport: { link: { tls: { root_ca_certificate: "/run/secrets/ca.pem", verify_name_on_connect: true } } } }' >"$probe_cfg"
+tls_probe=(-v "$probe_cfg:/tmp/probe.json5:ro" -v "$DEPLOY/secrets/ca.pem:/run/secrets/ca.pem:ro" "$WARD_IMAGE" probe --zenoh-config /tmp/probe.json5 --mode client)
+if out="$(docker run --rm --network "$wardnet" "${tls_probe[@]}" --connect tls/router-ward:7448 wait --timeout-s 8 2>&1)"; then
     fail "a client without credentials connected: $out"; nocred=connected
 else nocred=refused; fi
 pwfile="$(mktemp)"; echo wrong-password >"$pwfile"; chmod 644 "$pwfile"
-if out="$(docker run --rm --network "$wardnet" -v "$pwfile:/tmp/pw:ro" -e WARD_ZENOH_USER=sensor-gateway -e WARD_ZENOH_PASSWORD_FILE=/tmp/pw "$WARD_IMAGE" probe --mode client --connect tcp/router-ward:7448 wait --timeout-s 8 2>&1)"; then
+if out="$(docker run --rm --network "$wardnet" -v "$pwfile:/tmp/pw:ro" -e WARD_ZENOH_USER=sensor-gateway -e WARD_ZENOH_PASSWORD_FILE=/tmp/pw "${tls_probe[@]}" --connect tls/router-ward:7448 wait --timeout-s 8 2>&1)"; then
     fail "a client with a wrong password connected: $out"; badpw=connected
 else badpw=refused; fi
-rm -f "$pwfile"
-say "auth: client without credentials: $nocred; with a wrong password: $badpw"
+cp "$DEPLOY/keystore/pw/monitor" "$pwfile"
+if out="$(docker run --rm --network "$wardnet" -v "$pwfile:/tmp/pw:ro" -e WARD_ZENOH_USER=monitor -e WARD_ZENOH_PASSWORD_FILE=/tmp/pw "${tls_probe[@]}" --connect tcp/router-ward:7448 wait --timeout-s 8 2>&1)"; then
+    fail "a plain-text client connected: $out"; plain=connected
+else plain=refused; fi
+if out="$(docker run --rm --network "$wardnet" -v "$pwfile:/tmp/pw:ro" -e WARD_ZENOH_USER=monitor -e WARD_ZENOH_PASSWORD_FILE=/tmp/pw "${tls_probe[@]}" --connect tls/router-ward:7448 wait --timeout-s 8 2>&1)"; then
+    tlsok=connected
+else fail "the monitor's own credentials over TLS did not connect: $out"; tlsok=refused; fi
+rm -f "$pwfile" "$probe_cfg"
+say "auth: client without credentials: $nocred; with a wrong password: $badpw; plain text: $plain; with its credentials over TLS (control): $tlsok"
 kv client_without_credentials "\"$nocred\""
 kv client_with_wrong_password "\"$badpw\""
+kv client_plain_tcp "\"$plain\""
+kv client_tls_with_credentials "\"$tlsok\""
 
 # ---------------------------------------------------------------- faults
 # The learner must have a checkpoint to resume from: it saves every 6 batches (30 s of driving).

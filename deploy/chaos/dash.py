@@ -16,18 +16,22 @@ header), so the test sees what an operator sees. Standard library only.
                                        gateway's state around it) against the
                                        published count and the robot's acks
 
-Environment: DASH_URL (http://127.0.0.1:18080), DASH_JAR (cookie file).
+Environment: DASH_URL (http://127.0.0.1:18080), DASH_JAR (cookie file),
+DASH_CA (the CA to check an https DASH_URL's certificate against).
 """
 import http.cookiejar
 import json
 import os
 import sys
 import time
+import ssl
 import urllib.error
 import urllib.request
 
 URL = os.environ.get("DASH_URL", "http://127.0.0.1:18080")
 JAR = os.environ.get("DASH_JAR", "/tmp/ward-chaos-cookies.txt")
+# The CA the dashboard's certificate is checked against (HTTPS).
+CA = os.environ.get("DASH_CA")
 # A request to a paused gateway hangs: give up after this and say so.
 TIMEOUT_S = float(os.environ.get("DASH_TIMEOUT_S", "5"))
 
@@ -36,7 +40,11 @@ def opener():
     jar = http.cookiejar.MozillaCookieJar(JAR)
     if os.path.exists(JAR):
         jar.load(ignore_discard=True, ignore_expires=True)
-    return jar, urllib.request.build_opener(urllib.request.HTTPCookieProcessor(jar))
+    handlers = [urllib.request.HTTPCookieProcessor(jar)]
+    if CA:
+        # HTTPS checked against the hospital CA only.
+        handlers.append(urllib.request.HTTPSHandler(context=ssl.create_default_context(cafile=CA)))
+    return jar, urllib.request.build_opener(*handlers)
 
 
 def call(method, path, body=None):
@@ -79,8 +87,36 @@ def state():
     }
 
 
+def tls_check():
+    """The dashboard's HTTPS: HSTS on an answer, the session cookie Secure,
+    and plain HTTP on the same port gets no dashboard."""
+    ctx = ssl.create_default_context(cafile=CA) if CA else None
+    out = {}
+    try:
+        with urllib.request.urlopen(URL + "/healthz", timeout=TIMEOUT_S, context=ctx) as r:
+            out["status"] = r.status
+            out["hsts"] = r.headers.get("Strict-Transport-Security")
+    except (urllib.error.URLError, OSError) as e:
+        out["error"] = str(e)
+    jar = http.cookiejar.MozillaCookieJar(JAR)
+    if os.path.exists(JAR):
+        jar.load(ignore_discard=True, ignore_expires=True)
+    out["secure_cookie"] = any(c.name == "ward_session" and c.secure for c in jar)
+    plain = "http://" + URL.split("://", 1)[-1] + "/healthz"
+    try:
+        with urllib.request.urlopen(plain, timeout=TIMEOUT_S) as r:
+            out["plain_http"] = r.status
+    except Exception as e:  # a TLS port answers plain text with garbage or nothing
+        out["plain_http"] = "refused: " + type(e).__name__
+    ok = out.get("hsts") and out["secure_cookie"] and str(out["plain_http"]).startswith("refused")
+    print(json.dumps(out))
+    return 0 if ok else 1
+
+
 def main(argv):
     cmd = argv[1] if len(argv) > 1 else ""
+    if cmd == "tls":
+        return tls_check()
     if cmd == "login":
         if os.path.exists(JAR):
             os.remove(JAR)

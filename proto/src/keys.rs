@@ -117,6 +117,19 @@ pub enum SensorKind {
 }
 
 impl SensorKind {
+    pub const ALL: [SensorKind; 4] = [
+        SensorKind::Occupancy,
+        SensorKind::Door,
+        SensorKind::Range,
+        SensorKind::Vitals,
+    ];
+
+    /// Readings about a patient (vitals): only the services that need them
+    /// subscribe, and the deployment's ACL keeps them from the rest.
+    pub fn is_patient_data(self) -> bool {
+        matches!(self, SensorKind::Vitals)
+    }
+
     pub fn as_str(self) -> &'static str {
         match self {
             SensorKind::Occupancy => "occupancy",
@@ -256,6 +269,10 @@ impl Keys {
     }
     pub fn iot(&self, kind: SensorKind, sensor: &Id) -> String {
         format!("{}/iot/{}/{sensor}", self.base(), kind.as_str())
+    }
+    /// `ward/<site>/iot/<kind>/*`: every reading of one kind.
+    pub fn iot_of(&self, kind: SensorKind) -> String {
+        format!("{}/iot/{}/*", self.base(), kind.as_str())
     }
     /// `ward/<site>/iot/**`: every IoT reading.
     pub fn all_iot(&self) -> String {

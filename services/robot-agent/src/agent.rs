@@ -16,7 +16,8 @@ use std::sync::Arc;
 use ward_nav::Mission;
 use ward_proto::{
     decode, Actuation, DecodeError, DepthScan, EStop, Envelope, HwState, Id, IotReading, KeyKind,
-    Keys, Mode, OperatorCommand, Pose2, RejectReason, SafetyLimit, Telemetry, Watermark,
+    Keys, Mode, OperatorCommand, Pose2, RejectReason, SafetyLimit, SensorKind, Telemetry,
+    Watermark,
 };
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
 
@@ -463,8 +464,14 @@ impl Task for RobotAgent {
             self.k.depth.clone(),
             self.k.cmd.clone(),
             self.k.estop.clone(),
-            self.keys.all_iot(),
         ];
+        // What it drives by; never a patient's vitals.
+        s.extend(
+            SensorKind::ALL
+                .into_iter()
+                .filter(|k| !k.is_patient_data())
+                .map(|k| self.keys.iot_of(k)),
+        );
         s.extend(self.controller.subscriptions());
         if let Some(ups) = &self.cfg.lockstep_upstreams {
             for (svc, inst) in ups {

@@ -62,6 +62,29 @@ fn hospital_deployment_survives_chaos() {
     );
     assert_eq!(s["client_without_credentials"], "refused");
     assert_eq!(s["client_with_wrong_password"], "refused");
+    // Every link encrypted: no plain-text listener, the services' own TLS
+    // link works (the control), and the dashboard is HTTPS with HSTS and a
+    // Secure cookie.
+    assert_eq!(s["client_plain_tcp"], "refused", "{text}");
+    assert_eq!(s["client_tls_with_credentials"], "connected", "{text}");
+    let https = &s["dashboard_https"];
+    assert!(
+        https["hsts"]
+            .as_str()
+            .is_some_and(|h| h.starts_with("max-age=")),
+        "no HSTS: {text}"
+    );
+    assert_eq!(https["secure_cookie"], true, "{text}");
+    assert!(
+        https["plain_http"]
+            .as_str()
+            .is_some_and(|p| p.starts_with("refused")),
+        "plain HTTP answered: {text}"
+    );
+    assert!(
+        num("attack_unsealed_mode_change_refused") >= 1.0,
+        "the unsealed mode changes: {text}"
+    );
     assert_eq!(s["learner_resumed"], true, "learner did not resume");
     assert!(num("experience_numbered") > 0.0);
     assert!(

@@ -214,3 +214,75 @@ async fn a_robots_identity_publishes_only_its_own_robots_keys() {
         s.close().await.expect("close");
     }
 }
+
+/// Patients' vitals reach the dashboard's gateway only: neither a robot's
+/// identity nor the monitor receives them, though both hear the other IoT kinds.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn vitals_reach_only_the_dashboards_gateway() {
+    let f = Fixture::new("vitals");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    let (tx, rx) = std::sync::mpsc::channel::<(&'static str, String)>();
+    let mut sessions = Vec::new();
+    let mut subs = Vec::new();
+    for (who, keys) in [
+        ("teleop-gateway", &["ward/gh1/iot/**"][..]),
+        ("monitor", &["ward/gh1/iot/**"][..]),
+        (
+            "robot-r1",
+            &["ward/gh1/iot/door/*", "ward/gh1/iot/vitals/*"][..],
+        ),
+    ] {
+        let s = open_session(&f.client(Some(who), Some(who)))
+            .await
+            .unwrap_or_else(|e| panic!("{who}: {e}"));
+        for k in keys {
+            let tx = tx.clone();
+            // A declaration the ACL refuses is dropped by the router: nothing arrives on it.
+            if let Ok(sub) = s
+                .declare_subscriber(*k)
+                .callback(move |x| {
+                    let _ = tx.send((who, x.key_expr().as_str().to_string()));
+                })
+                .await
+            {
+                subs.push(sub);
+            }
+        }
+        sessions.push(s);
+    }
+    let sensor = open_session(&f.client(Some("sensor-gateway"), Some("sensor-gateway")))
+        .await
+        .expect("sensor gateway");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let (vitals, door) = ("ward/gh1/iot/vitals/bed-b", "ward/gh1/iot/door/d1");
+    for _ in 0..3 {
+        for k in [vitals, door] {
+            sensor.put(k, b"x".to_vec()).await.expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let got: Vec<(&str, String)> = rx.try_iter().collect();
+    let n = |who: &str, k: &str| got.iter().filter(|(w, g)| *w == who && g == k).count();
+    assert_eq!(
+        n("teleop-gateway", vitals),
+        3,
+        "the dashboard's gateway gets the vitals: {got:?}"
+    );
+    for who in ["teleop-gateway", "monitor", "robot-r1"] {
+        assert_eq!(
+            n(who, door),
+            3,
+            "{who} hears the doors (the control): {got:?}"
+        );
+    }
+    for who in ["monitor", "robot-r1"] {
+        assert_eq!(n(who, vitals), 0, "{who} received a patient's vitals");
+    }
+    drop(subs);
+    sensor.close().await.expect("close");
+    for s in sessions {
+        s.close().await.expect("close");
+    }
+    router.close().await.expect("close");
+}

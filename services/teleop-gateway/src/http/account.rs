@@ -48,7 +48,7 @@ fn session_cookie(app: &App, token: &str) -> Result<HeaderValue, ApiError> {
     let cookie = format!(
         "{COOKIE}={token}; HttpOnly; SameSite=Strict; Path=/; Max-Age={}{}",
         LIFETIME.as_secs(),
-        if app.cfg.secure_cookie {
+        if app.cfg.secure_cookie || app.cfg.tls.is_some() {
             "; Secure"
         } else {
             ""

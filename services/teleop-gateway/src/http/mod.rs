@@ -10,6 +10,7 @@ pub mod assets;
 pub mod bodies;
 pub mod error;
 pub mod host;
+pub mod tls;
 pub mod ws;
 
 use std::net::SocketAddr;
@@ -40,8 +41,11 @@ pub struct DashboardConfig {
     /// Origins accepted besides the server's own (`http://<Host>`), e.g. a
     /// reverse proxy's `https://ward.example.org`.
     pub allowed_origins: Vec<String>,
-    /// Mark the cookie `Secure` (behind a TLS-terminating proxy).
+    /// Mark the cookie `Secure` (behind a TLS-terminating proxy; always with [`Self::tls`]).
     pub secure_cookie: bool,
+    /// Serve HTTPS with this certificate and key (then the cookie is
+    /// `Secure` and every answer carries `Strict-Transport-Security`).
+    pub tls: Option<tls::TlsFiles>,
     /// Host names the dashboard answers to besides IP addresses and
     /// `localhost` ([`host`]: the guard against DNS rebinding).
     pub allowed_hosts: Vec<String>,
@@ -57,6 +61,7 @@ impl DashboardConfig {
             audit_db,
             allowed_origins: Vec::new(),
             secure_cookie: false,
+            tls: None,
             allowed_hosts: Vec::new(),
             bound: Arc::new(OnceLock::new()),
         }
@@ -303,13 +308,20 @@ pub fn router(app: App) -> Router {
     for (_, path, handler) in table() {
         r = r.route(path, handler);
     }
-    r.fallback(api::fallback)
+    let https = app.cfg.tls.is_some();
+    let r = r
+        .fallback(api::fallback)
         .layer(DefaultBodyLimit::max(16 * 1024))
         .layer(axum::middleware::from_fn_with_state(
             app.clone(),
             host::guard,
-        ))
-        .with_state(app)
+        ));
+    let r = if https {
+        r.layer(axum::middleware::from_fn(tls::hsts))
+    } else {
+        r
+    };
+    r.with_state(app)
 }
 
 /// Binds the dashboard's address (a clear error when it is taken).
@@ -332,20 +344,34 @@ pub async fn serve(
     listener: tokio::net::TcpListener,
     mut shutdown: watch::Receiver<bool>,
 ) -> anyhow::Result<()> {
-    tracing::info!("dashboard on http://{}/", listener.local_addr()?);
+    // Checked before anything is served: a bad certificate is a start-up error.
+    let acceptor = app.cfg.tls.as_ref().map(tls::acceptor).transpose()?;
+    let scheme = if acceptor.is_some() { "https" } else { "http" };
+    tracing::info!("dashboard on {scheme}://{}/", listener.local_addr()?);
     let ticker = tokio::spawn(ws::slow_ticker(app.clone(), shutdown.clone()));
     let closing = app.closing.clone();
-    let svc = router(app).into_make_service_with_connect_info::<SocketAddr>();
-    axum::serve(listener, svc)
-        .with_graceful_shutdown(async move {
-            while shutdown.changed().await.is_ok() {
-                if *shutdown.borrow() {
-                    break;
-                }
+    let stop = async move {
+        while shutdown.changed().await.is_ok() {
+            if *shutdown.borrow() {
+                break;
             }
-            let _ = closing.send(true);
-        })
-        .await?;
+        }
+        let _ = closing.send(true);
+    };
+    let svc = router(app).into_make_service_with_connect_info::<SocketAddr>();
+    match acceptor {
+        None => {
+            axum::serve(listener, svc)
+                .with_graceful_shutdown(stop)
+                .await?
+        }
+        Some(acceptor) => {
+            // tap_io: the client's address reaches handlers as for plain TCP.
+            use axum::serve::ListenerExt;
+            let tls = tls::listener(listener, acceptor).tap_io(|_| {});
+            axum::serve(tls, svc).with_graceful_shutdown(stop).await?
+        }
+    }
     ticker.abort();
     Ok(())
 }

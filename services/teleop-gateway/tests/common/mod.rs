@@ -33,6 +33,15 @@ pub struct Server {
 
 impl Server {
     pub async fn start(name: &str) -> Server {
+        Server::start_with(name, |_, _| {}).await
+    }
+
+    /// Starts with the dashboard's settings changed by `tune` (given the
+    /// settings and the server's own temporary folder).
+    pub async fn start_with(
+        name: &str,
+        tune: impl FnOnce(&mut DashboardConfig, &std::path::Path),
+    ) -> Server {
         let dir = std::env::temp_dir().join(format!(
             "ward-{name}-{}-{}",
             std::process::id(),
@@ -63,11 +72,12 @@ impl Server {
             operator_key: Some(ward_proto::SealKey::from_secret([11; 32])),
         })
         .expect("gateway");
-        let dash = DashboardConfig::new(
+        let mut dash = DashboardConfig::new(
             "127.0.0.1:0".parse().expect("addr"),
             users_file,
             audit_db.clone(),
         );
+        tune(&mut dash, &dir);
         let bound = dash.bound.clone();
         let mission = tokio::task::spawn_blocking(ward_nav::Mission::embedded_ward)
             .await

@@ -36,9 +36,18 @@ pub(crate) struct DashArgs {
     /// (the guard against DNS rebinding); repeatable.
     #[arg(long, env = "WARD_HTTP_ALLOWED_HOSTS", value_delimiter = ',')]
     pub(crate) http_allowed_host: Vec<String>,
-    /// Mark the session cookie Secure (when served behind TLS).
+    /// Mark the session cookie Secure (when served behind a TLS-terminating
+    /// proxy; implied by --http-tls-cert).
     #[arg(long, env = "WARD_HTTP_SECURE_COOKIE")]
     pub(crate) http_secure_cookie: bool,
+    /// Serve the dashboard over HTTPS with this certificate chain (PEM, leaf
+    /// first; the deployment's from deploy/certs.sh, or the hospital's own);
+    /// needs --http-tls-key. The cookie is then Secure and every answer carries HSTS.
+    #[arg(long, env = "WARD_HTTP_TLS_CERT", requires = "http_tls_key")]
+    pub(crate) http_tls_cert: Option<std::path::PathBuf>,
+    /// The private key of --http-tls-cert (PEM).
+    #[arg(long, env = "WARD_HTTP_TLS_KEY", requires = "http_tls_cert")]
+    pub(crate) http_tls_key: Option<std::path::PathBuf>,
 }
 
 impl DashArgs {
@@ -61,7 +70,12 @@ impl DashArgs {
                 file.display()
             );
         }
-        println!("Dashboard: http://{}/", self.http_listen);
+        let scheme = if self.http_tls_cert.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        println!("Dashboard: {scheme}://{}/", self.http_listen);
         let mut c = ward_teleop_gateway::DashboardConfig::new(
             self.http_listen,
             self.users_file.clone(),
@@ -70,6 +84,15 @@ impl DashArgs {
         c.allowed_origins = self.http_allowed_origin.clone();
         c.allowed_hosts = self.http_allowed_host.clone();
         c.secure_cookie = self.http_secure_cookie;
+        if let (Some(cert), Some(key)) = (&self.http_tls_cert, &self.http_tls_key) {
+            let files = ward_teleop_gateway::http::tls::TlsFiles {
+                cert: cert.clone(),
+                key: key.clone(),
+            };
+            // A bad certificate stops the start here, with the file named.
+            ward_teleop_gateway::http::tls::acceptor(&files)?;
+            c.tls = Some(files);
+        }
         Ok(Some(c))
     }
 }
