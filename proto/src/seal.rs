@@ -62,6 +62,21 @@ pub trait Sealable: Message + Clone {
     fn seal_mut(&mut self) -> &mut Option<Seal>;
 }
 
+/// [`Sealable`] for messages whose seal is their field `seal: Option<Seal>`.
+macro_rules! sealed_in_field {
+    ($($t:ty),+ $(,)?) => {
+        $(impl $crate::seal::Sealable for $t {
+            fn seal(&self) -> Option<&$crate::seal::Seal> {
+                self.seal.as_ref()
+            }
+            fn seal_mut(&mut self) -> &mut Option<$crate::seal::Seal> {
+                &mut self.seal
+            }
+        })+
+    };
+}
+pub(crate) use sealed_in_field;
+
 /// Why a seal does not hold.
 #[derive(Debug, Clone, PartialEq, Eq, Error)]
 pub enum SealError {

@@ -44,3 +44,73 @@ pub fn dashboard(
     );
     (dir, dash)
 }
+
+/// The dashboard's API as one logged-in user: an HTTP client and the
+/// session cookie it got at login.
+pub struct DashApi {
+    pub http: reqwest::Client,
+    /// `http://HOST:PORT`.
+    pub base: String,
+    /// `ward_session=…`, for a `Cookie` header.
+    pub cookie: String,
+}
+
+impl DashApi {
+    /// Logs in (the login must succeed).
+    pub async fn login(base: String, user: &str, password: &str) -> DashApi {
+        let http = reqwest::Client::new();
+        let r = http
+            .post(format!("{base}/api/v1/login"))
+            .json(&serde_json::json!({"username": user, "password": password}))
+            .send()
+            .await
+            .expect("login");
+        assert!(r.status().is_success(), "login {user}: {}", r.status());
+        let cookie = r
+            .headers()
+            .get(reqwest::header::SET_COOKIE)
+            .and_then(|c| c.to_str().ok())
+            .and_then(|c| c.split(';').next())
+            .expect("session cookie")
+            .to_string();
+        DashApi { http, base, cookie }
+    }
+
+    /// POSTs `body` to `path`: the status and the JSON answer (null if none).
+    pub async fn send(&self, path: &str, body: serde_json::Value) -> (u16, serde_json::Value) {
+        let r = self
+            .http
+            .post(format!("{}{path}", self.base))
+            .header(reqwest::header::COOKIE, &self.cookie)
+            .json(&body)
+            .send()
+            .await
+            .expect("post");
+        let status = r.status().as_u16();
+        (status, r.json().await.unwrap_or(serde_json::Value::Null))
+    }
+
+    /// POSTs `body` to `path`, which must succeed; the JSON answer.
+    pub async fn post(&self, path: &str, body: serde_json::Value) -> serde_json::Value {
+        let (status, v) = self.send(path, body).await;
+        assert!((200..300).contains(&status), "POST {path}: {status} {v}");
+        v
+    }
+
+    /// GETs `path` as JSON (which must succeed).
+    pub async fn get(&self, path: &str) -> serde_json::Value {
+        let r = self
+            .http
+            .get(format!("{}{path}", self.base))
+            .header(reqwest::header::COOKIE, &self.cookie)
+            .send()
+            .await
+            .expect("get");
+        assert!(r.status().is_success(), "GET {path}: {}", r.status());
+        r.json().await.expect("json")
+    }
+
+    pub async fn state(&self) -> serde_json::Value {
+        self.get("/api/v1/state").await
+    }
+}

@@ -230,15 +230,11 @@ impl Platform {
     }
 }
 
-async fn admin_release(http: &reqwest::Client, base: &str, cookie: &str) {
-    let r = http
-        .post(format!("{base}/api/v1/estop"))
-        .header(reqwest::header::COOKIE, cookie)
-        .json(&serde_json::json!({"engaged": false}))
-        .send()
-        .await
-        .expect("release");
-    assert_eq!(r.status(), 202, "admin release: {:?}", r.text().await);
+async fn admin_release(api: &ward_tests::DashApi) {
+    let (status, v) = api
+        .send("/api/v1/estop", serde_json::json!({"engaged": false}))
+        .await;
+    assert_eq!(status, 202, "admin release: {v}");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -266,29 +262,15 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     };
-    let base = format!("http://{addr}");
-    let http = reqwest::Client::new();
-    let r = http
-        .post(format!("{base}/api/v1/login"))
-        .json(&serde_json::json!({"username": "adm", "password": "admin-pw"}))
-        .send()
-        .await
-        .expect("login");
-    assert!(r.status().is_success(), "login: {}", r.status());
-    let cookie = r
-        .headers()
-        .get(reqwest::header::SET_COOKIE)
-        .and_then(|c| c.to_str().ok())
-        .and_then(|c| c.split(';').next())
-        .expect("cookie")
-        .to_string();
+    let api = ward_tests::DashApi::login(format!("http://{addr}"), "adm", "admin-pw").await;
 
     // DNS rebinding: the intruder's page on its own name, resolving to the
     // gateway, is not served even with the operator's cookie.
-    let r = http
-        .get(format!("{base}/api/v1/state"))
+    let r = api
+        .http
+        .get(format!("{}/api/v1/state", api.base))
         .header(reqwest::header::HOST, "rebind.intruder.example")
-        .header(reqwest::header::COOKIE, &cookie)
+        .header(reqwest::header::COOKIE, &api.cookie)
         .send()
         .await
         .expect("state");
@@ -340,7 +322,7 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
     // The operator releases through the dashboard: the gateway seals it, the
     // robot takes it, and the intruder captures it off the bus.
     let captured_before = x.heard.lock().expect("heard").estops.len();
-    admin_release(&http, &base, &cookie).await;
+    admin_release(&api).await;
     x.until("the operator's sealed release frees the robot", 20, moving)
         .await;
     let sealed_release = {
@@ -396,15 +378,8 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
     );
 
     // The audit trail shows the refusals at the robot.
-    let rows: Vec<serde_json::Value> = http
-        .get(format!("{base}/api/v1/audit?limit=200"))
-        .header(reqwest::header::COOKIE, &cookie)
-        .send()
-        .await
-        .expect("audit")
-        .json()
-        .await
-        .expect("audit json");
+    let rows: Vec<serde_json::Value> =
+        serde_json::from_value(api.get("/api/v1/audit?limit=200").await).expect("audit rows");
     let refusals = rows
         .iter()
         .filter(|r| r["kind"] == "authority" && r["user"] == SRC)
@@ -415,7 +390,7 @@ async fn the_e_stop_latches_and_only_a_sealed_fresh_release_frees_it() {
     );
 
     // And the operator can still free it.
-    admin_release(&http, &base, &cookie).await;
+    admin_release(&api).await;
     x.until("the operator frees it again", 20, moving).await;
     platform.stop().await;
 }

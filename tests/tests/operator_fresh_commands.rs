@@ -25,60 +25,6 @@ const HOLD_S: u64 = 5;
 /// How far below the robot's speed the doctor sets theirs, m/s.
 const STEP_DOWN_MPS: f64 = 0.2;
 
-struct Api {
-    http: reqwest::Client,
-    base: String,
-    cookie: String,
-}
-
-impl Api {
-    async fn login(base: String, user: &str, password: &str) -> Api {
-        let http = reqwest::Client::new();
-        let r = http
-            .post(format!("{base}/api/v1/login"))
-            .json(&serde_json::json!({"username": user, "password": password}))
-            .send()
-            .await
-            .expect("login");
-        assert!(r.status().is_success(), "login: {}", r.status());
-        let cookie = r
-            .headers()
-            .get(reqwest::header::SET_COOKIE)
-            .and_then(|c| c.to_str().ok())
-            .and_then(|c| c.split(';').next())
-            .expect("session cookie")
-            .to_string();
-        Api { http, base, cookie }
-    }
-
-    async fn post(&self, path: &str, body: serde_json::Value) -> serde_json::Value {
-        let r = self
-            .http
-            .post(format!("{}{path}", self.base))
-            .header(reqwest::header::COOKIE, &self.cookie)
-            .json(&body)
-            .send()
-            .await
-            .expect("post");
-        let status = r.status();
-        let v: serde_json::Value = r.json().await.unwrap_or(serde_json::Value::Null);
-        assert!(status.is_success(), "POST {path}: {status} {v}");
-        v
-    }
-
-    async fn state(&self) -> serde_json::Value {
-        self.http
-            .get(format!("{}/api/v1/state", self.base))
-            .header(reqwest::header::COOKIE, &self.cookie)
-            .send()
-            .await
-            .expect("state")
-            .json()
-            .await
-            .expect("state json")
-    }
-}
-
 fn num(v: &serde_json::Value, path: &[&str]) -> Option<f64> {
     path.iter().try_fold(v, |v, k| v.get(k))?.as_f64()
 }
@@ -116,7 +62,7 @@ async fn a_speed_set_on_the_dashboard_shows_in_the_measured_speed_within_1_5_s()
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
     };
-    let api = Api::login(format!("http://{addr}"), "doc", "doctor-password").await;
+    let api = ward_tests::DashApi::login(format!("http://{addr}"), "doc", "doctor-password").await;
 
     // Wait for the robot to cruise on the learned policy, away from the route's ends.
     let t0 = Instant::now();

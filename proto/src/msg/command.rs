@@ -6,7 +6,9 @@ use super::*;
 use crate::envelope::Message;
 use crate::error::{check, Invalid};
 use crate::keys::{Id, KeyKind};
-use crate::seal::{Seal, Sealable};
+use crate::seal::{sealed_in_field, Seal};
+
+sealed_in_field!(OperatorCommand, EStop);
 
 /// What an operator asks of a robot.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -105,24 +107,6 @@ impl Message for EStop {
             &self.robot,
             &[|k| matches!(k, KeyKind::RobotEstop { .. })],
         )
-    }
-}
-
-impl Sealable for OperatorCommand {
-    fn seal(&self) -> Option<&Seal> {
-        self.seal.as_ref()
-    }
-    fn seal_mut(&mut self) -> &mut Option<Seal> {
-        &mut self.seal
-    }
-}
-
-impl Sealable for EStop {
-    fn seal(&self) -> Option<&Seal> {
-        self.seal.as_ref()
-    }
-    fn seal_mut(&mut self) -> &mut Option<Seal> {
-        &mut self.seal
     }
 }
 

@@ -6,7 +6,9 @@ use super::*;
 use crate::envelope::Message;
 use crate::error::{check, Invalid};
 use crate::keys::{Id, KeyKind};
-use crate::seal::{Seal, Sealable};
+use crate::seal::{sealed_in_field, Seal};
+
+sealed_in_field!(ExperienceBatch, PolicyUpdate);
 
 /// Most state/action dimensions a learning message may carry.
 pub const MAX_RL_DIM: usize = 64;
@@ -58,15 +60,6 @@ pub struct ExperienceBatch {
 /// sealed batch replayed under another number is refused.
 pub fn experience_bound(src: &str, seq: u64) -> String {
     format!("{src}#{seq}")
-}
-
-impl Sealable for ExperienceBatch {
-    fn seal(&self) -> Option<&Seal> {
-        self.seal.as_ref()
-    }
-    fn seal_mut(&mut self) -> &mut Option<Seal> {
-        &mut self.seal
-    }
 }
 
 /// Longest observation layout name, bytes.
@@ -187,15 +180,6 @@ pub struct PolicyUpdate {
     /// learner key they pin has sealed it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub seal: Option<Seal>,
-}
-
-impl Sealable for PolicyUpdate {
-    fn seal(&self) -> Option<&Seal> {
-        self.seal.as_ref()
-    }
-    fn seal_mut(&mut self) -> &mut Option<Seal> {
-        &mut self.seal
-    }
 }
 
 impl Message for PolicyUpdate {
