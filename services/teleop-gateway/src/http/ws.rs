@@ -40,7 +40,8 @@ pub async fn upgrade(
     Ok(ws.on_upgrade(move |socket| client(app, a, socket)))
 }
 
-/// The slow frames of one kind: with vitals or without.
+/// The once-a-second frames, on two channels: with vitals (for the roles
+/// that see them) and without.
 pub struct SlowFrames {
     pub public: broadcast::Sender<Utf8Bytes>,
     pub vitals: broadcast::Sender<Utf8Bytes>,
@@ -88,51 +89,52 @@ async fn client(app: App, a: Authed, mut socket: WebSocket) {
     }
     let mut vitals_frames = 0u64;
     // Fill the page at once rather than on the next slow tick.
+    let mut open = true;
     if let Some(f) = slow_frame(&app, vitals) {
-        if socket.send(Message::Text(f.into())).await.is_err() {
-            return;
-        }
-        vitals_frames += u64::from(vitals);
+        open = socket.send(Message::Text(f.into())).await.is_ok();
+        vitals_frames += u64::from(vitals && open);
     }
-    loop {
-        tokio::select! {
-            f = rx.recv() => match f {
-                Ok(text) => {
-                    if socket.send(Message::Text(text)).await.is_err() {
+    if open {
+        loop {
+            tokio::select! {
+                f = rx.recv() => match f {
+                    Ok(text) => {
+                        if socket.send(Message::Text(text)).await.is_err() {
+                            break;
+                        }
+                    }
+                    Err(broadcast::error::RecvError::Lagged(_)) => continue,
+                    Err(broadcast::error::RecvError::Closed) => break,
+                },
+                f = slow_rx.recv() => match f {
+                    Ok(text) => {
+                        if socket.send(Message::Text(text)).await.is_err() {
+                            break;
+                        }
+                        vitals_frames += u64::from(vitals);
+                    }
+                    Err(broadcast::error::RecvError::Lagged(_)) => continue,
+                    Err(broadcast::error::RecvError::Closed) => break,
+                },
+                m = socket.recv() => match m {
+                    Some(Ok(Message::Close(_))) | Some(Err(_)) | None => break,
+                    // Pings are answered by axum; the page sends nothing else.
+                    Some(Ok(_)) => {}
+                },
+                _ = check.tick() => {
+                    if app.sessions().touch(&a.token, Instant::now()).is_none() {
+                        let _ = socket
+                            .send(Message::Close(Some(CloseFrame { code: 4401, reason: "session ended".into() })))
+                            .await;
                         break;
                     }
                 }
-                Err(broadcast::error::RecvError::Lagged(_)) => continue,
-                Err(broadcast::error::RecvError::Closed) => break,
-            },
-            f = slow_rx.recv() => match f {
-                Ok(text) => {
-                    if socket.send(Message::Text(text)).await.is_err() {
-                        break;
-                    }
-                    vitals_frames += u64::from(vitals);
-                }
-                Err(broadcast::error::RecvError::Lagged(_)) => continue,
-                Err(broadcast::error::RecvError::Closed) => break,
-            },
-            m = socket.recv() => match m {
-                Some(Ok(Message::Close(_))) | Some(Err(_)) | None => break,
-                // Pings are answered by axum; the page sends nothing else.
-                Some(Ok(_)) => {}
-            },
-            _ = check.tick() => {
-                if app.sessions().touch(&a.token, Instant::now()).is_none() {
+                _ = closing.changed() => {
                     let _ = socket
-                        .send(Message::Close(Some(CloseFrame { code: 4401, reason: "session ended".into() })))
+                        .send(Message::Close(Some(CloseFrame { code: 1001, reason: "server shutting down".into() })))
                         .await;
                     break;
                 }
-            }
-            _ = closing.changed() => {
-                let _ = socket
-                    .send(Message::Close(Some(CloseFrame { code: 1001, reason: "server shutting down".into() })))
-                    .await;
-                break;
             }
         }
     }
