@@ -477,6 +477,16 @@ say "audit: operators' dashboard commands: $(json_num "$h1" accepted) of $(json_
 [[ "$hv_ok" == true ]] || fail "an operator's command has no (or two) audit rows: $hv"
 h_acc="$(json_num "$h1" accepted)"
 (( ${h_acc:-0} >= 5 )) || fail "too few operator commands accepted to account ($(json_num "$h1" accepted))"
+# The trail's hash chain over all of it, across the gateway's kill, and the
+# head the gateway showed before the check still in it, unchanged.
+chain_head="$(g -o '"head": *"[0-9]*:[0-9a-f]*"' "$ARTIFACTS/audit-check.json.before" | g -o '[0-9][0-9]*:[0-9a-f]\{64\}' | head -1)"
+if docker exec "$(cname teleop-gateway)" ward audit verify ${chain_head:+--head "$chain_head"} \
+    >"$ARTIFACTS/audit-verify.json" 2>"$ARTIFACTS/audit-verify.err"; then chain_ok=true; else chain_ok=false; fi
+[[ -n "$chain_head" ]] || { chain_ok=false; fail "the gateway showed no audit chain head"; }
+cv="$(tr -d ' ' <"$ARTIFACTS/audit-verify.json")"
+say "audit chain: ok=$chain_ok over $(json_num "$cv" rows) rows (ids $(json_num "$cv" first_id)…$(json_num "$cv" last_id)), head ${chain_head%%:*} checked, problems $(json_num "$cv" problems_total)"
+[[ $chain_ok == true ]] || fail "the audit chain does not verify: $(head -c 600 "$ARTIFACTS/audit-verify.json") $(head -c 300 "$ARTIFACTS/audit-verify.err")"
+kv audit_chain_ok "$chain_ok"; kv audit_chain_rows "$(json_num "$cv" rows)"
 kv audit_complete "$([[ $audit_ok == 1 ]] && echo true || echo false)"
 kv audit_rows "$(json_num "$a1" rows)"; kv audit_acks_matched "$(json_num "$a1" acks_matched)"
 kv audit_human_accepted "$(json_num "$h1" accepted)"; kv audit_human_applied "$(json_num "$h1" applied)"

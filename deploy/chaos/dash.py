@@ -211,7 +211,8 @@ def account(check_file):
 
     The gateway numbers each key's commands 0, 1, 2, ...; `ward audit check`
     (run against the database between two reads of the gateway's counters)
-    says which numbers have rows, in every gateway run (the gateway is killed
+    says which numbers have records (a person's command its own row, the
+    scripted operator's a window row), in every gateway run (the gateway is killed
     once), and which of the commands the robot acknowledged (seen by the ward
     node's monitor) have none. Complete means: every stream starts at 0 with
     no gap and no double; this run's rows lie between the published counts
@@ -231,8 +232,11 @@ def account(check_file):
         problems.append("the gateway did not say its run")
     if not mine:
         problems.append(f"no audit rows of run {run}")
-    if not published(before) <= rows <= published(after):
-        problems.append(f"{rows} rows, but the gateway published {published(before)} … {published(after)}")
+    # The scripted operator's open window may cover up to its declared end.
+    open_max = sum(s.get("open_max", 0) for s in mine)
+    if not (published(before) <= rows + open_max and rows <= published(after)):
+        problems.append(f"{rows} commands recorded (+ up to {open_max} in an open window), "
+                        f"but the gateway published {published(before)} … {published(after)}")
     if a.get("failures", 0) or (before.get("audit") or {}).get("failures", 0):
         problems.append(f"{a.get('failures')} audit events not written")
     if a.get("durable_timeouts", 0):
@@ -244,7 +248,10 @@ def account(check_file):
     # the killed gateway sent arrive after the restart): each of its matches filled
     # one row of some run, and every row of this run was filled by this run.
     acked_all = sum(s["acked"] for s in chk["streams"])
-    matched_before = (before.get("audit") or {}).get("acks_matched", 0)
+    # The scripted operator's acks are written as one summary per window, within
+    # a minute: those still pending are matched but not yet in the trail.
+    matched_before = ((before.get("audit") or {}).get("acks_matched", 0)
+                      - (before.get("audit") or {}).get("acks_pending", 0))
     if not (matched_before <= acked_all and acked <= a.get("acks_matched", 0)):
         problems.append(f"{acked} rows of this run ({acked_all} of all runs) filled by acks, "
                         f"gateway matched {matched_before} … {a.get('acks_matched')}")
@@ -260,7 +267,7 @@ def account(check_file):
         problems.append(f"{len(lost)} commands the robot acknowledged have no audit row: {lost[:10]}")
     if not chk.get("acks_checked"):
         problems.append("the robot acknowledged no command of the teleop gateway (cannot account end to end)")
-    res = {"ok": not problems, "run": run, "streams": mine, "rows": rows,
+    res = {"ok": not problems, "run": run, "streams": mine, "rows": rows, "open_max": open_max,
            "published_before": published(before), "published_after": published(after),
            "rows_acked": acked, "acks_matched": a.get("acks_matched"),
            "acks_unmatched": a.get("acks_unmatched"), "failures": a.get("failures"),

@@ -135,15 +135,18 @@ components:
             policies: { type: integer, description: policy updates received from the learner }
         audit:
           type: object
-          required: [run, written, acks_matched, acks_unmatched, failures, durable_timeouts]
+          required: [run, written, acks_matched, acks_unmatched, failures, durable_timeouts, pruned, acks_pending, head]
           description: the audit writer's counters for this gateway run (rows carry `run`)
           properties:
             run: { type: string }
             written: { type: integer, description: rows written }
-            acks_matched: { type: integer, description: robot acks that filled their command's row }
-            acks_unmatched: { type: integer, description: robot acks with no row to fill (should stay 0) }
+            acks_matched: { type: integer, description: "robot acks matched to what they acknowledge: a command's row, or a window of scripted commands" }
+            acks_unmatched: { type: integer, description: robot acks of nothing the trail holds (should stay 0) }
             failures: { type: integer, description: events not written (logged in full; should stay 0) }
             durable_timeouts: { type: integer, description: "commands sent before their row was committed (should stay 0)" }
+            pruned: { type: integer, description: rows deleted past the retention (whole sealed segments) }
+            acks_pending: { type: integer, description: acks of scripted commands matched but not yet in their summary row (written within a minute) }
+            head: { type: string, nullable: true, description: "the hash chain's last row, ID:HASH; keep it elsewhere and check it with `ward audit verify --head`" }
     Map:
       type: object
       required: [image, resolution_m, width_px, height_px, origin_m, width_m, height_m, route_m, route_len_m, layout]
@@ -204,11 +207,13 @@ components:
         wall_unix_s: { type: number }
         user: { type: string }
         role: { type: string, nullable: true }
-        kind: { type: string, enum: [command, estop, control, login] }
+        kind: { type: string, description: "command | estop | control | login | vitals | authority | script (a window of scripted commands, or its summary) | ack (the robot's acks of one window) | seal (closes a retention segment)" }
         action: { type: string }
         detail: { type: string, nullable: true }
         key: { type: string, nullable: true }
         seq: { type: integer, nullable: true }
+        seq_last: { type: integer, nullable: true, description: the last number a window of scripted commands (or its acks) covers }
+        count: { type: integer, nullable: true, description: how many commands (or acks) a summary stands for }
         sent_at_s: { type: number, nullable: true }
         applied_at_s: { type: number, nullable: true, description: when the robot applied it (from its ack) }
         acked_at_s: { type: number, nullable: true }
@@ -239,7 +244,7 @@ components:
       description: the gateway cannot send now (e.g. it has not learnt the Ward clock yet)
       content: { application/json: { schema: { $ref: "#/components/schemas/Error" } } }
     Accepted:
-      description: published towards the robot; its ack updates the audit trail
+      description: published towards the robot; its ack is added to the audit trail
       content: { application/json: { schema: { $ref: "#/components/schemas/Accepted" } } }
 security:
   - session: []

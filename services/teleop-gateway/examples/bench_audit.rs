@@ -35,7 +35,7 @@ fn main() -> anyhow::Result<()> {
     let hz: f64 = args.next().map_or(Ok(100.0), |a| a.parse())?;
     let dir = std::env::temp_dir().join(format!("ward-bench-audit-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let (audit, writer) = Audit::start(&dir.join("audit.db"), "bench")?;
+    let (audit, writer) = Audit::start(&dir.join("audit.db"), "bench", Default::default())?;
     let period = Duration::from_secs_f64(1.0 / hz);
     let run = |durable: bool, base: u64| -> Vec<f64> {
         let mut us = Vec::with_capacity(n as usize);
@@ -65,7 +65,7 @@ fn main() -> anyhow::Result<()> {
     }
     println!(
         "durable timeouts {} of {n}; durable p99 / 100 ms control tick = {:.4}",
-        audit.durable_timeouts.get(),
+        audit.counters.durable_timeouts.get(),
         pct(&mut durable, 0.99) / 100_000.0
     );
     drop(audit);

@@ -13,6 +13,7 @@ pub mod banner;
 pub mod control;
 pub mod http;
 pub mod predict;
+pub mod script_trail;
 pub mod state;
 pub mod task;
 pub mod users;
@@ -45,7 +46,7 @@ pub async fn run(
     let cfg = task.config().clone();
     let listener = http::bind(&dash).await?;
     let run_id = format!("{:.0}-{:08x}", unix_now_s(), rand::random::<u32>());
-    let (audit, writer) = audit::Audit::start(&dash.audit_db, &run_id)?;
+    let (audit, writer) = audit::Audit::start(&dash.audit_db, &run_id, dash.audit_policy)?;
     tracing::info!(
         "dashboard: users {}, audit trail {} (run {run_id})",
         dash.users_file.display(),

@@ -349,14 +349,20 @@ pub struct AuditCounts {
     pub run: String,
     /// Rows written (commands, E-stops, notes).
     pub written: u64,
-    /// Robot acks that filled their command's row.
+    /// Robot acks matched to what they acknowledge (a command's row, a window of scripted ones).
     pub acks_matched: u64,
-    /// Robot acks with no row of this run to fill (should stay 0).
+    /// Robot acks of nothing the trail holds (should stay 0).
     pub acks_unmatched: u64,
     /// Events that could not be written (each is in the log in full; should stay 0).
     pub failures: u64,
     /// Commands sent before their row was committed (writer slower than 250 ms; should stay 0).
     pub durable_timeouts: u64,
+    /// Rows deleted past the retention (whole sealed segments).
+    pub pruned: u64,
+    /// Acks of scripted commands matched but not yet in a summary row (written within a minute).
+    pub acks_pending: u64,
+    /// The chain's last row, `ID:HASH` (keep it elsewhere; `ward audit verify --head` checks it).
+    pub head: Option<String>,
 }
 
 pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
@@ -397,11 +403,14 @@ pub fn state_dto(shared: &Shared, now: Instant) -> StateDto {
         counts: v.counts.clone(),
         audit: AuditCounts {
             run: shared.audit.run().to_string(),
-            written: shared.audit.written.get(),
-            acks_matched: shared.audit.acks_matched.get(),
-            acks_unmatched: shared.audit.acks_unmatched.get(),
-            failures: shared.audit.failures.get(),
-            durable_timeouts: shared.audit.durable_timeouts.get(),
+            written: shared.audit.counters.written.get(),
+            acks_matched: shared.audit.counters.acks_matched.get(),
+            acks_unmatched: shared.audit.counters.acks_unmatched.get(),
+            failures: shared.audit.counters.failures.get(),
+            durable_timeouts: shared.audit.counters.durable_timeouts.get(),
+            pruned: shared.audit.counters.pruned.get(),
+            acks_pending: shared.audit.counters.acks_pending(),
+            head: shared.audit.head().map(|(id, h)| format!("{id}:{h}")),
         },
     }
 }

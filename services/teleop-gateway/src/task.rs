@@ -23,6 +23,7 @@ use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 use crate::audit::AuditEvent;
 use crate::control::{action_label, Refusal, Role};
 use crate::predict::{PredictionLog, PredictiveDisplay};
+use crate::script_trail::ScriptTrail;
 use crate::state::{
     tick_frame, unix_now_s, HumanCmd, Input, PolicyPoint, SensorView, Sent, TaskLink, TelView,
     TruthView, VRef, POLICY_HISTORY,
@@ -68,6 +69,8 @@ pub struct TeleopGateway {
     display: Option<PredictiveDisplay>,
     /// Other senders' releases and mode changes the robot refused.
     foreign_refused: u64,
+    /// The scripted operator's open audit window.
+    script_trail: ScriptTrail,
 }
 
 impl TeleopGateway {
@@ -87,13 +90,15 @@ impl TeleopGateway {
                 k
             }
         };
+        let cmd_key = up(keys.robot_cmd(&cfg.robot));
         Ok(TeleopGateway {
+            script_trail: ScriptTrail::new(cmd_key.clone()),
             id: TaskId {
                 service: Id::new(SERVICE)?,
                 instance: cfg.instance.clone(),
             },
             intent_key: keys.sim_operator(&cfg.robot),
-            cmd_key: up(keys.robot_cmd(&cfg.robot)),
+            cmd_key,
             estop_key: up(keys.robot_estop(&cfg.robot)),
             telemetry_key: down(keys.robot_telemetry(&cfg.robot)),
             ack_key: down(keys.robot_ack(&cfg.robot)),
@@ -130,9 +135,18 @@ impl TeleopGateway {
         log
     }
 
-    /// Detaches the dashboard (e.g. to release its audit handle at shutdown).
+    /// Detaches the dashboard (e.g. to release its audit handle at shutdown),
+    /// closing the scripted operator's audit window.
     pub fn detach(&mut self) -> Option<TaskLink> {
+        self.close_script_window();
         self.link.take()
+    }
+
+    /// Records the summary of the scripted operator's open window, if any.
+    fn close_script_window(&mut self) {
+        if let (Some(l), Some(e)) = (&self.link, self.script_trail.close()) {
+            l.shared.audit.record(e);
+        }
     }
 
     /// Sends one operator action to the robot (a mode change sealed, when this
@@ -190,23 +204,21 @@ impl TeleopGateway {
             None => false,
         };
         if muted {
+            self.close_script_window();
             if let Some(l) = &self.link {
                 l.shared.view().counts.script_muted += 1;
             }
         } else {
             let seq = self.submit(&c.operator, c.issued_at_s, c.action, out);
             if let Some(l) = &self.link {
-                l.shared.audit.record_durable(AuditEvent::Sent {
-                    user: SCRIPT_USER.into(),
-                    role: None,
-                    kind: "command",
-                    action: action_label(&c.action),
-                    detail: serde_json::to_string(&c.action).unwrap_or_default(),
-                    key: self.cmd_key.clone(),
-                    seq,
-                    sent_at_s: c.issued_at_s,
-                    wall_unix_s: unix_now_s(),
-                });
+                // The window's row is this command's record: committed before it leaves.
+                let admit = self.script_trail.admit(seq, c.issued_at_s, &c.action);
+                if let Some(e) = admit.close {
+                    l.shared.audit.record(e);
+                }
+                if let Some(e) = admit.open {
+                    l.shared.audit.record_durable(e);
+                }
                 let mut v = l.shared.view();
                 v.counts.script_sent += 1;
                 if let Some(r) = speed_of(&c.action) {
@@ -373,6 +385,10 @@ impl TeleopGateway {
         let result = stamp.map(|issued_at_s| {
             let (key, seq) = match &input {
                 Input::Command { action, .. } => {
+                    // This command takes the next number: the script's window ends before it.
+                    if let Some(e) = self.script_trail.close() {
+                        shared.audit.record(e);
+                    }
                     let seq = self.submit(&user, issued_at_s, *action, out);
                     (self.cmd_key.clone(), seq)
                 }

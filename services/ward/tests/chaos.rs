@@ -96,6 +96,9 @@ fn hospital_deployment_survives_chaos() {
     assert_eq!(num("unexpected_restarts"), 0.0, "a service died on its own");
     assert_eq!(s["audit_complete"], true, "audit records lost: {text}");
     assert!(num("audit_rows") > 0.0 && num("audit_acks_matched") > 0.0);
+    // Tamper-evident: the whole chain verifies, across the gateway's kill.
+    assert_eq!(s["audit_chain_ok"], true, "audit chain: {text}");
+    assert!(num("audit_chain_rows") > 0.0);
     assert!(
         num("audit_human_accepted") >= 5.0,
         "too few operator commands: {text}"

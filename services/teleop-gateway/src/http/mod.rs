@@ -51,6 +51,8 @@ pub struct DashboardConfig {
     pub allowed_hosts: Vec<String>,
     /// Filled with the address actually bound (port 0 picks a free one).
     pub bound: Arc<OnceLock<SocketAddr>>,
+    /// How the audit trail is sealed and pruned.
+    pub audit_policy: crate::audit::AuditPolicy,
 }
 
 impl DashboardConfig {
@@ -64,6 +66,7 @@ impl DashboardConfig {
             tls: None,
             allowed_hosts: Vec::new(),
             bound: Arc::new(OnceLock::new()),
+            audit_policy: crate::audit::AuditPolicy::default(),
         }
     }
 }

@@ -72,6 +72,17 @@ pub(crate) enum AuditCmd {
         #[arg(long)]
         acks: Option<std::path::PathBuf>,
     },
+    /// One JSON line: checks the hash chain of the whole trail and says where
+    /// any row was edited, deleted, inserted or moved, and where the trail
+    /// starts (the genesis, or the seal of the last segment pruned). Exit 1 on
+    /// any problem.
+    Verify {
+        /// A head `ID:HASH` recorded earlier (the gateway logs it at every seal
+        /// and shows it in its state as `audit.head`): that row must still be
+        /// there, unchanged; catches a cut tail or a rewritten trail.
+        #[arg(long)]
+        head: Option<String>,
+    },
 }
 
 pub(crate) fn audit_cmd(a: AuditArgs) -> anyhow::Result<()> {
@@ -96,6 +107,20 @@ pub(crate) fn audit_cmd(a: AuditArgs) -> anyhow::Result<()> {
             out["complete"] = complete.into();
             println!("{out}");
             if !complete {
+                std::process::exit(1);
+            }
+        }
+        AuditCmd::Verify { head } => {
+            use ward_teleop_gateway::audit::chain::parse_head;
+            let head = head
+                .as_deref()
+                .map(parse_head)
+                .transpose()
+                .map_err(|e| anyhow::anyhow!(e))?;
+            let r = ward_teleop_gateway::audit::AuditReader::open(&a.audit_db, "")?;
+            let v = r.verify(head)?;
+            println!("{}", serde_json::to_string(&v)?);
+            if !v.ok {
                 std::process::exit(1);
             }
         }

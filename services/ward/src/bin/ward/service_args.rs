@@ -28,6 +28,11 @@ pub(crate) struct DashArgs {
     /// Audit trail database (SQLite).
     #[arg(long, env = "WARD_AUDIT_DB", default_value = "ward-data/audit.db")]
     pub(crate) audit_db: std::path::PathBuf,
+    /// Days the audit trail keeps a sealed (daily) segment before deleting it
+    /// whole; what remains still verifies (`ward audit verify`).
+    #[arg(long, env = "WARD_AUDIT_RETENTION_DAYS", default_value_t = 90.0,
+          value_parser = retention_days)]
+    pub(crate) audit_retention_days: f64,
     /// Further origins the dashboard accepts (e.g. a reverse proxy's https://host); repeatable.
     #[arg(long, env = "WARD_HTTP_ALLOWED_ORIGINS", value_delimiter = ',')]
     pub(crate) http_allowed_origin: Vec<String>,
@@ -81,6 +86,7 @@ impl DashArgs {
             self.users_file.clone(),
             self.audit_db.clone(),
         );
+        c.audit_policy = ward_teleop_gateway::audit::AuditPolicy::days(self.audit_retention_days);
         c.allowed_origins = self.http_allowed_origin.clone();
         c.allowed_hosts = self.http_allowed_host.clone();
         c.secure_cookie = self.http_secure_cookie;
@@ -94,6 +100,18 @@ impl DashArgs {
             c.tls = Some(files);
         }
         Ok(Some(c))
+    }
+}
+
+/// A retention of at least one day (a segment is a day), at most 100 years.
+fn retention_days(s: &str) -> Result<f64, String> {
+    let d: f64 = s.parse().map_err(|e| format!("{s:?}: {e}"))?;
+    if (1.0..=36_500.0).contains(&d) {
+        Ok(d)
+    } else {
+        Err(format!(
+            "{d} days: the retention must be between 1 and 36500 days"
+        ))
     }
 }
 
