@@ -15,6 +15,9 @@
 //! - Weights the learner did not seal never drive: a valid network published
 //!   by the intruder under the next version, or under `u64::MAX`, is refused
 //!   and counted, and the robot keeps its last good policy.
+//! - Garbage, oversize and deeply nested CBOR on every key any service
+//!   subscribes to: each is refused and counted by every service that
+//!   decodes it, and every service keeps running and stops cleanly.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -220,13 +223,13 @@ impl Platform {
     }
 
     /// Stops the services; they must shut down cleanly.
-    async fn stop(self) {
+    async fn stop(self) -> embedded::Outcome {
         let _ = self.stop.send(true);
         tokio::time::timeout(Duration::from_secs(60), self.run)
             .await
             .expect("platform stops")
             .expect("join")
-            .expect("platform ran");
+            .expect("platform ran")
     }
 }
 
@@ -541,4 +544,102 @@ async fn an_estop_brakes_on_the_next_tick_through_an_iot_flood() {
         after.rejected
     );
     platform.stop().await;
+}
+
+/// Every key expression the platform's services subscribe to, made concrete
+/// (each wildcard chunk becomes `x1`), from the same trial's own tasks.
+fn subscribed_keys(sc: &ward::trial::Trial) -> Vec<(&'static str, Vec<String>)> {
+    use ward_runtime::Task;
+    let tasks = sc.build(sc.world.mission()).expect("tasks");
+    let learner = sc.learner().expect("learner");
+    let concrete = |ks: Vec<String>| -> Vec<String> {
+        ks.iter()
+            .map(|k| {
+                k.split('/')
+                    .map(|c| if c.contains('*') { "x1" } else { c })
+                    .collect::<Vec<_>>()
+                    .join("/")
+            })
+            .collect()
+    };
+    vec![
+        ("sim", concrete(tasks.sim.subscriptions())),
+        ("sensors", concrete(tasks.sensors.subscriptions())),
+        ("teleop", concrete(tasks.teleop.subscriptions())),
+        ("agent", concrete(tasks.agent.subscriptions())),
+        ("learner", concrete(learner.subscriptions())),
+    ]
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn garbage_oversize_and_nested_cbor_on_every_subscribed_key_is_refused_and_counted() {
+    let mut sc = scenario(11, ControllerKind::Spid, 0.2, 1.0e6);
+    sc.lockstep = false;
+    let keys_of = subscribed_keys(&sc);
+    let platform = Platform::start(sc);
+    let mut x = platform.intruder().await;
+    x.until("the robot drives", 90, |x| {
+        x.tel().filter(|t| t.v_mps > 0.3)
+    })
+    .await;
+    let t_before = x.tel().expect("tel").t_s;
+
+    let garbage: Vec<u8> = (0..256u32).map(|i| (i * 97 % 251) as u8 | 0x1c).collect();
+    // Past every message kind's bound (the largest is 1 MiB).
+    let oversize = vec![0x40u8; 5 << 20];
+    let nested: Vec<u8> = std::iter::repeat_n(0x81u8, 100_000).chain([0x00]).collect();
+    let mut all: Vec<String> = keys_of.iter().flat_map(|(_, ks)| ks.clone()).collect();
+    all.sort();
+    all.dedup();
+    assert!(all.len() >= 8, "too few subscribed keys found: {all:?}");
+    for k in &all {
+        for p in [&garbage, &oversize, &nested] {
+            x.put(k, p.clone()).await;
+        }
+    }
+    eprintln!("3 bad payloads on each of {} keys: {all:?}", all.len());
+    // Everyone still running: the robot's loop goes on and it still drives.
+    x.until("the robot's loop runs on after the garbage", 20, |x| {
+        x.tel().filter(|t| t.t_s > t_before + 3.0)
+    })
+    .await;
+    x.until("the robot drives again", 60, |x| {
+        x.tel().filter(|t| t.v_mps > 0.2)
+    })
+    .await;
+    x.estop(true, x.tel().expect("tel").t_s + 0.5, None).await;
+    x.until("an E-stop still brakes", 20, |x| {
+        x.tel().filter(|t| t.estop)
+    })
+    .await;
+    let out = platform.stop().await;
+    let h = &out.handles;
+    // The simulator is also the network: it decodes only the robot's
+    // actuation and forwards the rest as bytes, as a network does.
+    let sim_decodes = vec![keys_of[0].1[0].clone()];
+    for (name, rej, ks) in [
+        ("sim", &h.sim, &sim_decodes),
+        ("sensors", &h.sensors, &keys_of[1].1),
+        ("teleop", &h.teleop, &keys_of[2].1),
+        ("agent", &h.agent, &keys_of[3].1),
+    ] {
+        // Each of its keys got three bad payloads; each refusal is counted.
+        let want = 3 * ks.len() as u64;
+        assert!(
+            rej.total() >= want,
+            "{name} counted {} refusals of the {want} bad payloads on {ks:?}: {:?}",
+            rej.total(),
+            rej.snapshot()
+        );
+        for reason in [
+            ward_proto::RejectReason::Oversized,
+            ward_proto::RejectReason::Malformed,
+        ] {
+            assert!(
+                rej.get(reason) >= ks.len() as u64,
+                "{name}: {:?}",
+                rej.snapshot()
+            );
+        }
+    }
 }
