@@ -186,6 +186,19 @@ say "chaos: project $WARD_PROJECT, image $WARD_IMAGE from $WARD_BIN, controller 
 hs compose down -v >/dev/null 2>&1 || true
 "$DEPLOY/base-image.sh"
 "$DEPLOY/certs.sh"
+# The runtime secrets: owned by the service user, owner-only, no CA key among
+# them (looked at as root: in a root container when this shell is not).
+as_root() {
+    if [[ $EUID == 0 ]]; then "$@"
+    else docker run --rm --user 0 -v "$DEPLOY/secrets:$DEPLOY/secrets:ro" --entrypoint "$1" \
+        "$(awk 'toupper($1)=="FROM"{print $2; exit}' "$DEPLOY/Dockerfile")" "${@:2}"; fi
+}
+loose="$(as_root find "$DEPLOY/secrets" \( -type f ! -perm 600 \) -o \( -type d ! -perm 700 \) -o ! -uid 10001 2>&1 | head -5 || true)"
+ca_key="$(as_root find "$DEPLOY/secrets" -name 'ca.key' -o -name 'ca.srl' 2>&1 | head -1 || true)"
+if [[ -z "$loose$ca_key" ]]; then secrets_private=true
+else secrets_private=false; fail "secrets not private: ${loose:-} ${ca_key:+CA key in secrets: $ca_key}"; fi
+say "secrets: $(as_root find "$DEPLOY/secrets" -type f 2>/dev/null | wc -l) files, all 0600 in 0700 folders owned by uid 10001, CA key not among them: $secrets_private"
+kv secrets_private "$secrets_private"
 hs image "$WARD_BIN"
 hs compose up -d 2>&1 | tail -3
 resolve_names

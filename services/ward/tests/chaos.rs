@@ -65,6 +65,7 @@ fn hospital_deployment_survives_chaos() {
     // Every link encrypted: no plain-text listener, the services' own TLS
     // link works (the control), and the dashboard is HTTPS with HSTS and a
     // Secure cookie.
+    assert_eq!(s["secrets_private"], true, "{text}");
     assert_eq!(s["client_plain_tcp"], "refused", "{text}");
     assert_eq!(s["client_tls_with_credentials"], "connected", "{text}");
     let https = &s["dashboard_https"];

@@ -26,6 +26,7 @@ mod reader;
 mod writer;
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::time::Duration;
 
@@ -202,9 +203,8 @@ CREATE TABLE IF NOT EXISTS audit (
     hash BLOB NOT NULL
 );
 CREATE INDEX IF NOT EXISTS audit_chain_seq ON audit(seq, sent_at_s);
-CREATE INDEX IF NOT EXISTS audit_chain_kind ON audit(kind, seq);
+CREATE INDEX IF NOT EXISTS audit_chain_window ON audit(kind, action, sent_at_s);
 CREATE INDEX IF NOT EXISTS audit_chain_ref ON audit(ref_id);
-CREATE INDEX IF NOT EXISTS audit_chain_segment ON audit(segment);
 ";
 
 fn db_err(path: &Path) -> impl Fn(rusqlite::Error) -> AuditError + '_ {
@@ -239,9 +239,9 @@ fn open_for_writing(path: &Path) -> Result<Connection, AuditError> {
     c.pragma_update(None, "journal_mode", "WAL").map_err(&db)?;
     c.pragma_update(None, "synchronous", "NORMAL")
         .map_err(&db)?;
-    // A checkpoint every 256 pages (1 MiB), and the WAL truncated back to
-    // that size after it.
-    c.pragma_update(None, "wal_autocheckpoint", 256)
+    // Commits never checkpoint: a thread of its own does, every few seconds
+    // (`writer::checkpointer`); the WAL is truncated back to 1 MiB after.
+    c.pragma_update(None, "wal_autocheckpoint", 0)
         .map_err(&db)?;
     c.pragma_update(None, "journal_size_limit", 1 << 20)
         .map_err(&db)?;
@@ -309,12 +309,26 @@ pub struct Audit {
 /// [`AuditWriter::join`] flushes what is queued.
 pub struct AuditWriter {
     thread: Option<std::thread::JoinHandle<()>>,
+    checkpointer: Option<(Arc<AtomicBool>, std::thread::JoinHandle<()>)>,
 }
 
 impl AuditWriter {
     pub fn join(mut self) {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
+        }
+        if let Some((stop, t)) = self.checkpointer.take() {
+            stop.store(true, Ordering::Relaxed);
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for AuditWriter {
+    /// Not joined: the checkpointer still stops (the writer ends with its senders).
+    fn drop(&mut self) {
+        if let Some((stop, _)) = &self.checkpointer {
+            stop.store(true, Ordering::Relaxed);
         }
     }
 }
@@ -342,10 +356,18 @@ impl Audit {
             .name("audit-writer".into())
             .spawn(move || w.run(rx))
             .map_err(|e| AuditError::Thread(e.to_string()))?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let conn = open_existing(path)?;
+        let s = stop.clone();
+        let checkpointer = std::thread::Builder::new()
+            .name("audit-checkpoint".into())
+            .spawn(move || writer::checkpointer(conn, s))
+            .map_err(|e| AuditError::Thread(e.to_string()))?;
         Ok((
             a,
             AuditWriter {
                 thread: Some(thread),
+                checkpointer: Some((stop, checkpointer)),
             },
         ))
     }

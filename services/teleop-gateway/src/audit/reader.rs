@@ -11,16 +11,19 @@ use super::account::{account, Span, StreamAccount};
 use super::chain::{self, Hash, Record, Stored, Verdict};
 use super::{open_existing, AuditError, AuditRow};
 
-/// The newest window of scripted commands that covers command (`?1` seq,
-/// `?2` stamp): its declared range, or what its summary says it held.
-/// Stamps match within 1 µs (see [`AuditReader::acks_without_row`]).
+/// The window of scripted commands that covers command (`?1` seq, `?2`
+/// stamp): the last window opened at or before the stamp (windows never
+/// overlap in time: one gateway runs at a time), if its declared range, or
+/// what its summary says it held, includes both. Stamps match within 1 µs
+/// (see [`AuditReader::acks_without_row`]).
 pub(super) const WINDOW_OF: &str = "
-SELECT w.id, w.key FROM audit w
+SELECT w.id, w.key FROM (
+    SELECT id, key, seq, seq_last, sent_last_s FROM audit
+    WHERE kind = 'script' AND action = 'window' AND sent_at_s <= ?2 + 1e-6
+    ORDER BY sent_at_s DESC LIMIT 1) w
 LEFT JOIN audit e ON e.ref_id = w.id AND e.kind = 'script' AND e.action = 'summary'
-WHERE w.kind = 'script' AND w.action = 'window'
-  AND w.seq <= ?1 AND ?1 <= COALESCE(e.seq_last, w.seq_last)
-  AND w.sent_at_s - 1e-6 <= ?2 AND ?2 <= COALESCE(e.sent_last_s, w.sent_last_s) + 1e-6
-ORDER BY w.id DESC LIMIT 1";
+WHERE w.seq <= ?1 AND ?1 <= COALESCE(e.seq_last, w.seq_last)
+  AND ?2 <= COALESCE(e.sent_last_s, w.sent_last_s) + 1e-6";
 
 /// The columns of a [`Record`], in its field order, then the two hashes.
 pub(super) const RECORD_COLUMNS: &str = "id, run, segment, wall_unix_s, user, role, kind, action,

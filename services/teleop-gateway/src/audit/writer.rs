@@ -24,6 +24,8 @@ const GATEWAY_USER: &str = "gateway";
 const ROBOT_USER: &str = "robot";
 /// Most windows with acks being tallied at once; past it the oldest is written.
 const MAX_TALLIES: usize = 256;
+/// How often the checkpointer moves the WAL into the database.
+const CHECKPOINT_EVERY: Duration = Duration::from_secs(5);
 
 /// Where the chain stands: the next row's id and what it links to.
 #[derive(Debug, Clone, Copy)]
@@ -239,6 +241,7 @@ impl Writer {
     /// the segment when it is old enough, and prunes what retention allows.
     fn maintain(&mut self, closing: bool) {
         let now = Instant::now();
+
         let mut due: Vec<i64> = self
             .tallies
             .iter()
@@ -385,15 +388,16 @@ fn insert_seal(
     )
 }
 
-/// Deletes every segment before the newest seal written before `cutoff_unix_s`.
+/// Deletes every segment before the newest seal written before
+/// `cutoff_unix_s`: every row before that seal (ids are in segment order).
 fn prune(tx: &Transaction<'_>, cutoff_unix_s: f64) -> rusqlite::Result<u64> {
     let keep_from: Option<i64> = tx.query_row(
-        "SELECT MAX(segment) FROM audit WHERE kind = 'seal' AND wall_unix_s < ?1",
+        "SELECT MAX(id) FROM audit WHERE kind = 'seal' AND wall_unix_s < ?1",
         [cutoff_unix_s],
         |r| r.get(0),
     )?;
     match keep_from {
-        Some(s) => Ok(tx.execute("DELETE FROM audit WHERE segment < ?1", [s])? as u64),
+        Some(id) => Ok(tx.execute("DELETE FROM audit WHERE id < ?1", [id])? as u64),
         None => Ok(0),
     }
 }
@@ -615,6 +619,26 @@ fn tell(batch: &[Job], ok: bool) {
         if let Some(c) = &j.committed {
             // The sender may have stopped waiting (timeout): nothing to tell.
             let _ = c.try_send(ok);
+        }
+    }
+}
+
+/// Moves the WAL into the database every [`CHECKPOINT_EVERY`] on its own
+/// connection, beside the writer (WAL checkpoints run alongside commits), so
+/// no command waits for one; ends once `stop` is set.
+pub(super) fn checkpointer(conn: Connection, stop: std::sync::Arc<std::sync::atomic::AtomicBool>) {
+    use std::sync::atomic::Ordering;
+    let tick = Duration::from_millis(100);
+    let mut since = Instant::now();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::sleep(tick);
+        if since.elapsed() < CHECKPOINT_EVERY {
+            continue;
+        }
+        since = Instant::now();
+        // PASSIVE: never waits for the writer or a reader; what it cannot move now goes next time.
+        if let Err(e) = conn.execute_batch("PRAGMA wal_checkpoint(PASSIVE)") {
+            tracing::warn!("audit checkpoint: {e}");
         }
     }
 }
