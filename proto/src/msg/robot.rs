@@ -106,6 +106,14 @@ pub struct Arbitration {
     pub command_miss: Option<f64>,
     /// Share of samples (0…1) the model missed.
     pub model_miss: Option<f64>,
+    /// The model corrected by the newest command's residual against it is
+    /// what the robot tracks now (false from an older robot).
+    #[serde(default)]
+    pub corrected_drives: bool,
+    /// Share of samples (0…1) the corrected model missed; none: too little
+    /// history yet, or from an older robot.
+    #[serde(default)]
+    pub corrected_miss: Option<f64>,
     /// A learned controller: whether its gain or the model under it drives
     /// the prediction (none: not a learned controller, or from an older robot).
     #[serde(default)]
@@ -197,6 +205,7 @@ impl Message for Telemetry {
             for (field, x) in [
                 ("arbitration.command_miss", a.command_miss),
                 ("arbitration.model_miss", a.model_miss),
+                ("arbitration.corrected_miss", a.corrected_miss),
                 (
                     "arbitration.learned.gain_miss",
                     a.learned.and_then(|l| l.gain_miss),

@@ -11,8 +11,13 @@
 //! keeps the commands it received, so over the last [`JUDGE_WINDOW_S`] of
 //! issue time it knows, sample by sample, what the operator asked (the
 //! truth), what the model said then, and what following the command d
-//! seconds older would have given. The candidate that more often came within
-//! the metric's 10 cm/s ([`ERROR_MPS`]) drives; until there is enough
+//! seconds older would have given. A third candidate is the model corrected
+//! by the newest command's residual, as a Smith predictor closes its loop
+//! through the delayed measurement: the model now, plus how far the
+//! operator's command stood from the model when it was issued. It keeps the
+//! model's timing (a ramp the model starts, it starts now) and the hand's
+//! level (where the operator really was). The candidate that more often came
+//! within the metric's 10 cm/s ([`ERROR_MPS`]) drives; until there is enough
 //! history, the newest command drives when it arrived at most
 //! [`FRESH_GO_S`] late. (Share of samples, not the metric's own error runs:
 //! two minutes hold too few runs to judge by.)
@@ -38,8 +43,8 @@ use ward_proto::CommandSample;
 /// when it arrived at most this late, s. Between the delays where following
 /// beats the model on the busy ward (0.5 s) and where it does not (1 s).
 pub const FRESH_GO_S: f64 = 0.75;
-/// A command that arrived later than this never drives, whatever the
-/// judgement says of the hand's past, s.
+/// A command that arrived later than this never drives, nor corrects the
+/// model, whatever the judgement says of the hand's past, s.
 pub const MAX_FOLLOW_DELAY_S: f64 = 5.0;
 /// Issue time judged over, s.
 pub const JUDGE_WINDOW_S: f64 = 120.0;
@@ -64,7 +69,31 @@ pub struct Judgement {
     pub follow_miss: f64,
     /// Share of samples the model missed.
     pub model_miss: f64,
+    /// Share of samples the model corrected by the late residual missed.
+    pub corrected_miss: f64,
     pub samples: usize,
+}
+
+impl Judgement {
+    fn miss(&self, d: Driver) -> f64 {
+        match d {
+            Driver::Model => self.model_miss,
+            Driver::Command => self.follow_miss,
+            Driver::Corrected => self.corrected_miss,
+        }
+    }
+}
+
+/// What drives a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Driver {
+    /// The controller's own model of the operator.
+    #[default]
+    Model,
+    /// The operator's newest command, as it is.
+    Command,
+    /// The model plus the newest command's residual against it.
+    Corrected,
 }
 
 /// The other candidate must miss less by this share of samples to take over
@@ -83,7 +112,7 @@ pub struct SharedControl {
     uplink_s: Option<f64>,
     /// A command arrived since the last tick.
     arrived: bool,
-    follow: bool,
+    driver: Driver,
     next_judge_s: f64,
     judged: Option<Judgement>,
 }
@@ -128,14 +157,19 @@ impl SharedControl {
         self.commands.clear();
         self.uplink_s = None;
         self.arrived = false;
-        self.follow = false;
+        self.driver = Driver::Model;
         self.judged = None;
         self.next_judge_s = 0.0;
     }
 
     /// The newest command drives this tick.
     pub fn follows(&self) -> bool {
-        self.follow
+        self.driver == Driver::Command
+    }
+
+    /// What drives this tick.
+    pub fn driver(&self) -> Driver {
+        self.driver
     }
 
     /// The newest command received.
@@ -147,7 +181,7 @@ impl SharedControl {
     pub fn command_driving(&self) -> Option<f64> {
         self.commands
             .back()
-            .filter(|_| self.follow)
+            .filter(|_| self.follows())
             .map(|c| c.v_mps.max(0.0))
     }
 
@@ -155,7 +189,9 @@ impl SharedControl {
     pub fn arbitration(&self) -> ward_proto::Arbitration {
         let j = self.judged.filter(|j| j.samples >= JUDGE_MIN_SAMPLES);
         ward_proto::Arbitration {
-            operator_drives: self.follow,
+            operator_drives: self.follows(),
+            corrected_drives: self.driver == Driver::Corrected,
+            corrected_miss: j.map(|j| j.corrected_miss),
             command_miss: j.map(|j| j.follow_miss),
             model_miss: j.map(|j| j.model_miss),
             learned: None,
@@ -178,7 +214,7 @@ impl SharedControl {
         }
         self.now_s = Some(t_s);
         let Some(d) = self.delay_s(t_s) else {
-            self.follow = false;
+            self.driver = Driver::Model;
             return;
         };
         if std::mem::take(&mut self.arrived) {
@@ -189,17 +225,22 @@ impl SharedControl {
             self.next_judge_s = t_s + JUDGE_EVERY_S;
             self.judged = self.judge(d);
         }
-        self.follow = uplink <= MAX_FOLLOW_DELAY_S
-            && match self.judged {
+        self.driver = if uplink > MAX_FOLLOW_DELAY_S {
+            Driver::Model
+        } else {
+            match self.judged {
                 Some(j) if j.samples >= JUDGE_MIN_SAMPLES => {
-                    if self.follow {
-                        j.follow_miss <= j.model_miss + HYSTERESIS
-                    } else {
-                        j.follow_miss + HYSTERESIS < j.model_miss
-                    }
+                    // The best candidate takes over only by a clear margin.
+                    [Driver::Model, Driver::Command, Driver::Corrected]
+                        .into_iter()
+                        .filter(|&c| j.miss(c) + HYSTERESIS < j.miss(self.driver))
+                        .min_by(|&a, &b| j.miss(a).total_cmp(&j.miss(b)))
+                        .unwrap_or(self.driver)
                 }
-                _ => uplink <= FRESH_GO_S,
-            };
+                _ if uplink <= FRESH_GO_S => Driver::Command,
+                _ => Driver::Model,
+            }
+        };
     }
 
     /// The command in effect at `t_s` (the newest issued by then).
@@ -216,17 +257,20 @@ impl SharedControl {
     /// Both candidates over the window of issue time, at delay `d_s`.
     fn judge(&self, d_s: f64) -> Option<Judgement> {
         let newest = self.commands.back()?.issued_at_s;
-        let (mut follow, mut model, mut n) = (0usize, 0usize, 0usize);
+        let (mut follow, mut model, mut corrected, mut n) = (0usize, 0usize, 0usize, 0usize);
+        let miss = |guess: f64, truth: f64| usize::from((guess - truth).abs() > ERROR_MPS);
         let mut s = newest;
         while s >= newest - JUDGE_WINDOW_S {
-            if let (Some(truth), Some(m), Some(late)) = (
+            if let (Some(truth), Some(m), Some(late), Some(m_late)) = (
                 self.command_at(s),
                 self.model_at(s),
                 self.command_at(s - d_s),
+                self.model_at(s - d_s),
             ) {
                 n += 1;
-                follow += usize::from((late - truth).abs() > ERROR_MPS);
-                model += usize::from((m - truth).abs() > ERROR_MPS);
+                follow += miss(late, truth);
+                model += miss(m, truth);
+                corrected += miss(corrected_mps(m, late, m_late), truth);
             }
             s -= JUDGE_SAMPLE_S;
         }
@@ -234,12 +278,14 @@ impl SharedControl {
             delay_s: d_s,
             follow_miss: follow as f64 / n as f64,
             model_miss: model as f64 / n as f64,
+            corrected_miss: corrected as f64 / n as f64,
             samples: n,
         })
     }
 
     /// Logs the model's reference `model_mps` at `t_s` and returns what to
-    /// drive: the newest command while it drives, else the model.
+    /// drive: the newest command while it drives, the model corrected by its
+    /// residual while that drives, else the model.
     pub fn reference(&mut self, t_s: f64, model_mps: f64) -> f64 {
         if t_s.is_finite() && model_mps.is_finite() {
             self.log.push_back((t_s, model_mps));
@@ -247,8 +293,26 @@ impl SharedControl {
                 self.log.pop_front();
             }
         }
-        self.command_driving().unwrap_or(model_mps)
+        match (self.command_driving(), self.residual_driving()) {
+            (Some(v), _) => v,
+            (None, Some(r)) => (model_mps + r).max(0.0),
+            (None, None) => model_mps,
+        }
     }
+
+    /// While the corrected model drives: the newest command's residual, how
+    /// far it stood from the model when it was issued, m/s.
+    pub fn residual_driving(&self) -> Option<f64> {
+        let c = self.newest().filter(|_| self.driver == Driver::Corrected)?;
+        Some(c.v_mps - self.model_at(c.issued_at_s)?)
+    }
+}
+
+/// The model now corrected by the residual of a late command: `model_mps`
+/// plus how far the command `late_mps` stood from the model `model_then_mps`
+/// when it was issued. Never below a standstill.
+fn corrected_mps(model_mps: f64, late_mps: f64, model_then_mps: f64) -> f64 {
+    (model_mps + late_mps - model_then_mps).max(0.0)
 }
 
 #[cfg(test)]
@@ -309,6 +373,40 @@ mod tests {
         assert!(j.model_miss < j.follow_miss, "{j:?}");
         assert!(!late.follows());
         assert_eq!(v[1999], 0.6, "the model drives");
+    }
+
+    /// The model's timing with the operator's own level: a triangle wave
+    /// between 0.3 and 0.9 m/s, ramped at 0.4 m/s².
+    fn ramps(t: f64) -> f64 {
+        let phase = (t % 3.0) / 3.0;
+        0.3 + 1.2 * if phase < 0.5 { phase } else { 1.0 - phase }
+    }
+
+    #[test]
+    fn a_hand_that_keeps_the_models_timing_at_its_own_level_is_the_corrected_model() {
+        // The operator ramps when the model does, 0.15 m/s faster throughout:
+        // 1 s late the command misses on every ramp, the model everywhere.
+        let mut s = SharedControl::default();
+        let v = drive(&mut s, 0.0, 2000, 1.0, ramps, |t| ramps(t) + 0.15);
+        let j = s.judgement().expect("judged");
+        assert!(j.samples >= JUDGE_MIN_SAMPLES, "{j:?}");
+        assert!(j.corrected_miss < 0.02, "{j:?}");
+        assert!(j.follow_miss > 0.5 && j.model_miss > 0.9, "{j:?}");
+        assert_eq!(s.driver(), Driver::Corrected);
+        assert!(!s.follows());
+        let t = 199.9;
+        assert!(
+            // Within one tick of the model's log (0.04 m/s on a ramp).
+            (v[1999] - (ramps(t) + 0.15)).abs() < 0.045,
+            "the model now plus the residual: {} against {}",
+            v[1999],
+            ramps(t) + 0.15
+        );
+        // Past the follow cap, the residual of a late command does not drive either.
+        let mut late = SharedControl::default();
+        let v = drive(&mut late, 0.0, 2000, 6.0, ramps, |t| ramps(t) + 0.15);
+        assert_eq!(late.driver(), Driver::Model);
+        assert_eq!(v[1999], ramps(199.9));
     }
 
     #[test]

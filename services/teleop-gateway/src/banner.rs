@@ -126,12 +126,18 @@ pub fn lateness(
 fn arbitration_str(a: &ward_proto::Arbitration) -> String {
     let who = if a.operator_drives {
         "on the operator's newest command"
+    } else if a.corrected_drives {
+        "on its own prediction corrected by the newest command"
     } else {
         "on its own prediction"
     };
+    let corrected = a
+        .corrected_miss
+        .map(|x| format!(", the corrected prediction {:.0} %", 100.0 * x))
+        .unwrap_or_default();
     let shared = match (a.command_miss, a.model_miss) {
         (Some(c), Some(m)) => format!(
-            " {who} (over the last 2 min of commands, the command as late as now missed by > 10 cm/s {:.0} % of the time, the prediction {:.0} %)",
+            " {who} (over the last 2 min of commands, the command as late as now missed by > 10 cm/s {:.0} % of the time, the prediction {:.0} %{corrected})",
             100.0 * c,
             100.0 * m
         ),
@@ -174,6 +180,8 @@ mod tests {
             operator_drives: false,
             command_miss: Some(0.66),
             model_miss: Some(0.32),
+            corrected_drives: false,
+            corrected_miss: Some(0.45),
             learned: Some(ward_proto::LearnedGain {
                 gain_drives: false,
                 gain_miss: Some(0.41),
@@ -192,8 +200,31 @@ mod tests {
             l.message
                 .contains("controller ddpg (assisted) is driving on its own prediction")
                 && l.message.contains("66 %")
-                && l.message.contains("prediction 32 %")
+                && l.message.contains("prediction 32 %, the corrected prediction 45 %")
                 && l.message.contains("the identified model drives the prediction without the learned gain (it missed 41 %, the model alone 35 %)"),
+            "{}",
+            l.message
+        );
+        t.arbitration = Some(ward_proto::Arbitration {
+            operator_drives: false,
+            command_miss: Some(0.3),
+            model_miss: Some(0.25),
+            corrected_drives: true,
+            corrected_miss: Some(0.12),
+            learned: None,
+        });
+        let l = lateness(
+            Some(&t),
+            Some(0.5),
+            Some(0.5),
+            None,
+            Some(40.0),
+            &Driver::Script,
+        );
+        assert!(
+            l.message.contains(
+                "on its own prediction corrected by the newest command (over the last 2 min"
+            ) && l.message.contains("the corrected prediction 12 %"),
             "{}",
             l.message
         );
@@ -201,6 +232,8 @@ mod tests {
             operator_drives: true,
             command_miss: None,
             model_miss: None,
+            corrected_drives: false,
+            corrected_miss: None,
             learned: None,
         });
         let l = lateness(

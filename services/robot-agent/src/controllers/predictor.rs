@@ -8,8 +8,11 @@
 //! model. Where
 //! this operator's own commands show that their newest command, as late as
 //! the link makes it now, is the better guess of what they want, the command
-//! drives instead, departures included ([`crate::shared_control`]): so at a
-//! small delay it is `naive`, at a large one the model.
+//! drives instead, departures included ([`crate::shared_control`]); where
+//! the model corrected by the newest command's residual (a Smith predictor's
+//! correction) misses least, that drives, departures on the dwell schedule.
+//! So at a small delay it is `naive` or the corrected model, at a large one
+//! the model.
 
 use ward_proto::{CommandSample, ControllerKind};
 use ward_runtime::Outbox;

@@ -23,6 +23,7 @@
 pub mod account;
 pub mod chain;
 mod reader;
+mod rows;
 mod writer;
 
 use std::path::{Path, PathBuf};

@@ -28,7 +28,9 @@
 //! newest command, as late as the link makes it now, is the better guess of
 //! what they want, the command drives instead, departures included
 //! ([`crate::shared_control`]); the steps meanwhile record the gain it
-//! amounts to. Likewise, once the late commands show how this operator slows
+//! amounts to. Where the model corrected by the newest command's residual
+//! misses least, that drives (departures keep the dwell schedule), and its
+//! steps record the corrected gain. Likewise, once the late commands show how this operator slows
 //! for people the camera sees ([`crate::operator_people`]), that reaction
 //! caps the policy's speed, and a step it caps records the capped gain.
 //!
@@ -65,7 +67,7 @@ use crate::operator_hand::HandModel;
 use crate::operator_pace::OperatorPace;
 use crate::operator_people::{boxes, PeopleReaction};
 use crate::operator_start::StartModel;
-use crate::shared_control::SharedControl;
+use crate::shared_control::{Driver, SharedControl};
 
 /// One RL step every this many 0.1 s control ticks (0.5 s: the metrics' sampling period).
 pub const RL_STEP_TICKS: u64 = 5;
@@ -242,6 +244,15 @@ impl DdpgController {
         if let Some(v) = operator.filter(|_| base > 0.0 && self.operator_drives()) {
             // The operator's command drives this step: record its gain (only
             // the record: the policy's own gain stays for when it drives again).
+            a = [gain_to_action(v / base)];
+        } else if let Some(r) = self
+            .shared
+            .residual_driving()
+            .filter(|_| base > 0.0 && self.exploration.is_none())
+        {
+            // The model corrected by the command's residual drives: record
+            // the gain the corrected speed amounts to.
+            let v = (action_to_gain(a[0]) * base + r).max(0.0);
             a = [gain_to_action(v / base)];
         }
         let t = tick.hw.t_s;
@@ -496,6 +507,7 @@ impl SpeedController for DdpgController {
                     || outcome.rotating
                     || tick.estop
                     || self.operator_drives()
+                    || self.shared.driver() == Driver::Corrected
                     || self.base_drives();
                 if self.stall.observe(
                     ver,
