@@ -41,6 +41,14 @@ fi
 command -v docker >/dev/null || { echo "test.sh: docker is not installed: the chaos test needs a Docker engine" >&2; exit 1; }
 docker info >/dev/null 2>&1 || { echo "test.sh: the Docker engine is not running (or not reachable by $(id -un)): the chaos test needs it" >&2; exit 1; }
 if (($#)); then exec cargo test "$@"; fi
+# The chaos test's base image (deploy/base-image.sh: a debootstrap, mostly
+# downloading and unpacking, a few minutes) is built beside the fuzzing and
+# the compile instead of inside the chaos test. Idempotent: with the image
+# present it returns at once; if it fails here, the chaos test tries again
+# and reports it.
+base_log="$(mktemp)"
+./deploy/base-image.sh >"$base_log" 2>&1 &
+base_pid=$!
 # Fuzzing: a short coverage-guided run (20 s) of each target in fuzz/ from
 # the corpus kept in fuzz/corpus/ (read only: new finds go to a scratch
 # folder). Needs the nightly toolchain (these machines have it) and
@@ -48,7 +56,7 @@ if (($#)); then exec cargo test "$@"; fi
 cargo +nightly --version >/dev/null 2>&1 || { echo "test.sh: the nightly toolchain is missing (rustup toolchain install nightly): fuzzing needs it" >&2; exit 1; }
 command -v cargo-fuzz >/dev/null || { echo "== [${SECONDS} s] cargo install cargo-fuzz"; cargo install cargo-fuzz --locked --quiet; }
 scratch="$(mktemp -d)"
-trap 'rm -rf "$scratch"' EXIT
+trap 'rm -rf "$scratch" "$base_log"' EXIT
 for t in decode_wire seal_tamper json_bodies; do
     echo "== [${SECONDS} s] fuzz $t (20 s)"
     mkdir -p "$scratch/$t"
@@ -60,5 +68,10 @@ for t in decode_wire seal_tamper json_bodies; do
     fi
     grep -E '^stat::number_of_executed_units' "$log" || true
 done
+echo "== [${SECONDS} s] cargo test --workspace --no-run"
+cargo test --workspace --no-run
+echo "== [${SECONDS} s] base image (built meanwhile): waiting for it"
+wait "$base_pid" || echo "test.sh: the base image failed beside the compile (the chaos test tries again):"
+cat "$base_log"
 echo "== [${SECONDS} s] cargo test --workspace"
 cargo test --workspace
