@@ -9,6 +9,7 @@ use tokio::sync::watch;
 use ward::embedded;
 use ward_nav::Mission;
 use ward_proto::*;
+use ward_runtime::inbox::{lane_for, Lane};
 use ward_runtime::{open_session, ZenohConfig};
 use ward_tests::{id, scenario};
 
@@ -195,7 +196,17 @@ async fn services_survive_and_count_bad_input_on_every_key() {
     let (tx, rx) = watch::channel(false);
     let sc2 = sc.clone();
     let mesh2 = mesh.clone();
-    let run = tokio::spawn(async move { embedded::run_on(&sc2, &mesh2, rx, false).await });
+    let (htx, hrx) = tokio::sync::oneshot::channel();
+    let run = tokio::spawn(async move {
+        embedded::run_observed(&sc2, &mesh2, rx, false, |h| {
+            let _ = htx.send(h.clone());
+        })
+        .await
+    });
+    let live = hrx.await.expect("the run hands out its counters");
+    let rejected = |h: &embedded::Handles| {
+        h.sim.total() + h.sensors.total() + h.teleop.total() + h.agent.total()
+    };
     let attacker = open_session(&attacker_cfg).await.expect("attacker session");
     let keys = Keys::new(id("gh1"));
     let r = id("r1");
@@ -241,16 +252,43 @@ async fn services_survive_and_count_bad_input_on_every_key() {
     ];
     assert!(!run.is_finished(), "services stopped before the attack");
     for key in &targets {
+        let decoded = *key != keys.robot_ack(&r);
+        // On telemetry-like keys an inbox keeps only the newest sample: a
+        // service's own frame may replace a bad one before it is looked at.
+        // Only there may a payload go unseen and be sent again.
+        let latest = lane_for(key) == Lane::Latest;
         for payload in [
             b"\xde\xad\xbe\xef not cbor".to_vec(),
             wrong_version(),
             nan_payload(&keys, key),
             vec![0u8; 70_000],
         ] {
-            attacker.put(key.clone(), payload).await.expect("put");
-            // Paced: on telemetry-like keys an inbox keeps only the newest
-            // sample, so a burst would be looked at (and counted) only once.
-            tokio::time::sleep(Duration::from_millis(30)).await;
+            let before = rejected(&live);
+            for sent in 1.. {
+                attacker
+                    .put(key.clone(), payload.clone())
+                    .await
+                    .expect("put");
+                if !decoded {
+                    tokio::time::sleep(Duration::from_millis(30)).await;
+                    break;
+                }
+                let mut counted = false;
+                for _ in 0..200 {
+                    if rejected(&live) > before {
+                        counted = true;
+                        break;
+                    }
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+                if counted {
+                    break;
+                }
+                assert!(
+                    latest && sent < 5,
+                    "{key}: a bad payload was not counted within 2 s (sent {sent} times)"
+                );
+            }
         }
     }
     // Expected rejections per reason (one payload of each kind per decoding key).

@@ -125,8 +125,20 @@ pub const PEERS: usize = 6;
 pub async fn run_on(
     scenario: &Trial,
     mesh: &[ZenohConfig],
+    shutdown: watch::Receiver<bool>,
+    log_status: bool,
+) -> anyhow::Result<Outcome> {
+    run_observed(scenario, mesh, shutdown, log_status, |_| ()).await
+}
+
+/// Like [`run_on`], handing `observe` the services' counters before they
+/// start, so that a caller can read them while the services run.
+pub async fn run_observed(
+    scenario: &Trial,
+    mesh: &[ZenohConfig],
     mut shutdown: watch::Receiver<bool>,
     log_status: bool,
+    observe: impl FnOnce(&Handles),
 ) -> anyhow::Result<Outcome> {
     anyhow::ensure!(
         mesh.len() >= PEERS,
@@ -143,6 +155,7 @@ pub async fn run_on(
         agent: tasks.agent.rejections.clone(),
         trace: tasks.sim.trace(),
     };
+    observe(&handles);
     let mut sessions = Vec::new();
     for cfg in &mesh[..PEERS] {
         sessions.push(open_session(cfg).await?);

@@ -301,9 +301,10 @@ pub fn evaluate(
         sc.policy = arm.policy.clone();
         sc.operator = cfg.operator;
         sc.separation = cfg.separation;
-        let (trace, predictions) = sc
-            .run_inproc_predicted(Arc::clone(&mission), true)
+        let run = sc
+            .run_inproc_observed(Arc::clone(&mission), true)
             .map_err(|e| format!("{label} seed {seed} delay {delay}: {e:#}"))?;
+        let (trace, predictions) = (run.trace, run.predictions);
         if let Some(dir) = &cfg.trace_dir {
             let path = dir.join(format!("trace-{label}-seed{seed}.csv"));
             if let Err(e) =
@@ -315,6 +316,7 @@ pub fn evaluate(
         let mut m = trial_metrics(seed, &trace);
         m.display_errors = crate::display_error::errors(&trace, &predictions);
         m.display = crate::display_error::DisplayError::of(&m.display_errors);
+        m.drivers = run.drivers;
         if Some(arm_i) == fig7_arm && seed == cfg.first_seed {
             if let Ok(mut f) = fig7.lock() {
                 *f = Some(trace.clone());

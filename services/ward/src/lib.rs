@@ -19,6 +19,7 @@
 pub mod bench_dash;
 pub mod config_file;
 pub mod display_error;
+pub mod drivers;
 pub mod embedded;
 pub mod eval;
 pub mod figures;

@@ -41,6 +41,9 @@ pub struct TrialMetrics {
     /// Each logged prediction judged, for pooling over trials.
     #[serde(skip)]
     pub display_errors: Vec<crate::display_error::Judged>,
+    /// Who drove (evaluation runs of a controller that shares control).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drivers: Option<crate::drivers::Drivers>,
 }
 
 /// The records sampled every 0.5 s. The sample at t = 0 is the trivial
@@ -135,6 +138,7 @@ pub fn trial_metrics(seed: u64, trace: &[TickRecord]) -> TrialMetrics {
         distance_m,
         display: None,
         display_errors: Vec::new(),
+        drivers: None,
     }
 }
 

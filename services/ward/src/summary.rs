@@ -5,6 +5,7 @@
 use serde::Serialize;
 
 use crate::display_error::DisplayError;
+use crate::drivers::Drivers;
 use crate::metrics::{Stats, TrialMetrics};
 
 #[derive(Debug, Clone, Serialize)]
@@ -38,6 +39,9 @@ pub struct ControllerReport {
     /// The operator's predictive display against the truth, over every trial's predictions.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub display: Option<DisplayError>,
+    /// Who drove, the mean over trials (a controller that shares control).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drivers: Option<Drivers>,
     pub best: Best,
     pub per_trial: Vec<TrialMetrics>,
     /// The training world of the evaluated policy (one arm of a learned controller).
@@ -100,6 +104,7 @@ pub(crate) fn summarise(per: Vec<TrialMetrics>, train_seed: Option<u64>) -> Cont
         min_clearance_m: minf(&|t| t.min_clearance_m),
         near_person_s: mean(per.iter().map(|t| t.near_person_s)),
         display: DisplayError::of(per.iter().flat_map(|t| &t.display_errors)),
+        drivers: Drivers::mean(per.iter().filter_map(|t| t.drivers.as_ref())),
         best: Best {
             n_error: minf(&|t| t.n_error),
             mean_abs_diff: minf(&|t| t.mean_abs_diff),
@@ -147,6 +152,7 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
                 distance_m: avg(&|t| t.distance_m, i),
                 display: None,
                 display_errors: Vec::new(),
+                drivers: None,
             }
         })
         .collect();
@@ -161,6 +167,7 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
     mean.min_clearance_m = minf(&|r| r.min_clearance_m);
     let displays: Option<Vec<DisplayError>> = per_seed.iter().map(|r| r.display).collect();
     mean.display = displays.and_then(|d| DisplayError::mean(&d));
+    mean.drivers = Drivers::mean(per_seed.iter().filter_map(|r| r.drivers.as_ref()));
     mean.per_train_seed = per_seed;
     mean
 }

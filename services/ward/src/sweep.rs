@@ -36,6 +36,9 @@ pub struct SweepEntry {
     /// The operator's predictive display against the truth.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub display: Option<crate::display_error::DisplayError>,
+    /// Who drove (a controller that shares control).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drivers: Option<crate::drivers::Drivers>,
 }
 
 impl SweepEntry {
@@ -61,6 +64,7 @@ impl SweepEntry {
             n_error_over_train_seeds: spread(|r| r.n_error),
             mean_abs_diff_over_train_seeds: spread(|r| r.mean_abs_diff),
             display: c.display,
+            drivers: c.drivers,
         }
     }
 }
@@ -269,6 +273,19 @@ pub fn table(r: &SweepReport) -> String {
                 "{n}: n_error min-max over training seeds per delay: {}",
                 spread.join(", ")
             );
+        }
+    }
+    for n in &names {
+        let shares: Vec<String> = r
+            .sweep
+            .iter()
+            .filter_map(|p| {
+                let d = p.controllers.get(n)?.drivers?;
+                Some(format!("{}: {}", p.delay_s, crate::drivers::shares(&d)))
+            })
+            .collect();
+        if !shares.is_empty() {
+            let _ = writeln!(s, "{n}: who drove per delay: {}", shares.join("; "));
         }
     }
     s

@@ -77,6 +77,14 @@ pub fn table(r: &EvalReport) -> String {
         }
     }
     s.push_str(&display_table(r));
+    for (name, c) in &r.controllers {
+        if let Some(d) = c.drivers {
+            s.push_str(&format!(
+                "{name}: who drove: {}\n",
+                crate::drivers::shares(&d)
+            ));
+        }
+    }
     s.push_str(&paper_tables(r));
     s
 }

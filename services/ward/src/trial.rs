@@ -14,6 +14,8 @@ use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::DelayProfile;
 use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
 use ward_teleop_gateway::predict::Prediction;
+
+use crate::drivers::{DriverTap, Drivers};
 use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
 #[derive(Debug, Clone)]
@@ -217,16 +219,17 @@ impl Trial {
         &self,
         mission: Arc<Mission>,
     ) -> anyhow::Result<Vec<ward_sim_service::TickRecord>> {
-        Ok(self.run_inproc_predicted(mission, false)?.0)
+        Ok(self.run_inproc_observed(mission, false)?.trace)
     }
 
-    /// [`Trial::run_inproc`], with (`predict`) the operator side's predictive
-    /// display logged once a second: where it put the robot at each time.
-    pub fn run_inproc_predicted(
+    /// [`Trial::run_inproc`], with who drove tallied from the robot's
+    /// telemetry and (`predict`) the operator side's predictive display
+    /// logged once a second: where it put the robot at each time.
+    pub fn run_inproc_observed(
         &self,
         mission: Arc<Mission>,
         predict: bool,
-    ) -> anyhow::Result<(Vec<ward_sim_service::TickRecord>, Vec<Prediction>)> {
+    ) -> anyhow::Result<Observed> {
         let mut s = self.clone();
         s.lockstep = true;
         let mut tasks = s.build(Arc::clone(&mission))?;
@@ -234,7 +237,10 @@ impl Trial {
             .then(|| tasks.teleop.predict_on(mission, true))
             .flatten();
         let trace = tasks.sim.trace();
+        let telemetry = ward_proto::Keys::new(s.site.clone()).robot_telemetry(&s.robot);
+        let (tap, tally) = DriverTap::new(telemetry)?;
         let mut bus = tasks.into_bus();
+        bus.add(Box::new(tap));
         bus.start();
         bus.run();
         let out = trace
@@ -248,8 +254,22 @@ impl Trial {
                 .clone(),
             None => Vec::new(),
         };
-        Ok((out, predictions))
+        Ok(Observed {
+            trace: out,
+            predictions,
+            drivers: tally.drivers(),
+        })
     }
+}
+
+/// What an observed in-process run leaves behind.
+pub struct Observed {
+    /// Ground truth, tick by tick.
+    pub trace: Vec<ward_sim_service::TickRecord>,
+    /// The predictive display's log (empty unless asked for).
+    pub predictions: Vec<Prediction>,
+    /// Who drove (none: the controller reports no arbitration).
+    pub drivers: Option<Drivers>,
 }
 
 /// Keeps the newest policy the learner published.

@@ -16,7 +16,8 @@
 //! through the delayed measurement: the model now, plus how far the
 //! operator's command stood from the model when it was issued. It keeps the
 //! model's timing (a ramp the model starts, it starts now) and the hand's
-//! level (where the operator really was). The candidate that more often came
+//! level (where the operator really was). A controller may name a base for
+//! the correction beside its model ([`SharedControl::reference_on`]). The candidate that more often came
 //! within the metric's 10 cm/s ([`ERROR_MPS`]) drives; until there is enough
 //! history, the newest command drives when it arrived at most
 //! [`FRESH_GO_S`] late. (Share of samples, not the metric's own error runs:
@@ -105,6 +106,9 @@ pub const HYSTERESIS: f64 = 0.01;
 pub struct SharedControl {
     /// (robot time, the model's reference) per tick, oldest first.
     log: VecDeque<(f64, f64)>,
+    /// (robot time, the base the residual is taken against) per tick: the
+    /// model itself, or a steadier reference beside it (see [`Self::reference_on`]).
+    base_log: VecDeque<(f64, f64)>,
     /// Commands received, by issue time.
     commands: VecDeque<CommandSample>,
     now_s: Option<f64>,
@@ -254,6 +258,11 @@ impl SharedControl {
         crate::operator_pace::value_at(&self.log, t_s)
     }
 
+    /// The residual's base at `t_s` as logged, if the log covers it.
+    fn base_at(&self, t_s: f64) -> Option<f64> {
+        crate::operator_pace::value_at(&self.base_log, t_s)
+    }
+
     /// Both candidates over the window of issue time, at delay `d_s`.
     fn judge(&self, d_s: f64) -> Option<Judgement> {
         let newest = self.commands.back()?.issued_at_s;
@@ -261,16 +270,17 @@ impl SharedControl {
         let miss = |guess: f64, truth: f64| usize::from((guess - truth).abs() > ERROR_MPS);
         let mut s = newest;
         while s >= newest - JUDGE_WINDOW_S {
-            if let (Some(truth), Some(m), Some(late), Some(m_late)) = (
+            if let (Some(truth), Some(m), Some(b), Some(late), Some(b_late)) = (
                 self.command_at(s),
                 self.model_at(s),
+                self.base_at(s),
                 self.command_at(s - d_s),
-                self.model_at(s - d_s),
+                self.base_at(s - d_s),
             ) {
                 n += 1;
                 follow += miss(late, truth);
                 model += miss(m, truth);
-                corrected += miss(corrected_mps(m, late, m_late), truth);
+                corrected += miss(corrected_mps(b, late, b_late), truth);
             }
             s -= JUDGE_SAMPLE_S;
         }
@@ -287,24 +297,34 @@ impl SharedControl {
     /// drive: the newest command while it drives, the model corrected by its
     /// residual while that drives, else the model.
     pub fn reference(&mut self, t_s: f64, model_mps: f64) -> f64 {
-        if t_s.is_finite() && model_mps.is_finite() {
-            self.log.push_back((t_s, model_mps));
-            while self.log.front().is_some_and(|&(t, _)| t < t_s - KEEP_S) {
-                self.log.pop_front();
+        self.reference_on(t_s, model_mps, model_mps)
+    }
+
+    /// Like [`Self::reference`], with the residual taken against `base_mps`
+    /// instead of the model: a controller whose model switches between two
+    /// references (a learned gain and its base) corrects the steadier one, so
+    /// that a switch is not mistaken for the operator's hand.
+    pub fn reference_on(&mut self, t_s: f64, model_mps: f64, base_mps: f64) -> f64 {
+        if t_s.is_finite() && model_mps.is_finite() && base_mps.is_finite() {
+            for (log, v) in [(&mut self.log, model_mps), (&mut self.base_log, base_mps)] {
+                log.push_back((t_s, v));
+                while log.front().is_some_and(|&(t, _)| t < t_s - KEEP_S) {
+                    log.pop_front();
+                }
             }
         }
         match (self.command_driving(), self.residual_driving()) {
             (Some(v), _) => v,
-            (None, Some(r)) => (model_mps + r).max(0.0),
+            (None, Some(r)) => (base_mps + r).max(0.0),
             (None, None) => model_mps,
         }
     }
 
     /// While the corrected model drives: the newest command's residual, how
-    /// far it stood from the model when it was issued, m/s.
+    /// far it stood from the base when it was issued, m/s.
     pub fn residual_driving(&self) -> Option<f64> {
         let c = self.newest().filter(|_| self.driver == Driver::Corrected)?;
-        Some(c.v_mps - self.model_at(c.issued_at_s)?)
+        Some(c.v_mps - self.base_at(c.issued_at_s)?)
     }
 }
 
@@ -316,180 +336,4 @@ fn corrected_mps(model_mps: f64, late_mps: f64, model_then_mps: f64) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn cmd(issued_at_s: f64, v_mps: f64) -> CommandSample {
-        CommandSample { issued_at_s, v_mps }
-    }
-
-    /// `ticks` of 0.1 s from `t0`: the model says `model(t)`, the operator
-    /// asks `hand(t)`, received `delay_s` late.
-    fn drive(
-        s: &mut SharedControl,
-        t0: f64,
-        ticks: u32,
-        delay_s: f64,
-        model: impl Fn(f64) -> f64,
-        hand: impl Fn(f64) -> f64,
-    ) -> Vec<f64> {
-        let mut out = Vec::new();
-        let mut sent = t0 - delay_s;
-        for k in 0..ticks {
-            let t = t0 + f64::from(k) * 0.1;
-            while sent <= t - delay_s + 1e-9 {
-                s.on_command(cmd(sent, hand(sent)));
-                sent += 0.1;
-            }
-            s.on_tick_start(t);
-            out.push(s.reference(t, model(t)));
-        }
-        out
-    }
-
-    /// A hand that wanders slowly around the plan (reactions the robot cannot see).
-    fn wandering(t: f64) -> f64 {
-        0.6 + 0.25 * (t / 7.0).sin()
-    }
-
-    #[test]
-    fn a_slowly_wandering_hand_is_followed_when_fresh_and_left_when_late() {
-        let mut fresh = SharedControl::default();
-        let v = drive(&mut fresh, 0.0, 2000, 0.3, |_| 0.6, wandering);
-        let j = fresh.judgement().expect("judged");
-        assert!(j.samples >= JUDGE_MIN_SAMPLES, "{j:?}");
-        assert!(j.follow_miss < j.model_miss, "{j:?}");
-        assert!(fresh.follows());
-        let t = 199.9;
-        assert!(
-            (v[1999] - wandering(t - 0.3)).abs() < 0.011,
-            "the command drives: {}",
-            v[1999]
-        );
-        // At 20 s the same hand is better guessed by the model.
-        let mut late = SharedControl::default();
-        let v = drive(&mut late, 0.0, 2000, 20.0, |_| 0.6, wandering);
-        let j = late.judgement().expect("judged");
-        assert!(j.model_miss < j.follow_miss, "{j:?}");
-        assert!(!late.follows());
-        assert_eq!(v[1999], 0.6, "the model drives");
-    }
-
-    /// The model's timing with the operator's own level: a triangle wave
-    /// between 0.3 and 0.9 m/s, ramped at 0.4 m/s².
-    fn ramps(t: f64) -> f64 {
-        let phase = (t % 3.0) / 3.0;
-        0.3 + 1.2 * if phase < 0.5 { phase } else { 1.0 - phase }
-    }
-
-    #[test]
-    fn a_hand_that_keeps_the_models_timing_at_its_own_level_is_the_corrected_model() {
-        // The operator ramps when the model does, 0.15 m/s faster throughout:
-        // 1 s late the command misses on every ramp, the model everywhere.
-        let mut s = SharedControl::default();
-        let v = drive(&mut s, 0.0, 2000, 1.0, ramps, |t| ramps(t) + 0.15);
-        let j = s.judgement().expect("judged");
-        assert!(j.samples >= JUDGE_MIN_SAMPLES, "{j:?}");
-        assert!(j.corrected_miss < 0.02, "{j:?}");
-        assert!(j.follow_miss > 0.5 && j.model_miss > 0.9, "{j:?}");
-        assert_eq!(s.driver(), Driver::Corrected);
-        assert!(!s.follows());
-        let t = 199.9;
-        assert!(
-            // Within one tick of the model's log (0.04 m/s on a ramp).
-            (v[1999] - (ramps(t) + 0.15)).abs() < 0.045,
-            "the model now plus the residual: {} against {}",
-            v[1999],
-            ramps(t) + 0.15
-        );
-        // Past the follow cap, the residual of a late command does not drive either.
-        let mut late = SharedControl::default();
-        let v = drive(&mut late, 0.0, 2000, 6.0, ramps, |t| ramps(t) + 0.15);
-        assert_eq!(late.driver(), Driver::Model);
-        assert_eq!(v[1999], ramps(199.9));
-    }
-
-    #[test]
-    fn without_history_a_fresh_command_drives_and_a_late_one_does_not() {
-        let mut s = SharedControl::default();
-        s.on_tick_start(0.0);
-        assert!(!s.follows(), "no command: the model");
-        assert_eq!(s.reference(0.0, 0.4), 0.4);
-        s.on_command(cmd(0.0, 0.2));
-        s.on_tick_start(0.5);
-        assert!(s.follows() && s.judgement().is_none_or(|j| j.samples < JUDGE_MIN_SAMPLES));
-        assert_eq!(s.reference(0.5, 0.4), 0.2);
-        // A setpoint held on the dashboard ages, but the link is fast: it drives on.
-        s.on_tick_start(5.0);
-        assert!(s.follows(), "held setpoint, 0.5 s uplink");
-        assert_eq!(s.reference(5.0, 0.4), 0.2);
-        // A command that arrives 5 s late does not drive.
-        s.on_command(cmd(4.0, 0.3));
-        s.on_tick_start(9.0);
-        assert_eq!(s.uplink_s(), Some(5.0));
-        assert!(!s.follows(), "5 s late: the model");
-        assert_eq!(s.reference(9.0, 0.4), 0.4);
-    }
-
-    #[test]
-    fn a_new_operator_is_judged_afresh() {
-        // The first operator's hand is judged late (the model drives)...
-        let mut s = SharedControl::default();
-        drive(
-            &mut s,
-            0.0,
-            2000,
-            0.5,
-            |_| 0.6,
-            |t| if (t / 3.0).sin() > 0.0 { 0.9 } else { 0.2 },
-        );
-        let j = s.judgement().expect("judged");
-        assert!(j.samples >= JUDGE_MIN_SAMPLES, "{j:?}");
-        // ...then a dashboard user takes over and sets 0.3 m/s once.
-        s.new_operator();
-        s.on_command(cmd(200.0, 0.3));
-        s.on_tick_start(200.5);
-        assert!(s.follows(), "a fresh command of a new operator drives");
-        assert_eq!(s.reference(200.5, 0.6), 0.3);
-        s.on_tick_start(260.0);
-        assert!(s.follows(), "and their setpoint holds: {:?}", s.judgement());
-        assert_eq!(s.reference(260.0, 0.6), 0.3);
-    }
-
-    #[test]
-    fn following_is_capped_by_the_uplink_delay() {
-        // A hand that holds each setpoint for minutes would be judged best
-        // followed even 30 s late; the cap keeps a 30 s old command off the wheels.
-        let mut s = SharedControl::default();
-        let v = drive(
-            &mut s,
-            0.0,
-            3000,
-            30.0,
-            |_| 0.8,
-            |t| if t < 150.0 { 0.3 } else { 0.5 },
-        );
-        let j = s.judgement().expect("judged");
-        assert!(j.follow_miss < j.model_miss, "{j:?}");
-        assert!(!s.follows());
-        assert_eq!(v[2999], 0.8);
-    }
-
-    #[test]
-    fn old_bad_and_backward_input_changes_nothing() {
-        let mut s = SharedControl::default();
-        s.on_command(cmd(1.0, 0.3));
-        s.on_command(cmd(0.5, 5.0));
-        s.on_command(cmd(f64::NAN, 5.0));
-        s.on_command(cmd(2.0, f64::INFINITY));
-        assert_eq!(s.delay_s(1.5), Some(0.5), "the newest is still 1.0");
-        s.on_tick_start(1.5);
-        assert_eq!(s.reference(1.5, 0.4), 0.3);
-        s.on_tick_start(f64::NAN);
-        assert!(s.follows());
-        // A clock that goes back is a new world.
-        s.on_tick_start(0.0);
-        assert_eq!(s.delay_s(0.0), None);
-        assert!(!s.follows());
-    }
-}
+mod tests;
