@@ -12,7 +12,9 @@
 #   registry), runs the compose deployment and drives it with
 #   deploy/chaos/dash.py (standard library only);
 # - chromium, chromium-driver: the dashboard's real-browser test
-#   (tests/tests/dashboard_browser.rs).
+#   (tests/tests/dashboard_browser.rs);
+# - prometheus: its `promtool check metrics` lints the metrics scrape
+#   (tests/tests/metrics.rs).
 # The tests themselves create their Python venvs from PyPI under target/ on
 # first use (gymnasium for the Pendulum cross-check, the OpenAPI validator,
 # eclipse-zenoh and cbor2 for the Python client run against `ward up`).
@@ -28,6 +30,7 @@ command -v python3 >/dev/null || need_apt+=(python3)
 docker compose version >/dev/null 2>&1 || command -v docker-compose >/dev/null || need_apt+=(docker-compose)
 command -v chromium >/dev/null || need_apt+=(chromium)
 command -v chromedriver >/dev/null || need_apt+=(chromium-driver)
+command -v promtool >/dev/null || need_apt+=(prometheus)
 python3 -c 'import venv, ensurepip' 2>/dev/null || need_apt+=(python3-venv)
 if ((${#need_apt[@]})); then
     echo "== apt-get install ${need_apt[*]}"

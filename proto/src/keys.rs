@@ -172,6 +172,29 @@ pub enum KeyKind {
 }
 
 impl KeyKind {
+    /// A short name for the kind, without its ids (a bounded metrics label).
+    pub fn name(&self) -> &'static str {
+        match self {
+            KeyKind::RobotCmd { .. } => "robot_cmd",
+            KeyKind::RobotEstop { .. } => "robot_estop",
+            KeyKind::RobotAck { .. } => "robot_ack",
+            KeyKind::RobotTelemetry { .. } => "robot_telemetry",
+            KeyKind::HwState { .. } => "hw_state",
+            KeyKind::HwActuation { .. } => "hw_actuation",
+            KeyKind::HwDepth { .. } => "hw_depth",
+            KeyKind::RobotExperience { .. } => "robot_experience",
+            KeyKind::LearnerPolicy => "learner_policy",
+            KeyKind::LearnerAck { .. } => "learner_ack",
+            KeyKind::Iot { .. } => "iot",
+            KeyKind::SimTruth => "sim_truth",
+            KeyKind::SimOperator { .. } => "sim_operator",
+            KeyKind::Sync { .. } => "sync",
+            KeyKind::Alive { .. } => "alive",
+            KeyKind::NetemUp { .. } => "netem_up",
+            KeyKind::NetemDown { .. } => "netem_down",
+        }
+    }
+
     /// The robot this key is about, if any.
     pub fn robot(&self) -> Option<&Id> {
         match self {

@@ -45,6 +45,14 @@ impl Rejections {
     /// Counts a rejection under `reason` (also those that are not decode errors, e.g. sequence).
     pub fn reject_reason(&self, who: &str, key: &str, reason: RejectReason, why: &str) {
         let n = self.counts[Self::slot(reason)].fetch_add(1, Ordering::Relaxed) + 1;
+        crate::metrics::global()
+            .rejections
+            .get_or_create(&crate::metrics::RejectLabels {
+                service: who.to_string(),
+                key_kind: crate::metrics::key_kind(key),
+                reason: reason.as_str(),
+            })
+            .inc();
         // Log the first few of each reason in full, then every 1000th, so a
         // flood of garbage cannot flood the log too.
         if n <= 5 || n % 1000 == 0 {

@@ -77,6 +77,13 @@ struct Shared {
     dropped: Counter,
     /// Latest-lane samples replaced by a newer one of the same key (by design, not a loss).
     superseded: Counter,
+    /// The same two, in the process's metrics under the task's service.
+    exported: Option<Exported>,
+}
+
+struct Exported {
+    dropped: prometheus_client::metrics::counter::Counter,
+    superseded: prometheus_client::metrics::counter::Counter,
 }
 
 /// One task's inbox: cloned into each subscription's callback, read by the task's loop.
@@ -85,12 +92,32 @@ pub struct Inbox(Arc<Shared>);
 
 impl Inbox {
     pub fn new(lockstep: bool) -> Self {
+        Self::build(lockstep, None)
+    }
+
+    /// An inbox whose drops also count in the process's metrics under `service`.
+    pub fn for_service(lockstep: bool, service: &str) -> Self {
+        let m = crate::metrics::global();
+        let label = crate::metrics::ServiceLabel {
+            service: service.to_string(),
+        };
+        Self::build(
+            lockstep,
+            Some(Exported {
+                dropped: m.inbox_dropped.get_or_create_owned(&label),
+                superseded: m.inbox_superseded.get_or_create_owned(&label),
+            }),
+        )
+    }
+
+    fn build(lockstep: bool, exported: Option<Exported>) -> Self {
         Inbox(Arc::new(Shared {
             lanes: Mutex::new(Lanes::default()),
             ready: Notify::new(),
             lockstep,
             dropped: Counter::default(),
             superseded: Counter::default(),
+            exported,
         }))
     }
 
@@ -129,6 +156,9 @@ impl Inbox {
                     if let Some(old) = l.latest.get_mut(&key) {
                         *old = payload;
                         self.0.superseded.inc();
+                        if let Some(e) = &self.0.exported {
+                            e.superseded.inc();
+                        }
                         None
                     } else if l.latest.len() >= LATEST_KEYS {
                         Some(key)
@@ -144,6 +174,9 @@ impl Inbox {
             None => self.0.ready.notify_one(),
             Some(key) => {
                 self.0.dropped.inc();
+                if let Some(e) = &self.0.exported {
+                    e.dropped.inc();
+                }
                 let n = self.0.dropped.get();
                 if n <= 5 || n % 1000 == 0 {
                     tracing::warn!(

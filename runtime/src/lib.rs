@@ -6,6 +6,7 @@
 pub mod counters;
 pub mod inbox;
 pub mod inproc;
+pub mod metrics;
 pub mod qos;
 pub mod seq;
 pub mod task;

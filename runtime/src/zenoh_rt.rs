@@ -170,7 +170,8 @@ pub async fn run_task<T: Task + 'static>(
     opts: RunOptions,
     mut shutdown: watch::Receiver<bool>,
 ) -> anyhow::Result<T> {
-    let inbox = Inbox::new(opts.lockstep);
+    let service = task.id().service.to_string();
+    let inbox = Inbox::for_service(opts.lockstep, &service);
     let mut subs = Vec::new();
     for ke in task.subscriptions() {
         let inbox = inbox.clone();
@@ -214,16 +215,29 @@ pub async fn run_task<T: Task + 'static>(
         t
     });
     let wake = task.wake();
+    let metrics = crate::metrics::global();
+    let handler_seconds =
+        metrics
+            .handler_seconds
+            .get_or_create_owned(&crate::metrics::ServiceLabel {
+                service: service.clone(),
+            });
+    let mut received = MessageCounters::new(&service);
     while !task.finished() {
+        let mut handled = None;
         tokio::select! {
             // Completes in the poll that pops the sample: nothing is lost when another branch wins.
             (key, payload) = inbox.next() => {
+                handled = Some(Instant::now());
+                received.count(&key);
                 task.on_message(&key, &payload, &mut out);
             }
             _ = async { match timer.as_mut() { Some(t) => { t.tick().await; } None => std::future::pending().await } } => {
+                handled = Some(Instant::now());
                 task.on_timer(started.elapsed().as_secs_f64(), &mut out);
             }
             _ = async { match wake.as_ref() { Some(n) => n.notified().await, None => std::future::pending().await } } => {
+                handled = Some(Instant::now());
                 task.on_wake(&mut out);
             }
             _ = shutdown.changed() => {
@@ -231,6 +245,9 @@ pub async fn run_task<T: Task + 'static>(
             }
         }
         flush(session, &mut out, &mut pubs, opts.lockstep).await?;
+        if let Some(t0) = handled {
+            handler_seconds.observe(t0.elapsed().as_secs_f64());
+        }
     }
     for (_, p) in pubs.drain() {
         let _ = p.undeclare().await;
@@ -246,6 +263,42 @@ pub async fn run_task<T: Task + 'static>(
         "down"
     );
     Ok(task)
+}
+
+/// Messages a task took, by kind of key: each key's counter looked up once.
+struct MessageCounters {
+    service: String,
+    by_key: HashMap<String, prometheus_client::metrics::counter::Counter>,
+}
+
+/// Keys whose counters are kept at hand; beyond, each message looks its up.
+const COUNTED_KEYS: usize = 4096;
+
+impl MessageCounters {
+    fn new(service: &str) -> Self {
+        MessageCounters {
+            service: service.to_string(),
+            by_key: HashMap::new(),
+        }
+    }
+
+    fn count(&mut self, key: &str) {
+        if let Some(c) = self.by_key.get(key) {
+            c.inc();
+            return;
+        }
+        let c =
+            crate::metrics::global()
+                .messages
+                .get_or_create_owned(&crate::metrics::KindLabels {
+                    service: self.service.clone(),
+                    key_kind: crate::metrics::key_kind(key),
+                });
+        c.inc();
+        if self.by_key.len() < COUNTED_KEYS {
+            self.by_key.insert(key.to_string(), c);
+        }
+    }
 }
 
 fn site_of<T: Task>(task: &T) -> anyhow::Result<ward_proto::Id> {

@@ -43,6 +43,9 @@ pub const OFF_MAP_SPEED_LIMIT_MPS: f64 = 0.3;
 pub const OFF_MAP_ACCEL_LIMIT_MPS2: f64 = 0.3;
 /// Telemetry speeds are clamped to the wire's range, m/s.
 const TELEMETRY_SPEED_MAX_MPS: f64 = 5.0;
+/// A control step longer than the body's tick period (10 Hz) misses its
+/// deadline: the body's next state is already waiting.
+pub const CONTROL_DEADLINE: std::time::Duration = std::time::Duration::from_millis(100);
 
 /// The keys the agent itself reads and writes (controllers build their own).
 struct AgentKeys {
@@ -204,6 +207,14 @@ impl RobotAgent {
                         if new_operator {
                             self.controller.on_new_operator();
                         }
+                        if let Some(now) = self.last_hw_s {
+                            ward_runtime::metrics::global()
+                                .uplink_delay_seconds
+                                .get_or_create(&ward_runtime::metrics::RobotLabel {
+                                    robot: self.cfg.robot.to_string(),
+                                })
+                                .set((now - sample.issued_at_s).max(0.0));
+                        }
                         self.controller.on_speed_command(sample)
                     }
                     Applied::Goal(goal) => self.progress.set_goal(goal),
@@ -309,6 +320,27 @@ impl RobotAgent {
     }
 
     fn control_step(&mut self, hw: Envelope<HwState>, out: &mut Outbox) {
+        let started = std::time::Instant::now();
+        self.step(hw, out);
+        let m = ward_runtime::metrics::global();
+        let robot = self.cfg.robot.as_str();
+        m.control_step(robot, started.elapsed(), CONTROL_DEADLINE);
+        let label = ward_runtime::metrics::RobotLabel {
+            robot: robot.to_string(),
+        };
+        let version = self.controller.policy_version().unwrap_or(0);
+        m.policy_version
+            .get_or_create(&label)
+            .set(i64::try_from(version).unwrap_or(i64::MAX));
+        if let Some(n) = self.controller.experience_backlog() {
+            m.experience_backlog
+                .get_or_create(&label)
+                .set(i64::try_from(n).unwrap_or(i64::MAX));
+        }
+    }
+
+    /// One control tick: the body's state in, its actuation and telemetry out.
+    fn step(&mut self, hw: Envelope<HwState>, out: &mut Outbox) {
         let hw = hw.body;
         let t = hw.t_s;
         if self.odometry.first_tick() {

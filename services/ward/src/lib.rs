@@ -25,6 +25,7 @@ pub mod eval;
 pub mod figures;
 pub mod keys;
 pub mod metrics;
+pub mod metrics_endpoint;
 pub mod plots;
 pub mod probe;
 pub mod router;

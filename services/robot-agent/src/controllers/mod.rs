@@ -129,6 +129,12 @@ pub trait SpeedController: Send {
         None
     }
 
+    /// Experience batches sent and not yet acknowledged by the learner (a
+    /// controller that streams experience).
+    fn experience_backlog(&self) -> Option<usize> {
+        None
+    }
+
     /// Does the reference follow the operator (see [`SpeedController::operator_speed_mps`])?
     fn follows_operator(&self) -> bool {
         self.operator_speed_mps(0.0).is_some()

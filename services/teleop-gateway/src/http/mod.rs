@@ -10,6 +10,7 @@ pub mod assets;
 pub mod bodies;
 pub mod error;
 pub mod host;
+pub mod observe;
 pub mod tls;
 pub mod ws;
 
@@ -324,7 +325,8 @@ pub fn router(app: App) -> Router {
     } else {
         r
     };
-    r.with_state(app)
+    r.layer(axum::middleware::from_fn(observe::observe))
+        .with_state(app)
 }
 
 /// Binds the dashboard's address (a clear error when it is taken).

@@ -143,6 +143,11 @@ impl ExperienceOutbox {
     }
 
     /// Numbers, keeps and publishes one batch.
+    /// Batches sent and not yet acknowledged.
+    pub fn pending_len(&self) -> usize {
+        self.pending.len()
+    }
+
     pub fn push(&mut self, key: &str, t_s: f64, batch: &ExperienceBatch, out: &mut Outbox) {
         let seq = self.next_seq;
         self.next_seq += 1;

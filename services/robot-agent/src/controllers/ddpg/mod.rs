@@ -543,6 +543,10 @@ impl SpeedController for DdpgController {
     fn policy(&self) -> Option<&PolicySlot> {
         Some(&self.policy)
     }
+
+    fn experience_backlog(&self) -> Option<usize> {
+        Some(self.experience.pending_len())
+    }
 }
 
 #[cfg(test)]

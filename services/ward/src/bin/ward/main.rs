@@ -248,6 +248,7 @@ fn main() -> anyhow::Result<()> {
                         let doors: Vec<String> =
                             a.zenoh_listen.into_iter().filter(|e| e != "none").collect();
                         embedded::check_free(&doors)?;
+                        let metrics = ward::metrics_endpoint::parse_listen(&a.metrics_listen)?;
                         let mut sc = scenario(&a.common, false)?;
                         sc.dashboard = a.dash.config()?;
                         tracing::info!(
@@ -258,6 +259,9 @@ fn main() -> anyhow::Result<()> {
                             a.common.delay
                         );
                         let stop = shutdown_on_ctrl_c();
+                        if let Some(addr) = metrics {
+                            ward::metrics_endpoint::start(addr, stop.clone()).await?;
+                        }
                         let out = embedded::run_with_clients(&sc, &doors, stop, true).await?;
                         tracing::info!("stopped cleanly after {} control ticks", out.agent_ticks);
                         Ok(())

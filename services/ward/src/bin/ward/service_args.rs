@@ -222,6 +222,10 @@ pub(crate) struct UpArgs {
         default_value = ward::embedded::CLIENT_ENDPOINT
     )]
     pub(crate) zenoh_listen: Vec<String>,
+    /// Where the whole process's Prometheus metrics are served
+    /// (`GET /metrics`); `none`: nowhere.
+    #[arg(long, env = "WARD_METRICS_LISTEN", default_value = ward::metrics_endpoint::DEFAULT_LISTEN)]
+    pub(crate) metrics_listen: String,
 }
 
 #[derive(Args)]
@@ -230,6 +234,10 @@ pub(crate) struct ServiceArgs {
     pub(crate) common: Common,
     #[command(flatten)]
     pub(crate) zenoh: ZenohArgs,
+    /// Where this service's Prometheus metrics are served (`GET /metrics`),
+    /// e.g. 0.0.0.0:9464; none by default.
+    #[arg(long, env = "WARD_METRICS_LISTEN", default_value = "none")]
+    pub(crate) metrics_listen: String,
 }
 
 #[derive(Args)]
@@ -383,8 +391,11 @@ pub(crate) async fn run_service(
     let mission = sc.world.mission();
     let tasks = sc.build(Arc::clone(&mission))?;
     let zc = a.zenoh.config(None);
-    let session = open_session(&zc).await?;
     let stop = shutdown_on_ctrl_c();
+    if let Some(addr) = ward::metrics_endpoint::parse_listen(&a.metrics_listen)? {
+        ward::metrics_endpoint::start(addr, stop.clone()).await?;
+    }
+    let session = open_session(&zc).await?;
     let o = RunOptions::default();
     match which {
         "sim" => run_task(&session, tasks.sim, o, stop).await.map(|_| ())?,

@@ -1,0 +1,193 @@
+//! The process's Prometheus metrics as hospital IT scrapes them: `ward up`'s
+//! shape in real time (every service on its own Zenoh session, the shipped
+//! policy, 0.5 s of delay each way, the dashboard), a doctor who takes
+//! control and sets a speed through the API, then `GET /metrics`. The text
+//! must pass `promtool check metrics` (Prometheus's own linter, Debian's
+//! `prometheus` package) and show what happened: the control ticks and
+//! their timing, the messages each service took, the measured uplink delay,
+//! the policy version, the experience backlog, and the dashboard's requests
+//! by route and status.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use tokio::sync::watch;
+use ward::embedded;
+use ward_proto::ControllerKind;
+use ward_runtime::ZenohConfig;
+use ward_teleop_gateway::control::Role;
+use ward_tests::scenario;
+
+const DELAY_S: f64 = 0.5;
+
+/// The values of the samples `name` whose labels include every pair of `labels`.
+fn samples(text: &str, name: &str, labels: &[(&str, &str)]) -> Vec<f64> {
+    text.lines()
+        .filter_map(|l| {
+            let rest = l.strip_prefix(name)?;
+            let (lbl, value) = match rest.strip_prefix('{') {
+                Some(r) => r.split_once("} ")?,
+                None => ("", rest.strip_prefix(' ')?),
+            };
+            labels
+                .iter()
+                .all(|(k, v)| lbl.split(',').any(|p| p == format!("{k}=\"{v}\"")))
+                .then(|| value.trim().parse().ok())
+                .flatten()
+        })
+        .collect()
+}
+
+/// The first such sample's value.
+fn sample(text: &str, name: &str, labels: &[(&str, &str)]) -> Option<f64> {
+    samples(text, name, labels).first().copied()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_metrics_pass_promtool_and_show_the_ticks_the_delay_and_the_requests() {
+    let (dir, dash) =
+        ward_tests::dashboard("metrics", &[("doc", Role::Operator, "doctor-password")]);
+    let bound = dash.bound.clone();
+    let mut sc = scenario(3, ControllerKind::Ddpg, DELAY_S, 1.0e6);
+    let (policy, seed) = ward::shipped::for_scenario(&sc.world.name)
+        .expect("manifest")
+        .expect("a policy is shipped for the busy ward");
+    sc.policy = Some(policy);
+    sc.learner_seed = Some(seed);
+    sc.lockstep = false;
+    sc.duration_s = None;
+    sc.dashboard = Some(dash);
+    let (stop, rx) = watch::channel(false);
+    let listener = ward::metrics_endpoint::bind("127.0.0.1:0".parse().expect("addr"))
+        .await
+        .expect("metrics listener");
+    let metrics_at = listener.local_addr().expect("bound");
+    let endpoint = tokio::spawn(ward::metrics_endpoint::serve(listener, rx.clone()));
+    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS).expect("ports");
+    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
+    let t0 = Instant::now();
+    let addr = loop {
+        assert!(
+            !platform.is_finished(),
+            "the platform stopped during start-up"
+        );
+        if let Some(a) = bound.get() {
+            break *a;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "dashboard not listening"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let api = ward_tests::DashApi::login(format!("http://{addr}"), "doc", "doctor-password").await;
+    // Until the robot reports, driving the learned policy.
+    let t0 = Instant::now();
+    while api.state().await["telemetry"]["policy_version"]
+        .as_u64()
+        .is_none()
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the robot never reported"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    api.post("/api/v1/control/take", serde_json::json!({}))
+        .await;
+    // Speeds set every half second for a few seconds: commands cross the
+    // emulated uplink and the robot measures how late they arrive.
+    for i in 0..8 {
+        api.post(
+            "/api/v1/cmd/speed",
+            serde_json::json!({"v_mps": 0.3 + 0.02 * f64::from(i)}),
+        )
+        .await;
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
+    tokio::time::sleep(Duration::from_secs(1)).await;
+
+    let resp = reqwest::get(format!("http://{metrics_at}/metrics"))
+        .await
+        .expect("scrape");
+    assert_eq!(resp.status(), 200);
+    let ctype = resp
+        .headers()
+        .get("content-type")
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or_default()
+        .to_string();
+    assert!(ctype.starts_with("text/plain; version=0.0.4"), "{ctype}");
+    let text = resp.text().await.expect("body");
+    let _ = stop.send(true);
+    let _ = tokio::time::timeout(Duration::from_secs(30), platform).await;
+    let _ = endpoint.await;
+    let _ = std::fs::remove_dir_all(&dir);
+
+    // Prometheus's own linter on the scrape.
+    let mut promtool = Command::new("promtool")
+        .args(["check", "metrics"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("promtool (Debian package `prometheus`; ./test.sh installs it)");
+    promtool
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(text.as_bytes())
+        .expect("feed promtool");
+    let out = promtool.wait_with_output().expect("promtool ran");
+    assert!(
+        out.status.success(),
+        "promtool check metrics: {}{}\n--- scrape ---\n{text}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    let r1 = [("robot", "r1")];
+    let ticks = sample(&text, "ward_control_step_duration_seconds_count", &r1)
+        .expect("control step histogram");
+    assert!(ticks >= 50.0, "{ticks} control ticks timed\n{text}");
+    let hw = sample(
+        &text,
+        "ward_messages_received_total",
+        &[("service", "robot-agent"), ("key_kind", "hw_state")],
+    )
+    .expect("the robot's state messages counted");
+    assert!(hw >= ticks, "{hw} body states for {ticks} ticks");
+    let delay = sample(&text, "ward_uplink_delay_seconds", &r1).expect("uplink delay");
+    assert!(
+        (DELAY_S - 0.05..DELAY_S + 0.5).contains(&delay),
+        "measured uplink delay {delay} s with {DELAY_S} s emulated"
+    );
+    let version = sample(&text, "ward_policy_version", &r1).expect("policy version");
+    assert!(
+        version >= 1.0,
+        "the shipped policy drives: version {version}"
+    );
+    assert!(
+        sample(&text, "ward_experience_backlog", &r1).is_some(),
+        "experience backlog\n{text}"
+    );
+    // Every one answered 2xx (the client checks): counted by route, whatever the status.
+    let sent: f64 = samples(
+        &text,
+        "ward_http_requests_total",
+        &[("method", "POST"), ("route", "/api/v1/cmd/speed")],
+    )
+    .iter()
+    .sum();
+    assert_eq!(sent, 8.0, "speed requests counted by route, 8 sent\n{text}");
+    assert!(
+        sample(
+            &text,
+            "ward_handler_duration_seconds_count",
+            &[("service", "sim")]
+        )
+        .is_some_and(|n| n > 0.0),
+        "the sim's handlers timed"
+    );
+}
