@@ -142,7 +142,7 @@ impl Metrics {
         );
         r.register_with_unit(
             "ward_uplink_delay",
-            "How late the robot's newest operator command was when it arrived",
+            "How late the robot's newest operator command was at the first control tick after it arrived",
             Unit::Seconds,
             m.uplink_delay_seconds.clone(),
         );

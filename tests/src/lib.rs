@@ -114,3 +114,27 @@ impl DashApi {
         self.get("/api/v1/state").await
     }
 }
+
+/// In a Prometheus text scrape: the values of the samples `name` whose
+/// labels include every pair of `labels`.
+pub fn metric_samples(text: &str, name: &str, labels: &[(&str, &str)]) -> Vec<f64> {
+    text.lines()
+        .filter_map(|l| {
+            let rest = l.strip_prefix(name)?;
+            let (lbl, value) = match rest.strip_prefix('{') {
+                Some(r) => r.split_once("} ")?,
+                None => ("", rest.strip_prefix(' ')?),
+            };
+            labels
+                .iter()
+                .all(|(k, v)| lbl.split(',').any(|p| p == format!("{k}=\"{v}\"")))
+                .then(|| value.trim().parse().ok())
+                .flatten()
+        })
+        .collect()
+}
+
+/// The first such sample's value.
+pub fn metric_sample(text: &str, name: &str, labels: &[(&str, &str)]) -> Option<f64> {
+    metric_samples(text, name, labels).first().copied()
+}

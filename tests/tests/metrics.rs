@@ -17,32 +17,9 @@ use ward::embedded;
 use ward_proto::ControllerKind;
 use ward_runtime::ZenohConfig;
 use ward_teleop_gateway::control::Role;
-use ward_tests::scenario;
+use ward_tests::{metric_sample as sample, metric_samples as samples, scenario};
 
 const DELAY_S: f64 = 0.5;
-
-/// The values of the samples `name` whose labels include every pair of `labels`.
-fn samples(text: &str, name: &str, labels: &[(&str, &str)]) -> Vec<f64> {
-    text.lines()
-        .filter_map(|l| {
-            let rest = l.strip_prefix(name)?;
-            let (lbl, value) = match rest.strip_prefix('{') {
-                Some(r) => r.split_once("} ")?,
-                None => ("", rest.strip_prefix(' ')?),
-            };
-            labels
-                .iter()
-                .all(|(k, v)| lbl.split(',').any(|p| p == format!("{k}=\"{v}\"")))
-                .then(|| value.trim().parse().ok())
-                .flatten()
-        })
-        .collect()
-}
-
-/// The first such sample's value.
-fn sample(text: &str, name: &str, labels: &[(&str, &str)]) -> Option<f64> {
-    samples(text, name, labels).first().copied()
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_metrics_pass_promtool_and_show_the_ticks_the_delay_and_the_requests() {

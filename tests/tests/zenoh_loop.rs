@@ -344,6 +344,43 @@ async fn services_survive_and_count_bad_input_on_every_key() {
             rej.snapshot()
         );
     }
+    // The process's metrics count the same rejections, by service, kind of
+    // key and reason (this binary's other test is lockstep: it rejects nothing).
+    let text = ward_runtime::metrics::encode();
+    for (name, n) in expect {
+        let service = match name {
+            "sim" => "sim",
+            "sensors" => "sensor-gateway",
+            "teleop" => "teleop-gateway",
+            _ => "robot-agent",
+        };
+        for reason in reasons {
+            let counted: f64 = ward_tests::metric_samples(
+                &text,
+                "ward_messages_rejected_total",
+                &[("service", service), ("reason", reason.as_str())],
+            )
+            .iter()
+            .sum();
+            assert_eq!(
+                counted, n as f64,
+                "{service} {reason:?} in the metrics:\n{text}"
+            );
+        }
+    }
+    assert_eq!(
+        ward_tests::metric_sample(
+            &text,
+            "ward_messages_rejected_total",
+            &[
+                ("service", "robot-agent"),
+                ("key_kind", "robot_cmd"),
+                ("reason", "malformed")
+            ]
+        ),
+        Some(2.0),
+        "garbage on the command key, direct and through the emulated uplink"
+    );
     // The robot agent answered (nearly) every tick the body sent.
     let ticks = out.trace.len() as u64;
     assert!(

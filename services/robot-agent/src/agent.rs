@@ -93,6 +93,9 @@ pub struct RobotAgent {
     sight: Sight,
     /// Time of the newest body state, s.
     last_hw_s: Option<f64>,
+    /// Issue time of a speed command that arrived since the last tick, s: how
+    /// late it was is measured at the next tick, as shared control does.
+    arrived_issued_s: Option<f64>,
     pub rejections: Rejections,
     gate: Gate,
     pub ticks: u64,
@@ -142,6 +145,7 @@ impl RobotAgent {
             surroundings: Surroundings::new(&mission),
             sight: Sight::new(&mission, &cfg),
             last_hw_s: None,
+            arrived_issued_s: None,
             mission,
             rejections,
             gate: Gate::default(),
@@ -207,14 +211,7 @@ impl RobotAgent {
                         if new_operator {
                             self.controller.on_new_operator();
                         }
-                        if let Some(now) = self.last_hw_s {
-                            ward_runtime::metrics::global()
-                                .uplink_delay_seconds
-                                .get_or_create(&ward_runtime::metrics::RobotLabel {
-                                    robot: self.cfg.robot.to_string(),
-                                })
-                                .set((now - sample.issued_at_s).max(0.0));
-                        }
+                        self.arrived_issued_s = Some(sample.issued_at_s);
                         self.controller.on_speed_command(sample)
                     }
                     Applied::Goal(goal) => self.progress.set_goal(goal),
@@ -350,6 +347,14 @@ impl RobotAgent {
         }
         self.controller.on_tick_start(t, out);
         self.last_hw_s = Some(t);
+        if let Some(issued) = self.arrived_issued_s.take() {
+            ward_runtime::metrics::global()
+                .uplink_delay_seconds
+                .get_or_create(&ward_runtime::metrics::RobotLabel {
+                    robot: self.cfg.robot.to_string(),
+                })
+                .set((t - issued).max(0.0));
+        }
         self.sight.on_tick(hw.pose, t);
         let est = self.odometry.update(&hw, self.cfg.model.wheel_radius_m);
         self.ticks += 1;
