@@ -219,7 +219,7 @@ impl Trial {
         &self,
         mission: Arc<Mission>,
     ) -> anyhow::Result<Vec<ward_sim_service::TickRecord>> {
-        Ok(self.run_inproc_observed(mission, false)?.trace)
+        Ok(self.run_lockstep(mission, false, false)?.trace)
     }
 
     /// [`Trial::run_inproc`], with who drove tallied from the robot's
@@ -230,6 +230,15 @@ impl Trial {
         mission: Arc<Mission>,
         predict: bool,
     ) -> anyhow::Result<Observed> {
+        self.run_lockstep(mission, predict, true)
+    }
+
+    fn run_lockstep(
+        &self,
+        mission: Arc<Mission>,
+        predict: bool,
+        tally: bool,
+    ) -> anyhow::Result<Observed> {
         let mut s = self.clone();
         s.lockstep = true;
         let mut tasks = s.build(Arc::clone(&mission))?;
@@ -237,10 +246,16 @@ impl Trial {
             .then(|| tasks.teleop.predict_on(mission, true))
             .flatten();
         let trace = tasks.sim.trace();
-        let telemetry = ward_proto::Keys::new(s.site.clone()).robot_telemetry(&s.robot);
-        let (tap, tally) = DriverTap::new(telemetry)?;
         let mut bus = tasks.into_bus();
-        bus.add(Box::new(tap));
+        let tally = match tally {
+            true => {
+                let telemetry = ward_proto::Keys::new(s.site.clone()).robot_telemetry(&s.robot);
+                let (tap, tally) = DriverTap::new(telemetry)?;
+                bus.add(Box::new(tap));
+                Some(tally)
+            }
+            false => None,
+        };
         bus.start();
         bus.run();
         let out = trace
@@ -257,7 +272,7 @@ impl Trial {
         Ok(Observed {
             trace: out,
             predictions,
-            drivers: tally.drivers(),
+            drivers: tally.and_then(|t| t.drivers()),
         })
     }
 }

@@ -79,3 +79,25 @@ fn busy_ward_trajectories_are_pinned() {
     ];
     assert_eq!(got, want);
 }
+
+/// Watching a run (who drove, from the robot's telemetry; the predictive
+/// display's log) leaves its trajectory alone, tick for tick.
+#[test]
+fn an_observed_run_drives_as_an_unobserved_one() {
+    let mut sc = Trial::new(4, ControllerKind::Predictor, DelayProfile::constant(0.5));
+    sc.world = WorldScenario::load("busy").expect("the busy scenario file loads");
+    sc.duration_s = Some(300.0);
+    let plain = sc.run_inproc(sc.world.mission()).expect("trial runs");
+    let observed = sc
+        .run_inproc_observed(sc.world.mission(), true)
+        .expect("observed trial runs");
+    assert_eq!(plain.len(), observed.trace.len());
+    assert!(
+        plain == observed.trace,
+        "the observed run drove otherwise: hashes {:x} and {:x}",
+        trace_hash(&plain),
+        trace_hash(&observed.trace)
+    );
+    let d = observed.drivers.expect("predictor reports who drives");
+    assert!(d.frames >= 2900, "{d:?}");
+}
