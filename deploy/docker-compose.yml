@@ -14,6 +14,9 @@
 # their own key-spaces (deploy/zenoh/router.json5).
 # monitor-ops and monitor-ward are read-only probes (`ward probe watch`):
 # instruments for operators and the chaos test, not part of the product.
+# prometheus scrapes every service's metrics (each serves them on port 9464
+# of its node's network); it sits on the three node networks, not the
+# backbone, so it adds no path between nodes.
 #
 # Start everything with deploy/hospital.sh up (it builds the base image, the
 # secrets and the image first); see deploy/README.md.
@@ -39,6 +42,8 @@ x-knobs: &knobs
   WARD_SEED: ${WARD_SEED:-1}
   WARD_CONTROLLER: ${WARD_CONTROLLER:-ddpg}
   WARD_DELAY: ${WARD_DELAY:-30}
+  # Every service serves its Prometheus metrics on its node's network.
+  WARD_METRICS_LISTEN: 0.0.0.0:9464
 
 # The read-only monitors (`ward probe`) take their settings from variables.
 x-env: &env
@@ -275,6 +280,26 @@ services:
       <<: *health
       test: ["CMD", "ward", "probe", "wait", "--alive", "learner/main", "--timeout-s", "8"]
 
+  # ------------------------------------------------------------ metrics
+  # Prometheus (Debian's, deploy/prometheus/) scraping every service. It joins
+  # each node's network but not the backbone, and publishes no port: read it
+  # with `docker exec <project>_prometheus_1 promtool query instant
+  # http://localhost:9090 'EXPR'`, or publish 9090 on the host for a hospital's
+  # own Grafana.
+  prometheus:
+    image: ${WARD_PROMETHEUS_IMAGE:-ward-prometheus:local}
+    restart: unless-stopped
+    stop_grace_period: 10s
+    logging:
+      driver: json-file
+      options: { max-size: "20m", max-file: "3" }
+    volumes:
+      - metrics:/var/lib/prometheus
+    networks: [ops, ward, compute]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "promtool", "query", "instant", "http://localhost:9090", "up"]
+
 networks:
   # ops is not internal: it carries the dashboard's published port.
   ops: {}
@@ -286,3 +311,4 @@ volumes:
   audit: {}
   checkpoints: {}
   agent-state: {}
+  metrics: {}

@@ -3,14 +3,17 @@
 #   deploy/hospital.sh up      build what is missing (base image, secrets, image), start all nodes, wait until healthy
 #   deploy/hospital.sh down    stop and remove the containers (volumes kept; `down -v` removes them too)
 #   deploy/hospital.sh image [BIN]   (re)build the ward image from BIN (default: cargo build --release -p ward)
+#                                    and the metrics server's image from Debian's prometheus package
 #   deploy/hospital.sh ps | logs [SERVICE] | compose ARGS...
 # Environment: WARD_BIN (binary to ship), WARD_IMAGE (tag, default ward:local),
+# WARD_PROMETHEUS_IMAGE (the metrics server's tag, default ward-prometheus:local),
 # WARD_PROJECT (compose project, default ward), and the WARD_* settings the
 # compose file passes on (WARD_CONTROLLER, WARD_DELAY, WARD_SEED, WARD_DASHBOARD_PORT ...).
 set -euo pipefail
 DEPLOY="$(cd "$(dirname "$0")" && pwd)"
 ROOT="$(dirname "$DEPLOY")"
 export WARD_IMAGE="${WARD_IMAGE:-ward:local}"
+export WARD_PROMETHEUS_IMAGE="${WARD_PROMETHEUS_IMAGE:-ward-prometheus:local}"
 PROJECT="${WARD_PROJECT:-ward}"
 
 compose() {
@@ -34,6 +37,23 @@ build_image() {
     nice -n 10 docker build -q -t "$WARD_IMAGE" -f "$DEPLOY/Dockerfile" "$ctx" >/dev/null
     rm -rf "$ctx"
     echo "hospital: image $WARD_IMAGE built from $bin"
+}
+
+# The metrics server's image: Debian's Prometheus binaries from this host
+# (the `prometheus` package, installed when missing), with our scrape config.
+build_prometheus_image() {
+    if ! command -v prometheus >/dev/null || ! command -v promtool >/dev/null; then
+        echo "hospital: installing Debian's prometheus package (the metrics server's image is built from it)"
+        apt-get -o DPkg::Lock::Timeout=600 update -qq \
+            && DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=600 install -y -qq prometheus >/dev/null \
+            || { echo "hospital: cannot install prometheus (apt-get install prometheus as root)" >&2; exit 1; }
+    fi
+    local ctx
+    ctx="$(mktemp -d /tmp/ward-prometheus.XXXXXX)"
+    cp "$(command -v prometheus)" "$(command -v promtool)" "$DEPLOY/prometheus/prometheus.yml" "$ctx/"
+    nice -n 10 docker build -q -t "$WARD_PROMETHEUS_IMAGE" -f "$DEPLOY/prometheus/Dockerfile" "$ctx" >/dev/null
+    rm -rf "$ctx"
+    echo "hospital: image $WARD_PROMETHEUS_IMAGE built from $(prometheus --version 2>&1 | head -1)"
 }
 
 wait_healthy() {
@@ -70,11 +90,12 @@ case "$cmd" in
         if [[ -n "${WARD_BIN:-}" ]] || ! docker image inspect "$WARD_IMAGE" >/dev/null 2>&1; then
             build_image
         fi
+        docker image inspect "$WARD_PROMETHEUS_IMAGE" >/dev/null 2>&1 || build_prometheus_image
         compose up -d
         wait_healthy "${WARD_HEALTH_TIMEOUT_S:-180}"
         ;;
     down) compose down "$@" ;;
-    image) build_image "$@" ;;
+    image) build_image "$@"; build_prometheus_image ;;
     ps) compose ps ;;
     logs) compose logs "$@" ;;
     compose) compose "$@" ;;

@@ -24,7 +24,9 @@
 # dashboard in a fault window is there); the dashboard, logged in on the
 # published port, shows the robot again after each fault; a sensor
 # gateway's robot command is dropped and counted, a client without
-# credentials cannot connect, and only the dashboard port is published.
+# credentials cannot connect, and only the dashboard port is published; the
+# deployment's Prometheus scrapes all five services again after the faults
+# (the summary's prom_* figures are read from it).
 # Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log,human-commands.jsonl,audit-*.json}.
 # Needs docker (with compose), curl-free python3 (deploy/chaos/dash.py is the dashboard client).
 set -euo pipefail
@@ -84,7 +86,7 @@ json_num() { { grep -o "\"$2\":[-0-9.eE+]*" <<<"$1" || true; } | head -1 | cut -
 # grep that never fails the script (set -e, pipefail) when nothing matches.
 g() { grep "$@" || true; }
 collect_logs() {
-    for s in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner; do
+    for s in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner prometheus; do
         docker logs "$(cname "$s")" >"$ARTIFACTS/logs/$s.log" 2>&1 || true
     done
 }
@@ -504,10 +506,41 @@ kv audit_complete "$([[ $audit_ok == 1 ]] && echo true || echo false)"
 kv audit_rows "$(json_num "$a1" rows)"; kv audit_acks_matched "$(json_num "$a1" acks_matched)"
 kv audit_human_accepted "$(json_num "$h1" accepted)"; kv audit_human_applied "$(json_num "$h1" applied)"
 
+# ---------------------------------------------------------------- metrics
+# The deployment's Prometheus, as hospital IT reads it: every service's
+# endpoint scraped again after the faults (docker brought the killed ones
+# back), and the figures the services report.
+promq() { # promq EXPR: the first value of an instant query (empty if none, or not a number)
+    docker exec "$(cname prometheus)" promtool query instant http://localhost:9090 "$1" 2>/dev/null \
+        | g -o '=> [-0-9.eE+]*' | head -1 | cut -d' ' -f2
+}
+deadline=$((SECONDS + 60))
+until [[ "$(promq 'count(up{job="ward"} == 1)')" == 5 ]]; do
+    (( SECONDS < deadline )) || break
+    sleep 2
+done
+targets_up="$(promq 'count(up{job="ward"} == 1)')"
+ticks="$(promq 'sum(ward_control_step_duration_seconds_count)')"
+misses="$(promq 'sum(ward_control_deadline_misses_total)')"
+step_p99="$(promq 'histogram_quantile(0.99, sum by (le) (rate(ward_control_step_duration_seconds_bucket[2m])))')"
+rejected="$(promq 'sum(ward_messages_rejected_total)')"
+uplink="$(promq 'max(ward_uplink_delay_seconds)')"
+prom_policy="$(promq 'max(ward_policy_version)')"
+say "metrics (Prometheus): scrape targets up ${targets_up:-0} of 5; robot-agent since its restart: ${ticks:-?} control ticks, ${misses:-?} over the 0.1 s deadline, step p99 ${step_p99:-?} s (last 2 min); messages rejected (all services, since their starts): ${rejected:-?}; uplink delay now ${uplink:-?} s; policy version ${prom_policy:-?} (telemetry: ${pol:-none})"
+[[ "${targets_up:-0}" == 5 ]] || fail "Prometheus scrapes ${targets_up:-0} of the 5 services after the faults"
+awk "BEGIN{exit !(${ticks:-0} > 0)}" || fail "Prometheus has no control ticks of the robot"
+if [[ "$pol" =~ ^[0-9]+$ ]]; then
+    awk "BEGIN{exit !(${prom_policy:-0} >= 1)}" || fail "Prometheus shows no policy version while the robot drives v$pol"
+fi
+kv prom_targets_up "${targets_up:-0}"; kv prom_control_ticks "${ticks:-null}"
+kv prom_deadline_misses "${misses:-null}"; kv prom_control_step_p99_s "${step_p99:-null}"
+kv prom_rejected "${rejected:-null}"; kv prom_uplink_delay_s "${uplink:-null}"
+kv prom_policy_version "${prom_policy:-null}"
+
 # Nothing restarted but what the test killed: a service that dies on its own
 # (and is brought back by docker) is a failure even if everything recovers.
 unexpected=0 restarts=""
-for svc in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner; do
+for svc in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner prometheus; do
     n="$(docker inspect -f '{{.RestartCount}}' "$(cname "$svc")" 2>/dev/null || echo '?')"
     case "$svc" in learner|robot-agent|router-ward|teleop-gateway) want=1 ;; *) want=0 ;; esac
     restarts+="$svc=$n "

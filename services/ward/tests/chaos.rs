@@ -87,6 +87,9 @@ fn hospital_deployment_survives_chaos() {
         "the unsealed mode changes: {text}"
     );
     assert_eq!(s["learner_resumed"], true, "learner did not resume");
+    // The deployment's Prometheus scrapes every service again after the faults.
+    assert_eq!(s["prom_targets_up"], 5, "Prometheus targets: {text}");
+    assert!(num("prom_control_ticks") > 0.0, "{text}");
     assert!(num("experience_numbered") > 0.0);
     assert!(
         num("experience_received") >= num("experience_numbered")
