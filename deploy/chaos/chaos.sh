@@ -521,9 +521,9 @@ until [[ "$(promq 'count(up{job="ward"} == 1)')" == 5 ]]; do
 done
 targets_up="$(promq 'count(up{job="ward"} == 1)')"
 ticks="$(promq 'sum(ward_control_step_duration_seconds_count)')"
-misses="$(promq 'sum(ward_control_deadline_misses_total)')"
+misses="$(promq 'sum(ward_control_deadline_misses_total) or vector(0)')"
 step_p99="$(promq 'histogram_quantile(0.99, sum by (le) (rate(ward_control_step_duration_seconds_bucket[2m])))')"
-rejected="$(promq 'sum(ward_messages_rejected_total)')"
+rejected="$(promq 'sum(ward_messages_rejected_total) or vector(0)')"
 uplink="$(promq 'max(ward_uplink_delay_seconds)')"
 prom_policy="$(promq 'max(ward_policy_version)')"
 say "metrics (Prometheus): scrape targets up ${targets_up:-0} of 5; robot-agent since its restart: ${ticks:-?} control ticks, ${misses:-?} over the 0.1 s deadline, step p99 ${step_p99:-?} s (last 2 min); messages rejected (all services, since their starts): ${rejected:-?}; uplink delay now ${uplink:-?} s; policy version ${prom_policy:-?} (telemetry: ${pol:-none})"

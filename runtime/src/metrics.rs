@@ -178,8 +178,10 @@ impl Metrics {
         self.control_step_seconds
             .get_or_create(&l)
             .observe(took.as_secs_f64());
+        // Created at the first tick, so a robot that never misses reports 0.
+        let misses = self.deadline_misses.get_or_create(&l);
         if took > period {
-            self.deadline_misses.get_or_create(&l).inc();
+            misses.inc();
         }
     }
 }

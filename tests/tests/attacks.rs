@@ -117,8 +117,15 @@ impl Intruder {
         self.heard.lock().expect("heard").tel.clone()
     }
 
+    /// Puts `bytes` on `key`, waiting for room rather than dropping: a burst
+    /// of multi-megabyte payloads must reach the services to be counted
+    /// (zenoh's default for a put drops under congestion).
     async fn put(&self, key: &str, bytes: Vec<u8>) {
-        self.session.put(key, bytes).await.expect("put");
+        self.session
+            .put(key, bytes)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .await
+            .expect("put");
     }
 
     async fn estop(&mut self, engaged: bool, issued_at_s: f64, seal_with: Option<&SealKey>) {

@@ -128,6 +128,9 @@ async fn the_metrics_pass_promtool_and_show_the_ticks_the_delay_and_the_requests
     let ticks = sample(&text, "ward_control_step_duration_seconds_count", &r1)
         .expect("control step histogram");
     assert!(ticks >= 50.0, "{ticks} control ticks timed\n{text}");
+    let misses = sample(&text, "ward_control_deadline_misses_total", &r1)
+        .expect("deadline misses reported from the first tick, 0 or more");
+    eprintln!("{ticks} control ticks, {misses} over the 0.1 s deadline");
     let hw = sample(
         &text,
         "ward_messages_received_total",
