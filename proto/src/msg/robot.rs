@@ -106,9 +106,8 @@ pub struct Arbitration {
     pub command_miss: Option<f64>,
     /// Share of samples (0…1) the model missed.
     pub model_miss: Option<f64>,
-    /// The model corrected by the newest command's residual against it (a
-    /// learned controller: its base) is what the robot tracks now (false
-    /// from an older robot).
+    /// The model corrected by the newest command's residual against it is
+    /// what the robot tracks now (false from an older robot).
     #[serde(default)]
     pub corrected_drives: bool,
     /// Share of samples (0…1) the corrected model missed; none: too little

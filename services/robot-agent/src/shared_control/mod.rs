@@ -16,8 +16,7 @@
 //! through the delayed measurement: the model now, plus how far the
 //! operator's command stood from the model when it was issued. It keeps the
 //! model's timing (a ramp the model starts, it starts now) and the hand's
-//! level (where the operator really was). A controller may name a base for
-//! the correction beside its model ([`SharedControl::reference_on`]). The candidate that more often came
+//! level (where the operator really was). The candidate that more often came
 //! within the metric's 10 cm/s ([`ERROR_MPS`]) drives; until there is enough
 //! history, the newest command drives when it arrived at most
 //! [`FRESH_GO_S`] late. (Share of samples, not the metric's own error runs:
@@ -106,9 +105,6 @@ pub const HYSTERESIS: f64 = 0.01;
 pub struct SharedControl {
     /// (robot time, the model's reference) per tick, oldest first.
     log: VecDeque<(f64, f64)>,
-    /// (robot time, the base the residual is taken against) per tick: the
-    /// model itself, or a steadier reference beside it (see [`Self::reference_on`]).
-    base_log: VecDeque<(f64, f64)>,
     /// Commands received, by issue time.
     commands: VecDeque<CommandSample>,
     now_s: Option<f64>,
@@ -258,11 +254,6 @@ impl SharedControl {
         crate::operator_pace::value_at(&self.log, t_s)
     }
 
-    /// The residual's base at `t_s` as logged, if the log covers it.
-    fn base_at(&self, t_s: f64) -> Option<f64> {
-        crate::operator_pace::value_at(&self.base_log, t_s)
-    }
-
     /// Both candidates over the window of issue time, at delay `d_s`.
     fn judge(&self, d_s: f64) -> Option<Judgement> {
         let newest = self.commands.back()?.issued_at_s;
@@ -270,17 +261,16 @@ impl SharedControl {
         let miss = |guess: f64, truth: f64| usize::from((guess - truth).abs() > ERROR_MPS);
         let mut s = newest;
         while s >= newest - JUDGE_WINDOW_S {
-            if let (Some(truth), Some(m), Some(b), Some(late), Some(b_late)) = (
+            if let (Some(truth), Some(m), Some(late), Some(m_late)) = (
                 self.command_at(s),
                 self.model_at(s),
-                self.base_at(s),
                 self.command_at(s - d_s),
-                self.base_at(s - d_s),
+                self.model_at(s - d_s),
             ) {
                 n += 1;
                 follow += miss(late, truth);
                 model += miss(m, truth);
-                corrected += miss(corrected_mps(b, late, b_late), truth);
+                corrected += miss(corrected_mps(m, late, m_late), truth);
             }
             s -= JUDGE_SAMPLE_S;
         }
@@ -297,34 +287,24 @@ impl SharedControl {
     /// drive: the newest command while it drives, the model corrected by its
     /// residual while that drives, else the model.
     pub fn reference(&mut self, t_s: f64, model_mps: f64) -> f64 {
-        self.reference_on(t_s, model_mps, model_mps)
-    }
-
-    /// Like [`Self::reference`], with the residual taken against `base_mps`
-    /// instead of the model: a controller whose model switches between two
-    /// references (a learned gain and its base) corrects the steadier one, so
-    /// that a switch is not mistaken for the operator's hand.
-    pub fn reference_on(&mut self, t_s: f64, model_mps: f64, base_mps: f64) -> f64 {
-        if t_s.is_finite() && model_mps.is_finite() && base_mps.is_finite() {
-            for (log, v) in [(&mut self.log, model_mps), (&mut self.base_log, base_mps)] {
-                log.push_back((t_s, v));
-                while log.front().is_some_and(|&(t, _)| t < t_s - KEEP_S) {
-                    log.pop_front();
-                }
+        if t_s.is_finite() && model_mps.is_finite() {
+            self.log.push_back((t_s, model_mps));
+            while self.log.front().is_some_and(|&(t, _)| t < t_s - KEEP_S) {
+                self.log.pop_front();
             }
         }
         match (self.command_driving(), self.residual_driving()) {
             (Some(v), _) => v,
-            (None, Some(r)) => (base_mps + r).max(0.0),
+            (None, Some(r)) => (model_mps + r).max(0.0),
             (None, None) => model_mps,
         }
     }
 
     /// While the corrected model drives: the newest command's residual, how
-    /// far it stood from the base when it was issued, m/s.
+    /// far it stood from the model when it was issued, m/s.
     pub fn residual_driving(&self) -> Option<f64> {
         let c = self.newest().filter(|_| self.driver == Driver::Corrected)?;
-        Some(c.v_mps - self.base_at(c.issued_at_s)?)
+        Some(c.v_mps - self.model_at(c.issued_at_s)?)
     }
 }
 

@@ -16,19 +16,6 @@ fn drive(
     model: impl Fn(f64) -> f64,
     hand: impl Fn(f64) -> f64,
 ) -> Vec<f64> {
-    drive_on(s, t0, ticks, delay_s, &model, &model, hand)
-}
-
-/// Like [`drive`], the residual taken against `base(t)`.
-fn drive_on(
-    s: &mut SharedControl,
-    t0: f64,
-    ticks: u32,
-    delay_s: f64,
-    model: impl Fn(f64) -> f64,
-    base: impl Fn(f64) -> f64,
-    hand: impl Fn(f64) -> f64,
-) -> Vec<f64> {
     let mut out = Vec::new();
     let mut sent = t0 - delay_s;
     for k in 0..ticks {
@@ -38,7 +25,7 @@ fn drive_on(
             sent += 0.1;
         }
         s.on_tick_start(t);
-        out.push(s.reference_on(t, model(t), base(t)));
+        out.push(s.reference(t, model(t)));
     }
     out
 }
@@ -103,38 +90,6 @@ fn a_hand_that_keeps_the_models_timing_at_its_own_level_is_the_corrected_model()
     let v = drive(&mut late, 0.0, 2000, 6.0, ramps, |t| ramps(t) + 0.15);
     assert_eq!(late.driver(), Driver::Model);
     assert_eq!(v[1999], ramps(199.9));
-}
-
-/// A model that switches every 4 s between the base and half of it (a
-/// learned gain its judge takes up and drops).
-fn switching(t: f64) -> f64 {
-    match (t / 4.0).floor() as i64 % 2 {
-        0 => ramps(t),
-        _ => 0.5 * ramps(t),
-    }
-}
-
-#[test]
-fn the_residual_is_taken_against_the_base_when_the_model_switches() {
-    let hand = |t: f64| ramps(t) + 0.15;
-    // Against the base, which keeps the hand's timing, the correction is exact.
-    let mut on_base = SharedControl::default();
-    let v = drive_on(&mut on_base, 0.0, 2000, 1.0, switching, ramps, hand);
-    let j = on_base.judgement().expect("judged");
-    assert!(j.corrected_miss < 0.02, "{j:?}");
-    assert_eq!(on_base.driver(), Driver::Corrected);
-    assert!(
-        (v[1999] - hand(199.9)).abs() < 0.045,
-        "the base now plus the residual: {} against {}",
-        v[1999],
-        hand(199.9)
-    );
-    // Against the switching model itself, the switches and the halved
-    // ramps show up as the operator's residual.
-    let mut on_model = SharedControl::default();
-    drive(&mut on_model, 0.0, 2000, 1.0, switching, hand);
-    let m = on_model.judgement().expect("judged");
-    assert!(m.corrected_miss > 0.3, "{m:?}");
 }
 
 #[test]

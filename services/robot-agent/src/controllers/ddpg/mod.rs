@@ -28,12 +28,9 @@
 //! newest command, as late as the link makes it now, is the better guess of
 //! what they want, the command drives instead, departures included
 //! ([`crate::shared_control`]); the steps meanwhile record the gain it
-//! amounts to. Where the base corrected by the newest command's residual
+//! amounts to. Where the model corrected by the newest command's residual
 //! misses least, that drives (departures keep the dwell schedule), and its
-//! steps record the corrected gain. The residual is taken against the base
-//! (gain 1), not against what drove: that switches between the policy's
-//! gain and the base as the gain judge flips, and a switch is not the
-//! operator's hand. Likewise, once the late commands show how this operator slows
+//! steps record the corrected gain. Likewise, once the late commands show how this operator slows
 //! for people the camera sees ([`crate::operator_people`]), that reaction
 //! caps the policy's speed, and a step it caps records the capped gain.
 //!
@@ -253,10 +250,9 @@ impl DdpgController {
             .residual_driving()
             .filter(|_| base > 0.0 && self.exploration.is_none())
         {
-            // The base corrected by the command's residual drives: record
+            // The model corrected by the command's residual drives: record
             // the gain the corrected speed amounts to.
-            let capped = self.people_cap().map_or(base, |c| c.min(base));
-            let v = (capped + r).max(0.0);
+            let v = (action_to_gain(a[0]) * base + r).max(0.0);
             a = [gain_to_action(v / base)];
         }
         let t = tick.hw.t_s;
@@ -492,10 +488,8 @@ impl SpeedController for DdpgController {
             self.judge.record(t, own, idle);
         }
         // Shared control logs what the robot drove either way (the actor reads
-        // it beside each command) and corrects the base, which does not switch
-        // with the judge; only outside training may the command drive.
-        let base_now = if base_drives { own } else { idle };
-        let shared = self.shared.reference_on(t, own, base_now);
+        // it beside each command); only outside training may the command drive.
+        let shared = self.shared.reference(t, own);
         if exploring {
             own
         } else {
