@@ -271,7 +271,7 @@ struct MessageCounters {
     by_key: HashMap<String, prometheus_client::metrics::counter::Counter>,
 }
 
-/// Keys whose counters are kept at hand; beyond, each message looks its up.
+/// Keys whose counters are kept at hand; beyond that, each message looks its counter up.
 const COUNTED_KEYS: usize = 4096;
 
 impl MessageCounters {

@@ -14,9 +14,9 @@ use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::DelayProfile;
 use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
 use ward_teleop_gateway::predict::Prediction;
+use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
 use crate::drivers::{DriverTap, Drivers};
-use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
 #[derive(Debug, Clone)]
 pub struct Trial {
