@@ -45,6 +45,51 @@ pub fn dashboard(
     (dir, dash)
 }
 
+/// `ward up`'s shape in real time: the busy ward at `delay_s` each way,
+/// `ddpg` from the policy and learner seed shipped for it, every service on
+/// its own Zenoh session and the dashboard `dash`. Returns the running
+/// platform, the switch that stops it, and the dashboard's address once it
+/// listens.
+pub async fn ward_up(
+    seed: u64,
+    delay_s: f64,
+    dash: ward_teleop_gateway::DashboardConfig,
+) -> (
+    tokio::task::JoinHandle<anyhow::Result<ward::embedded::Outcome>>,
+    tokio::sync::watch::Sender<bool>,
+    std::net::SocketAddr,
+) {
+    let bound = dash.bound.clone();
+    let mut sc = scenario(seed, ControllerKind::Ddpg, delay_s, 1.0e6);
+    let (policy, learner_seed) = ward::shipped::for_scenario(&sc.world.name)
+        .expect("manifest")
+        .expect("a policy is shipped for the busy ward");
+    sc.policy = Some(policy);
+    sc.learner_seed = Some(learner_seed);
+    sc.lockstep = false;
+    sc.duration_s = None;
+    sc.dashboard = Some(dash);
+    let (stop, rx) = tokio::sync::watch::channel(false);
+    let mesh = ward_runtime::ZenohConfig::loopback_mesh(ward::embedded::PEERS).expect("ports");
+    let platform = tokio::spawn(async move { ward::embedded::run_on(&sc, &mesh, rx, false).await });
+    let t0 = std::time::Instant::now();
+    let addr = loop {
+        assert!(
+            !platform.is_finished(),
+            "the platform stopped during start-up"
+        );
+        if let Some(a) = bound.get() {
+            break *a;
+        }
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(60),
+            "dashboard not listening"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    };
+    (platform, stop, addr)
+}
+
 /// The dashboard's API as one logged-in user: an HTTP client and the
 /// session cookie it got at login.
 pub struct DashApi {

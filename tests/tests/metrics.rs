@@ -12,12 +12,8 @@ use std::io::Write;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use tokio::sync::watch;
-use ward::embedded;
-use ward_proto::ControllerKind;
-use ward_runtime::ZenohConfig;
 use ward_teleop_gateway::control::Role;
-use ward_tests::{metric_sample as sample, metric_samples as samples, scenario};
+use ward_tests::{metric_sample as sample, metric_samples as samples};
 
 const DELAY_S: f64 = 0.5;
 
@@ -25,39 +21,12 @@ const DELAY_S: f64 = 0.5;
 async fn the_metrics_pass_promtool_and_show_the_ticks_the_delay_and_the_requests() {
     let (dir, dash) =
         ward_tests::dashboard("metrics", &[("doc", Role::Operator, "doctor-password")]);
-    let bound = dash.bound.clone();
-    let mut sc = scenario(3, ControllerKind::Ddpg, DELAY_S, 1.0e6);
-    let (policy, seed) = ward::shipped::for_scenario(&sc.world.name)
-        .expect("manifest")
-        .expect("a policy is shipped for the busy ward");
-    sc.policy = Some(policy);
-    sc.learner_seed = Some(seed);
-    sc.lockstep = false;
-    sc.duration_s = None;
-    sc.dashboard = Some(dash);
-    let (stop, rx) = watch::channel(false);
+    let (platform, stop, addr) = ward_tests::ward_up(3, DELAY_S, dash).await;
     let listener = ward::metrics_endpoint::bind("127.0.0.1:0".parse().expect("addr"))
         .await
         .expect("metrics listener");
     let metrics_at = listener.local_addr().expect("bound");
-    let endpoint = tokio::spawn(ward::metrics_endpoint::serve(listener, rx.clone()));
-    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS).expect("ports");
-    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
-    let t0 = Instant::now();
-    let addr = loop {
-        assert!(
-            !platform.is_finished(),
-            "the platform stopped during start-up"
-        );
-        if let Some(a) = bound.get() {
-            break *a;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "dashboard not listening"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    };
+    let endpoint = tokio::spawn(ward::metrics_endpoint::serve(listener, stop.subscribe()));
     let api = ward_tests::DashApi::login(format!("http://{addr}"), "doc", "doctor-password").await;
     // Until the robot reports, driving the learned policy.
     let t0 = Instant::now();

@@ -10,12 +10,7 @@
 
 use std::time::{Duration, Instant};
 
-use tokio::sync::watch;
-use ward::embedded;
-use ward_proto::ControllerKind;
-use ward_runtime::ZenohConfig;
 use ward_teleop_gateway::control::Role;
-use ward_tests::scenario;
 
 const DELAY_S: f64 = 0.5;
 /// How soon the speed set must show in the measured speed, s.
@@ -33,35 +28,8 @@ fn num(v: &serde_json::Value, path: &[&str]) -> Option<f64> {
 async fn a_speed_set_on_the_dashboard_shows_in_the_measured_speed_within_1_5_s() {
     let (dir, dash) =
         ward_tests::dashboard("fresh-cmd", &[("doc", Role::Operator, "doctor-password")]);
-    let bound = dash.bound.clone();
     // `ward up --controller ddpg --delay 0.5`: the busy ward, the shipped policy and seed.
-    let mut sc = scenario(3, ControllerKind::Ddpg, DELAY_S, 1.0e6);
-    let (policy, seed) = ward::shipped::for_scenario(&sc.world.name)
-        .expect("manifest")
-        .expect("a policy is shipped for the busy ward");
-    sc.policy = Some(policy);
-    sc.learner_seed = Some(seed);
-    sc.lockstep = false;
-    sc.duration_s = None;
-    sc.dashboard = Some(dash);
-    let (stop, rx) = watch::channel(false);
-    let mesh = ZenohConfig::loopback_mesh(embedded::PEERS).expect("ports");
-    let platform = tokio::spawn(async move { embedded::run_on(&sc, &mesh, rx, false).await });
-    let t0 = Instant::now();
-    let addr = loop {
-        assert!(
-            !platform.is_finished(),
-            "the platform stopped during start-up"
-        );
-        if let Some(a) = bound.get() {
-            break *a;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "dashboard not listening"
-        );
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    };
+    let (platform, stop, addr) = ward_tests::ward_up(3, DELAY_S, dash).await;
     let api = ward_tests::DashApi::login(format!("http://{addr}"), "doc", "doctor-password").await;
 
     // Wait for the robot to cruise on the learned policy, away from the route's ends.
