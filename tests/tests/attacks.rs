@@ -28,6 +28,7 @@ use ward_proto::{
     decode, encode, AckOutcome, Action, CommandAck, ControllerKind, EStop, Id, Keys, Mode,
     OperatorCommand, SealKey, Telemetry,
 };
+use ward_runtime::inbox::{lane_for, Lane};
 use ward_runtime::{open_session, ZenohConfig};
 use ward_teleop_gateway::control::Role;
 use ward_tests::scenario;
@@ -600,8 +601,21 @@ async fn garbage_oversize_and_nested_cbor_on_every_subscribed_key_is_refused_and
     all.dedup();
     assert!(all.len() >= 8, "too few subscribed keys found: {all:?}");
     for k in &all {
+        // On telemetry-like keys an inbox keeps only the newest sample, so a
+        // payload right behind another (or behind the services' own frames)
+        // may replace it unseen, by design: there each goes three times,
+        // spaced (the counts below are lower bounds).
+        let tries = match lane_for(k) {
+            Lane::Latest => 3,
+            _ => 1,
+        };
         for p in [&garbage, &oversize, &nested] {
-            x.put(k, p.clone()).await;
+            for _ in 0..tries {
+                x.put(k, p.clone()).await;
+                if tries > 1 {
+                    tokio::time::sleep(Duration::from_millis(150)).await;
+                }
+            }
         }
     }
     eprintln!("3 bad payloads on each of {} keys: {all:?}", all.len());
