@@ -170,18 +170,38 @@ impl Metrics {
         Metrics { registry, ..m }
     }
 
-    /// Times one control tick of `robot` against its `period`.
-    pub fn control_step(&self, robot: &str, took: Duration, period: Duration) {
+    /// `robot`'s own series, looked up once: the control tick then touches
+    /// only atomics. Created now, so a robot that never misses reports 0.
+    pub fn robot(&self, robot: &str) -> RobotMetrics {
         let l = RobotLabel {
             robot: robot.to_string(),
         };
-        self.control_step_seconds
-            .get_or_create(&l)
-            .observe(took.as_secs_f64());
-        // Created at the first tick, so a robot that never misses reports 0.
-        let misses = self.deadline_misses.get_or_create(&l);
+        RobotMetrics {
+            step_seconds: self.control_step_seconds.get_or_create_owned(&l),
+            deadline_misses: self.deadline_misses.get_or_create_owned(&l),
+            uplink_delay_seconds: self.uplink_delay_seconds.get_or_create_owned(&l),
+            policy_version: self.policy_version.get_or_create_owned(&l),
+            experience_backlog: self.experience_backlog.get_or_create_owned(&l),
+        }
+    }
+}
+
+/// One robot's series in the process's metrics.
+#[derive(Clone)]
+pub struct RobotMetrics {
+    step_seconds: Histogram,
+    deadline_misses: Counter,
+    pub uplink_delay_seconds: FloatGauge,
+    pub policy_version: Gauge,
+    pub experience_backlog: Gauge,
+}
+
+impl RobotMetrics {
+    /// Times one control tick against its `period`.
+    pub fn control_step(&self, took: Duration, period: Duration) {
+        self.step_seconds.observe(took.as_secs_f64());
         if took > period {
-            misses.inc();
+            self.deadline_misses.inc();
         }
     }
 }
@@ -222,16 +242,9 @@ mod tests {
                 key_kind: "robot_cmd",
             })
             .inc();
-        m.control_step(
-            "test-robot",
-            Duration::from_millis(150),
-            Duration::from_millis(100),
-        );
-        m.uplink_delay_seconds
-            .get_or_create(&RobotLabel {
-                robot: "test-robot".into(),
-            })
-            .set(0.5);
+        let r = m.robot("test-robot");
+        r.control_step(Duration::from_millis(150), Duration::from_millis(100));
+        r.uplink_delay_seconds.set(0.5);
         let text = encode();
         assert!(
             text.contains("# TYPE ward_messages_received_total counter"),

@@ -96,6 +96,7 @@ pub struct RobotAgent {
     /// Issue time of a speed command that arrived since the last tick, s: how
     /// late it was is measured at the next tick, as shared control does.
     arrived_issued_s: Option<f64>,
+    metrics: ward_runtime::metrics::RobotMetrics,
     pub rejections: Rejections,
     gate: Gate,
     pub ticks: u64,
@@ -146,6 +147,7 @@ impl RobotAgent {
             sight: Sight::new(&mission, &cfg),
             last_hw_s: None,
             arrived_issued_s: None,
+            metrics: ward_runtime::metrics::global().robot(cfg.robot.as_str()),
             mission,
             rejections,
             gate: Gate::default(),
@@ -319,19 +321,13 @@ impl RobotAgent {
     fn control_step(&mut self, hw: Envelope<HwState>, out: &mut Outbox) {
         let started = std::time::Instant::now();
         self.step(hw, out);
-        let m = ward_runtime::metrics::global();
-        let robot = self.cfg.robot.as_str();
-        m.control_step(robot, started.elapsed(), CONTROL_DEADLINE);
-        let label = ward_runtime::metrics::RobotLabel {
-            robot: robot.to_string(),
-        };
+        let m = &self.metrics;
+        m.control_step(started.elapsed(), CONTROL_DEADLINE);
         let version = self.controller.policy_version().unwrap_or(0);
         m.policy_version
-            .get_or_create(&label)
             .set(i64::try_from(version).unwrap_or(i64::MAX));
         if let Some(n) = self.controller.experience_backlog() {
             m.experience_backlog
-                .get_or_create(&label)
                 .set(i64::try_from(n).unwrap_or(i64::MAX));
         }
     }
@@ -348,12 +344,7 @@ impl RobotAgent {
         self.controller.on_tick_start(t, out);
         self.last_hw_s = Some(t);
         if let Some(issued) = self.arrived_issued_s.take() {
-            ward_runtime::metrics::global()
-                .uplink_delay_seconds
-                .get_or_create(&ward_runtime::metrics::RobotLabel {
-                    robot: self.cfg.robot.to_string(),
-                })
-                .set((t - issued).max(0.0));
+            self.metrics.uplink_delay_seconds.set((t - issued).max(0.0));
         }
         self.sight.on_tick(hw.pose, t);
         let est = self.odometry.update(&hw, self.cfg.model.wheel_radius_m);
