@@ -56,11 +56,28 @@ base_pid=$!
 # the corpus kept in fuzz/corpus/ (read only: new finds go to a scratch
 # folder). Needs the nightly toolchain (these machines have it) and
 # cargo-fuzz (from crates.io, installed when missing). A crash fails here.
+# Installing cargo-fuzz and building the targets (nightly, their own target
+# dir) go beside the workspace's compile: that compile leaves a core idle on
+# its long serial chains (zenoh, then our crates), and this fills it.
 cargo +nightly --version >/dev/null 2>&1 || { echo "test.sh: the nightly toolchain is missing (rustup toolchain install nightly): fuzzing needs it" >&2; exit 1; }
-command -v cargo-fuzz >/dev/null || { echo "== [${SECONDS} s] cargo install cargo-fuzz"; cargo install cargo-fuzz --locked --quiet; }
 scratch="$(mktemp -d)"
 trap 'rm -rf "$scratch" "$base_log"' EXIT
-for t in decode_wire seal_tamper json_bodies; do
+fuzz_targets=(decode_wire seal_tamper json_bodies)
+echo "== [${SECONDS} s] fuzz targets: building beside the compile"
+(
+    command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --locked --quiet
+    cd fuzz && cargo +nightly fuzz build
+) >"$scratch/fuzz-build.log" 2>&1 &
+fuzz_build_pid=$!
+echo "== [${SECONDS} s] cargo test --workspace --no-run"
+cargo test --workspace --no-run
+echo "== [${SECONDS} s] fuzz targets: waiting for their build"
+if ! wait "$fuzz_build_pid"; then
+    tail -60 "$scratch/fuzz-build.log" >&2
+    echo "test.sh: building the fuzz targets failed" >&2
+    exit 1
+fi
+for t in "${fuzz_targets[@]}"; do
     echo "== [${SECONDS} s] fuzz $t (20 s)"
     mkdir -p "$scratch/$t"
     log="$scratch/$t.log"
@@ -71,8 +88,6 @@ for t in decode_wire seal_tamper json_bodies; do
     fi
     grep -E '^stat::number_of_executed_units' "$log" || true
 done
-echo "== [${SECONDS} s] cargo test --workspace --no-run"
-cargo test --workspace --no-run
 echo "== [${SECONDS} s] base image (built meanwhile): waiting for it"
 wait "$base_pid" || echo "test.sh: the base image failed beside the compile (the chaos test tries again):"
 cat "$base_log"
