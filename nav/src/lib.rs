@@ -1,9 +1,11 @@
 //! `ward-nav`: the navigation logic of the ward robot, free of I/O apart from loading map
 //! files. Occupancy grids in the ROS map_server format, the ward's semantic layout, A*
-//! route planning, arc-length paths and the planned speed profile along the route.
+//! route planning, arc-length paths, the planned speed profile along the route and the
+//! keep-right lanes a fleet drives on.
 
 pub mod astar;
 pub mod grid;
+pub mod lanes;
 pub mod layout;
 pub mod mission;
 pub mod path;

@@ -370,3 +370,66 @@ fn mission_legs_are_95_m_and_clear_of_walls() {
         }
     }
 }
+
+#[test]
+fn a_fleet_keeps_right_and_oncoming_lanes_pass_apart() {
+    let mission = ward_nav::Mission::embedded_ward();
+    let lanes = mission.fleet_lanes();
+    let r = mission.layout.robot_radius_m;
+    let inflated = mission
+        .grid
+        .inflate(r + ward_nav::mission::PLANNING_MARGIN_M);
+    let (ab, ba) = (&lanes.legs[0].path, &lanes.legs[1].path);
+    for (leg, lane) in [ab, ba].into_iter().enumerate() {
+        let route = &mission.legs[leg].path;
+        let ratio = lane.length_m() / route.length_m();
+        assert!(
+            (0.95..1.08).contains(&ratio),
+            "leg {leg}: length ratio {ratio:.3}"
+        );
+        for (s, p) in samples(lane, 0.1) {
+            assert!(
+                !mission.grid.circle_collides(p[0], p[1], r),
+                "leg {leg}: the lane at {s:.1} m puts the robot into a wall"
+            );
+        }
+        // The planner's margin kept almost everywhere (corners may shave it).
+        let tight = samples(lane, 0.1)
+            .filter(|(_, p)| inflated.occupied_at(p[0], p[1]))
+            .count();
+        assert!(
+            tight < 20,
+            "leg {leg}: {tight} points inside the planner's margin"
+        );
+    }
+    // Along the east corridor (2.4 m wide) each direction keeps to its wall,
+    // 1.2 m or more apart centre to centre (0.6 m between two robots), but
+    // where the corridor narrows by the nurse station: there the lanes merge
+    // and the fleet takes it one robot at a time.
+    let corridor: Vec<f64> = samples(ab, 0.5)
+        .filter(|(_, p)| (30.0..70.0).contains(&p[0]) && p[1] < 11.4)
+        .map(|(_, p)| {
+            let q = ba.point_at(ba.project(p, None));
+            (p[0] - q[0]).hypot(p[1] - q[1])
+        })
+        .collect();
+    let wide = corridor.iter().filter(|&&d| d >= 1.2).count();
+    assert!(
+        corridor.len() > 50,
+        "the east corridor was sampled: {}",
+        corridor.len()
+    );
+    assert!(
+        wide * 4 >= corridor.len() * 3,
+        "lanes 1.2 m apart along {wide} of {} samples",
+        corridor.len()
+    );
+    // Each lane is to the right of its direction of travel.
+    let s = ab.project([35.0, 10.2], None);
+    let (p, th) = (ab.point_at(s), ab.heading_at(s));
+    let right = (p[0] - 35.0) * th.sin() - (p[1] - 10.2) * th.cos();
+    assert!(
+        right > 0.3,
+        "A->B lane {right:.2} m right of the corridor's middle"
+    );
+}

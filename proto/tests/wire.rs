@@ -73,6 +73,8 @@ fn messages_round_trip() {
             collisions: 0,
             min_clearance_m: 3.0,
             near_person_s: 1.5,
+            robot_collisions: 0,
+            min_robot_clearance_m: 2.0,
         }],
         people: vec![PersonTruth {
             id: 1,

@@ -165,17 +165,17 @@ impl Crowd {
         params: CrowdParams,
         rng: &mut impl Rng,
     ) -> Result<Self, CrowdError> {
-        Self::with_keep_clear(lanes, params, None, rng)
+        Self::with_keep_clear(lanes, params, &[], rng)
     }
 
-    /// Like `with_params`, but nobody starts with their centre within
-    /// `keep_clear = (centre, radius_m)` (e.g. around the robot's start pose), as
-    /// far as the lanes allow: a spawn on top of the robot is a collision no
+    /// Like `with_params`, but nobody starts with their centre within any of
+    /// `keep_clear`'s `(centre, radius_m)` (e.g. around the robots' start poses), as
+    /// far as the lanes allow: a spawn on top of a robot is a collision no
     /// controller could avoid.
     pub fn with_keep_clear(
         lanes: &[Lane],
         params: CrowdParams,
-        keep_clear: Option<([f64; 2], f64)>,
+        keep_clear: &[([f64; 2], f64)],
         rng: &mut impl Rng,
     ) -> Result<Self, CrowdError> {
         let tracks = lanes
@@ -191,10 +191,12 @@ impl Crowd {
                 // jittered within it, so people are spread out, not bunched.
                 let slice = len / f64::from(n);
                 let mut s_m = slice * (f64::from(k) + rng.random::<f64>());
-                if let Some((centre, radius_m)) = keep_clear {
+                if !keep_clear.is_empty() {
                     let blocked = |s: f64| {
                         let q = track.at(s).0;
-                        (q[0] - centre[0]).hypot(q[1] - centre[1]) < radius_m
+                        keep_clear
+                            .iter()
+                            .any(|(c, radius_m)| (q[0] - c[0]).hypot(q[1] - c[1]) < *radius_m)
                     };
                     // Bounded redraws, first within the slice, then anywhere on the lane.
                     for attempt in 0..32 {
@@ -267,12 +269,11 @@ impl Crowd {
             .collect();
     }
 
-    /// Advance by `dt_s` with the robot's centre at `robot_xy_m`.
-    pub fn step(&mut self, dt_s: f64, robot_xy_m: [f64; 2], rng: &mut impl Rng) {
+    /// Advance by `dt_s` with the robots' centres at `robots_xy_m`.
+    pub fn step(&mut self, dt_s: f64, robots_xy_m: &[[f64; 2]], rng: &mut impl Rng) {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return;
         }
-        let robot_known = robot_xy_m[0].is_finite() && robot_xy_m[1].is_finite();
         let p = self.params.clone();
         let mut vel = vec![[0.0, 0.0]; self.walkers.len()];
         for (w, v) in self.walkers.iter_mut().zip(vel.iter_mut()) {
@@ -284,12 +285,18 @@ impl Crowd {
             }
             let (pos, tangent) = track.at(w.s_m);
             let heading = [tangent[0] * w.dir, tangent[1] * w.dir];
-            // Courtesy: stop while the robot is close and in front (positive
+            // Courtesy: stop while a robot is close and in front (positive
             // projection on the walking direction). Checked before moving so
             // a person never steps toward a robot inside the range.
-            let rel = [robot_xy_m[0] - pos[0], robot_xy_m[1] - pos[1]];
-            let ahead = rel[0] * heading[0] + rel[1] * heading[1];
-            if robot_known && ahead > 0.0 && rel[0].hypot(rel[1]) <= p.courtesy_range_m {
+            let robot_in_way = robots_xy_m.iter().any(|r| {
+                let rel = [r[0] - pos[0], r[1] - pos[1]];
+                let ahead = rel[0] * heading[0] + rel[1] * heading[1];
+                r[0].is_finite()
+                    && r[1].is_finite()
+                    && ahead > 0.0
+                    && rel[0].hypot(rel[1]) <= p.courtesy_range_m
+            });
+            if robot_in_way {
                 w.waited_for_robot_s += dt_s;
                 if w.waited_for_robot_s >= p.turn_back_after_s {
                     w.dir = -w.dir;

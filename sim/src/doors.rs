@@ -152,16 +152,18 @@ impl Doors {
         &self.params
     }
 
-    /// Advance by `dt_s` with the robot at `robot_xy_m`.
-    pub fn step(&mut self, dt_s: f64, robot_xy_m: [f64; 2], rng: &mut impl Rng) {
+    /// Advance by `dt_s` with the robots at `robots_xy_m`.
+    pub fn step(&mut self, dt_s: f64, robots_xy_m: &[[f64; 2]], rng: &mut impl Rng) {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return;
         }
-        let robot_known = robot_xy_m[0].is_finite() && robot_xy_m[1].is_finite();
         let p = &self.params;
         for door in &mut self.doors {
-            let near = robot_known
-                && rect_distance_m(&door.spec.rect, robot_xy_m) <= door.spec.auto_open_range_m;
+            let near = robots_xy_m.iter().any(|r| {
+                r[0].is_finite()
+                    && r[1].is_finite()
+                    && rect_distance_m(&door.spec.rect, *r) <= door.spec.auto_open_range_m
+            });
 
             door.phase_left_s -= dt_s;
             if door.phase_left_s <= 0.0 {

@@ -176,6 +176,36 @@ impl SensorsSpec {
     }
 }
 
+/// `[fleet]`: how many robots drive in the ward and where they start. Robot
+/// `i` (0-based) starts `i × start_gap_m` along the route from A, so the
+/// fleet sets off as a convoy; each has its own scripted operator (the
+/// `[operator]` parameters, its own random draws) and its own network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetSpec {
+    pub robots: u32,
+    pub start_gap_m: f64,
+}
+
+impl Default for FleetSpec {
+    fn default() -> Self {
+        FleetSpec {
+            robots: 1,
+            start_gap_m: 8.0,
+        }
+    }
+}
+
+impl FleetSpec {
+    /// Where robot `i` starts along the route's first leg, m.
+    pub fn start_s_m(&self, i: usize) -> f64 {
+        i as f64 * self.start_gap_m
+    }
+}
+
+/// Most robots a scenario may put in one ward.
+pub const MAX_ROBOTS: u32 = 50;
+
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct File {
@@ -189,6 +219,8 @@ struct File {
     operator: OperatorParams,
     sensors: SensorsSpec,
     camera: CameraParams,
+    #[serde(default)]
+    fleet: FleetSpec,
 }
 
 /// A checked scenario.
@@ -205,6 +237,7 @@ pub struct Scenario {
     pub operator: OperatorParams,
     pub sensors: SensorsSpec,
     pub camera: CameraParams,
+    pub fleet: FleetSpec,
     /// Folder that relative map paths are read from (none: a shipped scenario).
     dir: Option<PathBuf>,
     mission: OnceLock<Arc<Mission>>,
@@ -311,12 +344,14 @@ impl Scenario {
             operator: file.operator,
             sensors: file.sensors,
             camera: file.camera,
+            fleet: file.fleet,
             dir,
             mission: OnceLock::new(),
         };
         sc.check(source_name)?;
         // Plan now: a route that cannot be planned must stop the start, not a trial.
-        sc.mission_for(source_name)?;
+        let mission = sc.mission_for(source_name)?;
+        sc.check_fleet(source_name, &mission)?;
         Ok(sc)
     }
 
@@ -406,6 +441,13 @@ impl Scenario {
             r("camera.noise_sd_at_1m_m", c.noise_sd_at_1m_m, 0.0, 0.5),
             r("camera.dropout_prob", c.dropout_prob, 0.0, 1.0),
             r("camera.period_s", c.period_s, 0.05, 10.0),
+            r(
+                "fleet.robots",
+                f64::from(self.fleet.robots),
+                1.0,
+                f64::from(MAX_ROBOTS),
+            ),
+            r("fleet.start_gap_m", self.fleet.start_gap_m, 0.7, 50.0),
         ]
     }
 
@@ -437,6 +479,22 @@ impl Scenario {
                     range: "[0, 50]".into(),
                 });
             }
+        }
+        Ok(())
+    }
+
+    /// Every robot of the fleet starts on the route's first leg.
+    pub fn check_fleet(&self, source_name: &str, mission: &Mission) -> Result<(), ScenarioError> {
+        let len_m = mission.legs[0].path.length_m();
+        let last = self.fleet.start_s_m(self.fleet.robots.max(1) as usize - 1);
+        if last > len_m {
+            return Err(ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                message: format!(
+                    "`fleet`: {} robots {} m apart need {last:.1} m of route; the route from A to B is {len_m:.1} m",
+                    self.fleet.robots, self.fleet.start_gap_m
+                ),
+            });
         }
         Ok(())
     }

@@ -51,7 +51,7 @@ fn same_seed_same_trajectory() {
         let mut out = Vec::new();
         for i in 0..2000 {
             let robot = [f64::from(i) * 0.005, 0.3];
-            c.step(DT_S, robot, &mut rng);
+            c.step(DT_S, &[robot], &mut rng);
             out.extend(c.people().iter().map(|p| p.pos_m));
         }
         out
@@ -70,7 +70,7 @@ fn counts_speeds_and_lane_membership() {
     let mut moved = [false; 5];
     let start: Vec<[f64; 2]> = c.people().iter().map(|p| p.pos_m).collect();
     for _ in 0..12_000 {
-        c.step(DT_S, [100.0, 100.0], &mut rng);
+        c.step(DT_S, &[[100.0, 100.0]], &mut rng);
         for p in c.people() {
             let li = c.lane_of(p.id).expect("lane");
             assert!(
@@ -99,13 +99,12 @@ fn person_stops_for_a_stationary_robot() {
         let mut rng = stream(seed, "crowd");
         let ls = vec![lane("l", &[[0.0, 0.0], [40.0, 0.0]], 1, 1.4)];
         let robot = [20.0, 0.0];
-        let mut c =
-            Crowd::with_keep_clear(&ls, CrowdParams::default(), Some((robot, 1.5)), &mut rng)
-                .expect("lane");
+        let mut c = Crowd::with_keep_clear(&ls, CrowdParams::default(), &[(robot, 1.5)], &mut rng)
+            .expect("lane");
         let robot_radius_m = 0.3;
         let mut min_clear = f64::INFINITY;
         for _ in 0..4000 {
-            c.step(DT_S, robot, &mut rng);
+            c.step(DT_S, &[robot], &mut rng);
             min_clear = min_clear.min(c.nearest_distance(robot) - robot_radius_m);
         }
         assert!(min_clear > 0.3, "seed {seed}: clearance {min_clear}");
@@ -122,15 +121,15 @@ fn person_ahead_waits_then_turns_back() {
     let ls = vec![lane("l", &[[0.0, 0.0], [40.0, 0.0]], 1, 1.0)];
     let mut c = Crowd::new(&ls, &mut rng).expect("lane");
     // Put the robot just ahead of the person, wherever they started.
-    c.step(DT_S, [1e3, 1e3], &mut rng);
+    c.step(DT_S, &[[1e3, 1e3]], &mut rng);
     let p = c.people()[0];
     let dir = if p.vel_mps[0] >= 0.0 { 1.0 } else { -1.0 };
     let robot = [p.pos_m[0] + dir * 1.0, 0.0];
-    c.step(DT_S, robot, &mut rng);
+    c.step(DT_S, &[robot], &mut rng);
     let stopped_at = c.people()[0].pos_m;
     assert_eq!(c.people()[0].vel_mps, [0.0, 0.0]);
     for _ in 0..20 {
-        c.step(DT_S, robot, &mut rng);
+        c.step(DT_S, &[robot], &mut rng);
     }
     assert_eq!(
         c.people()[0].pos_m,
@@ -139,7 +138,7 @@ fn person_ahead_waits_then_turns_back() {
     );
     // Eventually they give up and walk away (or a pause ends): never closer.
     for _ in 0..400 {
-        c.step(DT_S, robot, &mut rng);
+        c.step(DT_S, &[robot], &mut rng);
         let d = (c.people()[0].pos_m[0] - robot[0]).abs();
         assert!(d >= 0.999, "approached to {d}");
     }
@@ -185,7 +184,7 @@ fn invalid_lanes_are_rejected() {
     // Degenerate (zero-length) lane: people just stand there, no NaN.
     let mut c =
         Crowd::new(&[lane("dot", &[[1.0, 1.0], [1.0, 1.0]], 2, 1.0)], &mut rng).expect("dot");
-    c.step(DT_S, [0.0, 0.0], &mut rng);
+    c.step(DT_S, &[[0.0, 0.0]], &mut rng);
     assert!(c.people().iter().all(|p| p.pos_m == [1.0, 1.0]));
 }
 
@@ -199,7 +198,7 @@ fn embedded_ward_lanes_are_free_and_walkable() {
     let expected: u32 = layout.people_lanes.iter().map(|l| l.people).sum();
     assert_eq!(c.people().len() as u32, expected);
     for _ in 0..2000 {
-        c.step(DT_S, layout.start_a_m, &mut rng);
+        c.step(DT_S, &[layout.start_a_m], &mut rng);
         for p in c.people() {
             assert!(
                 !grid.occupied_at(p.pos_m[0], p.pos_m[1]),

@@ -20,7 +20,7 @@ fn closed_door(rng: &mut rand_chacha::ChaCha8Rng) -> Doors {
     assert!(d.set_target("d", false, rng));
     // Let the leaf swing shut, with the robot far away.
     for _ in 0..30 {
-        d.step(DT_S, [100.0, 100.0], rng);
+        d.step(DT_S, &[[100.0, 100.0]], rng);
     }
     d
 }
@@ -32,7 +32,7 @@ fn schedule_is_deterministic_and_alternates_within_bounds() {
         let mut d = Doors::new(&[spec("a"), spec("b")], &mut rng);
         let mut out = Vec::new();
         for _ in 0..20_000 {
-            d.step(DT_S, [100.0, 100.0], &mut rng);
+            d.step(DT_S, &[[100.0, 100.0]], &mut rng);
             out.push(d.iter().map(|(_, f)| f).collect::<Vec<_>>());
         }
         out
@@ -93,19 +93,19 @@ fn robot_waiting_two_seconds_opens_the_door() {
     let robot = [8.5, 1.2]; // 1.5 m from the leaf, inside the 2 m range
     let mut t = 0.0;
     while d.iter().next().map(|x| x.1) == Some(0.0) && t < 10.0 {
-        d.step(DT_S, robot, &mut rng);
+        d.step(DT_S, &[robot], &mut rng);
         t += DT_S;
     }
     // Opener fires at 2 s; the leaf then starts moving on the same step.
     assert!((1.9..=2.25).contains(&t), "started opening after {t} s");
     for _ in 0..25 {
-        d.step(DT_S, robot, &mut rng);
+        d.step(DT_S, &[robot], &mut rng);
     }
     assert!(!d.blocks([9.8, 1.2], 0.3), "door should be open now");
     assert_eq!(d.raycast(5.0, 1.2, 0.0, 20.0), 20.0);
     // While the robot stays near, the door never closes on it.
     for _ in 0..3000 {
-        d.step(DT_S, robot, &mut rng);
+        d.step(DT_S, &[robot], &mut rng);
         assert!(!d.blocks([9.8, 1.2], 0.3));
     }
 }
@@ -117,7 +117,7 @@ fn robot_passing_briefly_does_not_trigger_opener() {
     for i in 0..100 {
         // 1.5 s near, then away, repeatedly: the dwell timer resets.
         let robot = if i % 20 < 15 { [8.5, 1.2] } else { [0.0, 1.2] };
-        d.step(DT_S, robot, &mut rng);
+        d.step(DT_S, &[robot], &mut rng);
     }
     let g = d.get("d").expect("door");
     // Either still closed or opened by its own schedule; never by the robot.

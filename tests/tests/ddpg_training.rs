@@ -46,6 +46,7 @@ fn trained_ddpg_tracks_the_operator_better_than_spid() {
         policy: Some(policy),
         operator: Default::default(),
         separation: false,
+        robots: None,
     })
     .expect("evaluation runs");
     let spid = &r.controllers["spid"];

@@ -35,6 +35,7 @@ fn the_sweep_runs_every_controller_at_every_delay_and_plots_them() {
         policy: None,
         operator: Default::default(),
         separation: false,
+        robots: None,
     };
     let r = ward::sweep::sweep(&cfg, &[0.0, 10.0]).expect("sweep runs");
     assert_eq!(

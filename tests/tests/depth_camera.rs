@@ -46,10 +46,10 @@ fn the_agent_sees_the_wards_people_through_its_camera() {
     let (mut visible, mut found, mut reported, mut real) = (0u32, 0u32, 0u32, 0u32);
     let mut input = DriveInput::default();
     for k in 0..TICKS {
-        if let Some(scan) = world.depth_scan() {
+        if let Some(scan) = world.depth_scan(0) {
             agent.on_message(&depth_key, &encode("sim/main", k, 0.0, &scan), &mut out);
         }
-        let hw = world.hw_state();
+        let hw = world.hw_state(0);
         agent.on_message(&hw_key, &encode("sim/main", k, 0.0, &hw), &mut out);
         for o in out.drain() {
             if o.key == act_key {
@@ -64,7 +64,7 @@ fn the_agent_sees_the_wards_people_through_its_camera() {
             }
         }
         let truth = world.truth();
-        let pose = world.pose();
+        let pose = world.pose(0);
         let (c, s) = (pose.theta_rad.cos(), pose.theta_rad.sin());
         let cam_at = [pose.x_m + r_robot * c, pose.y_m + r_robot * s];
         let t = world.t_s();
@@ -112,7 +112,7 @@ fn the_agent_sees_the_wards_people_through_its_camera() {
                 real += 1;
             }
         }
-        world.step(input);
+        world.step(&[input]);
     }
     let recall = f64::from(found) / f64::from(visible.max(1));
     let precision = f64::from(real) / f64::from(reported.max(1));

@@ -57,7 +57,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
         max_updates_per_batch: 50,
         // The trial's keys: its robot trusts this learner, and it the robot.
         key: Some(sc.trust.learner_key()),
-        robots: sc.trust.trusted_robots(&sc.robot),
+        robots: sc.trust.trusted_robots(std::slice::from_ref(&sc.robot)),
     })
     .expect("learner");
     let published = learner.published.clone();

@@ -21,6 +21,17 @@ pub struct RobotTruth {
     /// Time spent so far with a person's outline within [`NEAR_PERSON_M`] of the robot's, s.
     #[serde(default)]
     pub near_person_s: f64,
+    /// Of `collisions`, the contacts with another robot.
+    #[serde(default)]
+    pub robot_collisions: u32,
+    /// Smallest distance between this robot's outline and another robot's so far, m
+    /// (1e6 while no other robot has come near, or alone in the ward).
+    #[serde(default = "clearance_none_m")]
+    pub min_robot_clearance_m: f64,
+}
+
+fn clearance_none_m() -> f64 {
+    1.0e6
 }
 
 /// What counts as near a person for [`RobotTruth::near_person_s`], m (outline to outline):
@@ -67,6 +78,7 @@ impl Message for Truth {
             check::range("omega_radps", r.omega_radps, -20.0, 20.0)?;
             check::range("min_clearance_m", r.min_clearance_m, 0.0, 1.0e6)?;
             check::range("near_person_s", r.near_person_s, 0.0, MAX_TIME_S)?;
+            check::range("min_robot_clearance_m", r.min_robot_clearance_m, 0.0, 1.0e6)?;
         }
         for p in &self.people {
             check::range("x_m", p.x_m, -MAX_COORD_M, MAX_COORD_M)?;

@@ -13,7 +13,8 @@
 //! has said (by watermark) that the tick's commands are in the network.
 
 pub mod driver;
+mod robot;
 pub mod task;
 
 pub use driver::SimSensorDriver;
-pub use task::{SimConfig, SimTask, TickRecord, Trace};
+pub use task::{SimConfig, SimRobot, SimTask, TickRecord, Trace};

@@ -1,4 +1,5 @@
-//! [`SimTask`]: world stepping, scripted operator, delay lines, lockstep protocol.
+//! [`SimTask`]: world stepping, the scripted operators, the delay lines and
+//! the lockstep protocol, for every robot of the ward.
 
 use std::sync::{Arc, Mutex};
 
@@ -8,10 +9,10 @@ use ward_runtime::{Outbox, Rejections, Task, TaskId};
 use ward_sim::camera::CameraParams;
 use ward_sim::crowd::CrowdParams;
 use ward_sim::doors::DoorParams;
-use ward_sim::dynamics::DriveInput;
-use ward_sim::{
-    DelayLine, DelayProfile, OperatorParams, Phase, ScriptedOperator, World, WorldConfig,
-};
+use ward_sim::world::RobotStart;
+use ward_sim::{DelayProfile, OperatorParams, World, WorldConfig};
+
+use crate::robot::RobotSlot;
 
 /// Ticks without an actuation after which the simulated motor driver brakes.
 pub const BODY_WATCHDOG_TICKS: u32 = 5;
@@ -19,14 +20,26 @@ pub const BODY_WATCHDOG_TICKS: u32 = 5;
 /// Service name used for liveliness and watermarks.
 pub const SERVICE: &str = "sim";
 
+/// One robot of the simulated ward: where it starts, the network between it
+/// and its operator, and the teleop gateway instance that drives it.
+#[derive(Debug, Clone)]
+pub struct SimRobot {
+    pub id: Id,
+    /// Along the route's first leg from A, m.
+    pub start_s_m: f64,
+    pub uplink: DelayProfile,
+    pub downlink: DelayProfile,
+    /// The teleop gateway instance whose watermarks gate lockstep ticks.
+    pub teleop_instance: Id,
+}
+
 #[derive(Debug, Clone)]
 pub struct SimConfig {
     pub site: Id,
     pub instance: Id,
-    pub robot: Id,
+    /// The robots, in order (at least one).
+    pub robots: Vec<SimRobot>,
     pub seed: u64,
-    pub uplink: DelayProfile,
-    pub downlink: DelayProfile,
     pub operator: OperatorParams,
     pub crowd: CrowdParams,
     pub doors: DoorParams,
@@ -35,13 +48,12 @@ pub struct SimConfig {
     pub lockstep: bool,
     /// Stop after this much simulated time.
     pub duration_s: Option<f64>,
-    /// Stop once the operator has reached this many goals (episodes of training).
+    /// Stop once the operators have reached this many goals between them
+    /// (episodes of training).
     pub stop_after_goals: Option<u32>,
-    /// The teleop gateway instance whose watermarks gate lockstep ticks.
-    pub teleop_instance: Id,
 }
 
-/// One tick of ground truth, as the metrics need it.
+/// One tick of one robot's ground truth, as the metrics need it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickRecord {
     pub tick: u64,
@@ -58,9 +70,13 @@ pub struct TickRecord {
     /// Time so far within `NEAR_PERSON_M` of a person, s.
     pub near_person_s: f64,
     pub goals_reached: u32,
+    /// Of `collisions`, those with another robot.
+    pub robot_collisions: u32,
+    /// Smallest gap to another robot so far, outline to outline, m (1e6: none came near).
+    pub robot_clearance_m: f64,
 }
 
-/// The recorded run, shared with whoever started the task.
+/// The recorded run of one robot, shared with whoever started the task.
 pub type Trace = Arc<Mutex<Vec<TickRecord>>>;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,61 +90,47 @@ pub struct SimTask {
     keys: Keys,
     cfg: SimConfig,
     world: World,
-    operator: ScriptedOperator,
-    up: DelayLine<(String, Vec<u8>)>,
-    down: DelayLine<(String, Vec<u8>)>,
+    robots: Vec<RobotSlot>,
     lock: Lock,
-    input: DriveInput,
-    /// Ticks since the last actuation arrived (real-time runs).
-    ticks_since_actuation: u32,
-    last_v_ref: f64,
-    goals: u32,
-    last_phase_dwell: bool,
-    trace: Trace,
     pub rejections: Rejections,
     done: bool,
     released: Vec<(String, Vec<u8>)>,
-    key_actuation: String,
-    teleop_sync: String,
 }
 
 impl SimTask {
     pub fn new(cfg: SimConfig, mission: Arc<Mission>) -> anyhow::Result<Self> {
         let keys = Keys::new(cfg.site.clone());
-        let mut wc = WorldConfig::new(cfg.seed, cfg.robot.clone());
+        anyhow::ensure!(!cfg.robots.is_empty(), "the sim needs at least one robot");
+        let mut wc = WorldConfig::new(cfg.seed, cfg.robots[0].id.clone());
+        wc.robots = cfg
+            .robots
+            .iter()
+            .map(|r| RobotStart {
+                id: r.id.clone(),
+                start_s_m: r.start_s_m,
+            })
+            .collect();
         wc.crowd = cfg.crowd.clone();
         wc.doors = cfg.doors.clone();
         wc.camera = cfg.camera.clone();
         let world = World::new(wc, mission.clone())?;
-        let operator = ScriptedOperator::new(cfg.operator.clone(), mission, cfg.seed);
-        let up = DelayLine::with_rng(
-            cfg.uplink.clone(),
-            ward_sim::rng::stream(cfg.seed, "netem/up"),
-        )?;
-        let down = DelayLine::with_rng(
-            cfg.downlink.clone(),
-            ward_sim::rng::stream(cfg.seed, "netem/down"),
-        )?;
+        let teleop = Id::new(ward_teleop_service_name())?;
+        let robots = cfg
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, r)| RobotSlot::new(&keys, &teleop, r, i, &cfg, mission.clone()))
+            .collect::<anyhow::Result<Vec<_>>>()?;
         let id = TaskId {
             service: Id::new(SERVICE)?,
             instance: cfg.instance.clone(),
         };
         Ok(SimTask {
-            key_actuation: keys.hw_actuation(&cfg.robot),
-            teleop_sync: keys.sync(&Id::new(ward_teleop_service_name())?, &cfg.teleop_instance),
             id,
             keys,
             world,
-            operator,
-            up,
-            down,
+            robots,
             lock: Lock::AwaitTeleop(0),
-            input: DriveInput::default(),
-            ticks_since_actuation: 0,
-            last_v_ref: 0.0,
-            goals: 0,
-            last_phase_dwell: false,
-            trace: Arc::new(Mutex::new(Vec::new())),
             rejections: Rejections::default(),
             done: false,
             released: Vec::new(),
@@ -136,105 +138,95 @@ impl SimTask {
         })
     }
 
-    /// The ground-truth trace this task records.
+    /// The first robot's ground-truth trace.
     pub fn trace(&self) -> Trace {
-        self.trace.clone()
+        self.robots[0].trace.clone()
+    }
+
+    /// Every robot's ground-truth trace, in the config's order.
+    pub fn traces(&self) -> Vec<Trace> {
+        self.robots.iter().map(|r| r.trace.clone()).collect()
     }
 
     pub fn world(&self) -> &World {
         &self.world
     }
 
+    /// The first robot's uplink counters.
     pub fn uplink_counters(&self) -> ward_sim::netem::DelayCounters {
-        self.up.counters()
+        self.robots[0].up.counters()
     }
 
-    /// Publishes this tick: truth, the operator's intent, the body's state.
+    /// Publishes this tick: truth, each operator's intent, each body's state.
     fn emit_tick(&mut self, out: &mut Outbox) {
         let t = self.world.t_s();
         let truth = self.world.truth();
-        let intent = self.operator.step(&truth);
-        let dwelling = matches!(intent.phase, Phase::Dwelling { .. });
-        if dwelling && !self.last_phase_dwell {
-            self.goals += 1;
-        }
-        self.last_phase_dwell = dwelling;
-        self.last_v_ref = intent.v_ref_mps;
-        if let Some(r) = truth.robots.first() {
-            if let Ok(mut tr) = self.trace.lock() {
-                tr.push(TickRecord {
-                    tick: truth.tick,
-                    t_s: t,
-                    x_m: r.pose.x_m,
-                    y_m: r.pose.y_m,
-                    theta_rad: r.pose.theta_rad,
-                    v_mps: r.v_mps,
-                    v_ref_mps: intent.v_ref_mps,
-                    v_plan_mps: intent.v_plan_mps,
-                    collisions: r.collisions,
-                    clearance_m: r.min_clearance_m,
-                    near_person_s: r.near_person_s,
-                    goals_reached: self.goals,
-                });
-            }
+        let mut cmds = Vec::with_capacity(self.robots.len());
+        for slot in &mut self.robots {
+            cmds.push(slot.observe(&truth));
         }
         out.publish(&self.keys.sim_truth(), t, &truth);
-        let cmd = OperatorCommand {
-            robot: self.cfg.robot.clone(),
-            operator: "script".into(),
-            issued_at_s: t,
-            action: Action::Speed {
-                v_mps: intent.v_ref_mps,
-            },
-            seal: None,
-        };
-        out.publish(&self.keys.sim_operator(&self.cfg.robot), t, &cmd);
-        // Before the body's state: the agent's tick k sees frame k.
-        if let Some(scan) = self.world.depth_scan() {
-            out.publish(&self.keys.hw_depth(&self.cfg.robot), t, &scan);
+        for (i, v_ref_mps) in cmds.into_iter().enumerate() {
+            let robot = self.robots[i].id.clone();
+            let cmd = OperatorCommand {
+                robot: robot.clone(),
+                operator: "script".into(),
+                issued_at_s: t,
+                action: Action::Speed { v_mps: v_ref_mps },
+                seal: None,
+            };
+            out.publish(&self.keys.sim_operator(&robot), t, &cmd);
+            // Before the body's state: the agent's tick k sees frame k.
+            if let Some(scan) = self.world.depth_scan(i) {
+                out.publish(&self.keys.hw_depth(&robot), t, &scan);
+            }
+            let hw = self.world.hw_state(i);
+            out.publish(&self.keys.hw_state(&robot), t, &hw);
         }
-        let hw = self.world.hw_state();
-        out.publish(&self.keys.hw_state(&self.cfg.robot), t, &hw);
     }
 
     /// Delivers whatever the network has due by now.
     fn release(&mut self, out: &mut Outbox) {
         let t = self.world.t_s();
         self.released.clear();
-        self.up.pop_due(t, &mut self.released);
-        self.down.pop_due(t, &mut self.released);
+        for slot in &mut self.robots {
+            slot.up.pop_due(t, &mut self.released);
+            slot.down.pop_due(t, &mut self.released);
+        }
         for (k, p) in self.released.drain(..) {
             out.forward(k, p);
         }
     }
 
     fn advance(&mut self) {
-        self.world.step(self.input);
+        let inputs: Vec<_> = self.robots.iter().map(|r| r.input).collect();
+        self.world.step(&inputs);
         if let Some(d) = self.cfg.duration_s {
             if self.world.t_s() >= d - 1e-9 {
                 self.done = true;
             }
         }
-        if self.cfg.stop_after_goals.is_some_and(|n| self.goals >= n) {
+        let goals: u32 = self.robots.iter().map(|r| r.goals).sum();
+        if self.cfg.stop_after_goals.is_some_and(|n| goals >= n) {
             self.done = true;
         }
     }
 
-    fn on_actuation(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
+    fn on_actuation(&mut self, i: usize, key: &str, payload: &[u8], out: &mut Outbox) {
         match decode::<Actuation>(key, payload) {
             Ok(env) => {
-                self.input = DriveInput {
-                    duty_l: env.body.duty[0],
-                    duty_r: env.body.duty[1],
-                    brake: env.body.brake,
-                };
-                self.ticks_since_actuation = 0;
+                let slot = &mut self.robots[i];
+                slot.actuate(&env.body);
                 if let Lock::AwaitActuation(k) = self.lock {
                     if self.cfg.lockstep && env.body.tick == k {
-                        self.advance();
-                        if !self.done {
-                            self.lock = Lock::AwaitTeleop(k + 1);
-                            self.emit_tick(out);
+                        slot.acted = true;
+                        if self.robots.iter().all(|r| r.acted) {
+                            self.advance();
+                            if !self.done {
+                                self.robots.iter_mut().for_each(|r| r.synced = false);
+                                self.lock = Lock::AwaitTeleop(k + 1);
+                                self.emit_tick(out);
+                            }
                         }
                     }
                 }
@@ -243,27 +235,43 @@ impl SimTask {
         }
     }
 
+    /// A teleop gateway's watermark; one gateway may drive several robots,
+    /// and its watermark speaks for all of them.
     fn on_teleop_sync(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
         match decode::<Watermark>(key, payload) {
             Ok(env) => {
-                if let Lock::AwaitTeleop(k) = self.lock {
-                    if self.cfg.lockstep && env.body.tick >= k {
-                        self.release(out);
-                        out.publish(
-                            &self.keys.sync(&self.id.service, &self.id.instance),
-                            self.world.t_s(),
-                            &Watermark {
-                                service: self.id.service.clone(),
-                                instance: self.id.instance.clone(),
-                                tick: k,
-                            },
-                        );
-                        self.lock = Lock::AwaitActuation(k);
-                    }
+                let Lock::AwaitTeleop(k) = self.lock else {
+                    return;
+                };
+                if !(self.cfg.lockstep && env.body.tick >= k) {
+                    return;
                 }
+                for r in self.robots.iter_mut().filter(|r| r.teleop_sync == key) {
+                    r.synced = true;
+                }
+                if !self.robots.iter().all(|r| r.synced) {
+                    return;
+                }
+                self.release(out);
+                out.publish(
+                    &self.keys.sync(&self.id.service, &self.id.instance),
+                    self.world.t_s(),
+                    &Watermark {
+                        service: self.id.service.clone(),
+                        instance: self.id.instance.clone(),
+                        tick: k,
+                    },
+                );
+                self.robots.iter_mut().for_each(|r| r.acted = false);
+                self.lock = Lock::AwaitActuation(k);
             }
             Err(e) => self.rejections.reject("sim", key, &e),
         }
+    }
+
+    /// The robot slot a robot-addressed key belongs to (none: no robot of ours).
+    fn slot_of(&self, robot: Option<&Id>) -> Option<usize> {
+        robot.and_then(|id| self.robots.iter().position(|r| &r.id == id))
     }
 }
 
@@ -278,14 +286,18 @@ impl Task for SimTask {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        let mut s = vec![
-            self.key_actuation.clone(),
-            self.keys.all_netem_up(),
-            self.keys.robot_telemetry(&self.cfg.robot),
-            self.keys.robot_ack(&self.cfg.robot),
-        ];
+        let mut s = vec![self.keys.all_netem_up()];
+        for r in &self.robots {
+            s.push(r.key_actuation.clone());
+            s.push(self.keys.robot_telemetry(&r.id));
+            s.push(self.keys.robot_ack(&r.id));
+        }
         if self.cfg.lockstep {
-            s.push(self.teleop_sync.clone());
+            for r in &self.robots {
+                if !s.contains(&r.teleop_sync) {
+                    s.push(r.teleop_sync.clone());
+                }
+            }
         }
         s
     }
@@ -295,23 +307,27 @@ impl Task for SimTask {
     }
 
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
-        if key == self.key_actuation {
-            return self.on_actuation(key, payload, out);
+        if let Some(i) = self.robots.iter().position(|r| r.key_actuation == key) {
+            return self.on_actuation(i, key, payload, out);
         }
-        if key == self.teleop_sync {
+        if self.robots.iter().any(|r| r.teleop_sync == key) {
             return self.on_teleop_sync(key, payload, out);
         }
         let t = self.world.t_s();
         match Keys::parse(key).map(|p| p.kind) {
             Ok(KeyKind::NetemUp { rest }) => {
                 // A network forwards bytes; it neither decodes nor judges them.
-                let _ = self
-                    .up
-                    .push(t, (self.keys.unwrap_netem(&rest), payload.to_vec()));
+                let inner = self.keys.unwrap_netem(&rest);
+                let robot = Keys::parse(&inner)
+                    .ok()
+                    .and_then(|p| p.kind.robot().cloned());
+                let i = self.slot_of(robot.as_ref()).unwrap_or(0);
+                let _ = self.robots[i].up.push(t, (inner, payload.to_vec()));
             }
-            Ok(KeyKind::RobotTelemetry { .. }) | Ok(KeyKind::RobotAck { .. }) => {
-                if let Ok(down) = self.keys.netem_down(key) {
-                    let _ = self.down.push(t, (down, payload.to_vec()));
+            Ok(kind @ (KeyKind::RobotTelemetry { .. } | KeyKind::RobotAck { .. })) => {
+                if let (Some(i), Ok(down)) = (self.slot_of(kind.robot()), self.keys.netem_down(key))
+                {
+                    let _ = self.robots[i].down.push(t, (down, payload.to_vec()));
                 }
             }
             _ => {}
@@ -334,15 +350,8 @@ impl Task for SimTask {
         if self.cfg.lockstep || self.done {
             return;
         }
-        // The motor driver's own watchdog: with no command for half a second
-        // (brain crashed, link lost) the body brakes instead of driving blind.
-        self.ticks_since_actuation = self.ticks_since_actuation.saturating_add(1);
-        if self.ticks_since_actuation > BODY_WATCHDOG_TICKS {
-            self.input = DriveInput {
-                duty_l: 0.0,
-                duty_r: 0.0,
-                brake: true,
-            };
+        for r in &mut self.robots {
+            r.watchdog();
         }
         self.advance();
         self.release(out);

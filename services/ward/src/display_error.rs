@@ -115,6 +115,8 @@ mod tests {
             clearance_m: 1.0,
             near_person_s: 0.0,
             goals_reached: 0,
+            robot_collisions: 0,
+            robot_clearance_m: 1.0e6,
         }
     }
 

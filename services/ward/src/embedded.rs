@@ -89,7 +89,7 @@ pub async fn run_with_clients(
     shutdown: watch::Receiver<bool>,
     log_status: bool,
 ) -> anyhow::Result<Outcome> {
-    let mut mesh = ZenohConfig::loopback_mesh(PEERS)?;
+    let mut mesh = ZenohConfig::loopback_mesh(peers(scenario.fleet_size()))?;
     mesh[MONITOR_PEER]
         .listen
         .extend(client_endpoints.iter().cloned());
@@ -117,8 +117,15 @@ pub fn check_free(endpoints: &[String]) -> anyhow::Result<()> {
 /// Index in the mesh of the status monitor's session (the one clients join).
 const MONITOR_PEER: usize = 4;
 
-/// Sessions `run` opens: sim, sensor gateway, teleop gateway, robot agent, status monitor, learner.
+/// Sessions `run` opens for one robot: sim, sensor gateway, teleop gateway,
+/// robot agent, status monitor, learner.
 pub const PEERS: usize = 6;
+
+/// Sessions `run` opens for a fleet of `robots`: [`PEERS`], then a teleop
+/// gateway and a robot agent for each robot after the first.
+pub fn peers(robots: usize) -> usize {
+    PEERS + 2 * robots.saturating_sub(1)
+}
 
 /// Like [`run`] on the first [`PEERS`] configs of `mesh` (a test may keep more
 /// configs of the same mesh for sessions of its own).
@@ -140,13 +147,20 @@ pub async fn run_observed(
     log_status: bool,
     observe: impl FnOnce(&Handles),
 ) -> anyhow::Result<Outcome> {
+    let fleet = scenario.fleet_size();
     anyhow::ensure!(
-        mesh.len() >= PEERS,
-        "need {PEERS} zenoh configs, got {}",
+        mesh.len() >= peers(fleet),
+        "need {} zenoh configs for {fleet} robots, got {}",
+        peers(fleet),
         mesh.len()
     );
-    let mission = scenario.world.mission();
-    let tasks = scenario.build(mission.clone())?;
+    let mut tasks = scenario.build(scenario.world.mission())?;
+    // The dashboard draws the route the robots drive (a fleet's: its lanes).
+    let mission = match fleet {
+        1 => scenario.world.mission(),
+        _ => scenario.world.mission().fleet_lanes(),
+    };
+    let others = std::mem::take(&mut tasks.others);
     let learner_task = scenario.learner()?;
     let handles = Handles {
         sim: tasks.sim.rejections.clone(),
@@ -160,13 +174,23 @@ pub async fn run_observed(
     for cfg in &mesh[..PEERS] {
         sessions.push(open_session(cfg).await?);
     }
+    let mut fleet_sessions = Vec::new();
+    for cfg in &mesh[PEERS..peers(fleet)] {
+        fleet_sessions.push(open_session(cfg).await?);
+    }
     let keys = Keys::new(scenario.site.clone());
     let main = Id::new("main")?;
-    let others = vec![
+    let teleop_service = Id::new(ward_teleop_gateway::SERVICE)?;
+    let agent_service = Id::new(ward_robot_agent::SERVICE)?;
+    let mut awaited = vec![
         keys.alive(&Id::new(ward_sensor_gateway::SERVICE)?, &main),
-        keys.alive(&Id::new(ward_teleop_gateway::SERVICE)?, &main),
-        keys.alive(&Id::new(ward_robot_agent::SERVICE)?, &scenario.robot),
+        keys.alive(&teleop_service, &main),
+        keys.alive(&agent_service, &scenario.robot),
     ];
+    for (teleop, agent) in &others {
+        awaited.push(keys.alive(&teleop_service, &teleop.id().instance));
+        awaited.push(keys.alive(&agent_service, &agent.id().instance));
+    }
     let lock = scenario.lockstep;
     let plain = RunOptions {
         lockstep: lock,
@@ -175,7 +199,7 @@ pub async fn run_observed(
     // The sim starts the clock only once every other service is listening.
     let sim_opts = RunOptions {
         lockstep: lock,
-        await_alive: others,
+        await_alive: awaited,
         settle: Duration::from_millis(300),
     };
     let (stop_tx, stop_rx) = watch::channel(false);
@@ -213,6 +237,22 @@ pub async fn run_observed(
         let o = plain.clone();
         async move { run_task(&s3, tasks.agent, o, rx).await }
     });
+    // The fleet's other robots: a teleop gateway and an agent each, on their own sessions.
+    let mut fleet_tasks = Vec::new();
+    for (k, (teleop, agent)) in others.into_iter().enumerate() {
+        let (st, sa) = (
+            fleet_sessions[2 * k].clone(),
+            fleet_sessions[2 * k + 1].clone(),
+        );
+        let (rx, o) = (stop_rx.clone(), plain.clone());
+        fleet_tasks.push(tokio::spawn(async move {
+            run_task(&st, teleop, o, rx).await.map(|_| ())
+        }));
+        let (rx, o) = (stop_rx.clone(), plain.clone());
+        fleet_tasks.push(tokio::spawn(async move {
+            run_task(&sa, agent, o, rx).await.map(|_| ())
+        }));
+    }
     let monitor = tokio::spawn({
         let rx = stop_rx.clone();
         // The robot's own view, live (the operator's copy arrives a downlink delay later).
@@ -254,9 +294,12 @@ pub async fn run_observed(
     sim_result??;
     sensors.await??;
     let agent = agent.await??;
+    for t in fleet_tasks {
+        t.await??;
+    }
     monitor.await??;
     learner.await??;
-    for s in sessions {
+    for s in sessions.into_iter().chain(fleet_sessions) {
         s.close()
             .await
             .map_err(|e| anyhow::anyhow!("close session: {e}"))?;

@@ -12,7 +12,7 @@ use ward_proto::ControllerKind;
 use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::{DelayProfile, ScenarioId};
 
-use crate::metrics::{trial_metrics, TrialMetrics};
+use crate::metrics::{fleet_metrics, TrialMetrics};
 use crate::summary::{mean_over_train_seeds, summarise};
 pub use crate::summary::{Best, ControllerReport, MinMeanMax, SpeedClass};
 use crate::train::{TrainConfig, TrainReport};
@@ -52,6 +52,8 @@ pub struct EvalConfig {
     pub operator: ward_robot_agent::config::OperatorModel,
     /// The robot keeps clear of people (`ward_robot_agent::separation`).
     pub separation: bool,
+    /// Robots in the ward (none: the scenario's `[fleet]`).
+    pub robots: Option<usize>,
 }
 
 /// `t_s,x_m,y_m,theta_rad,v_mps,v_ref_mps,v_plan_mps,collisions,clearance_m,near_person_s,goals_reached` per tick.
@@ -301,19 +303,26 @@ pub fn evaluate(
         sc.policy = arm.policy.clone();
         sc.operator = cfg.operator;
         sc.separation = cfg.separation;
+        sc.robots = cfg.robots;
         let run = sc
             .run_inproc_observed(Arc::clone(&mission), true)
             .map_err(|e| format!("{label} seed {seed} delay {delay}: {e:#}"))?;
-        let (trace, predictions) = (run.trace, run.predictions);
+        let (trace, predictions) = (run.trace.clone(), run.predictions);
         if let Some(dir) = &cfg.trace_dir {
-            let path = dir.join(format!("trace-{label}-seed{seed}.csv"));
-            if let Err(e) =
-                std::fs::create_dir_all(dir).and_then(|_| write_trace_csv(&path, &trace))
-            {
-                eprintln!("could not write {}: {e}", path.display());
+            for (i, (robot, t)) in run.fleet.iter().enumerate() {
+                // One robot: the name it has always had; a fleet: one file per robot.
+                let name = match i {
+                    0 if run.fleet.len() == 1 => format!("trace-{label}-seed{seed}.csv"),
+                    _ => format!("trace-{label}-seed{seed}-{robot}.csv"),
+                };
+                let path = dir.join(name);
+                if let Err(e) = std::fs::create_dir_all(dir).and_then(|_| write_trace_csv(&path, t))
+                {
+                    eprintln!("could not write {}: {e}", path.display());
+                }
             }
         }
-        let mut m = trial_metrics(seed, &trace);
+        let mut m = fleet_metrics(seed, &run.fleet);
         m.display_errors = crate::display_error::errors(&trace, &predictions);
         m.display = crate::display_error::DisplayError::of(&m.display_errors);
         m.drivers = run.drivers;

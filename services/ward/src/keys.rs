@@ -71,11 +71,15 @@ impl Trust {
             .clone()
             .unwrap_or_else(|| self.local[2].clone())
     }
-    /// The robots the learner trusts; one process: `robot`, with this process's key.
-    pub fn trusted_robots(&self, robot: &Id) -> BTreeMap<Id, PublicKey> {
-        self.trusted_robots
-            .clone()
-            .unwrap_or_else(|| BTreeMap::from([(robot.clone(), self.local[2].public())]))
+    /// The robots the learner trusts; one process: `robots`, each with this
+    /// process's key (the robots of one process share its one robot key).
+    pub fn trusted_robots(&self, robots: &[Id]) -> BTreeMap<Id, PublicKey> {
+        self.trusted_robots.clone().unwrap_or_else(|| {
+            robots
+                .iter()
+                .map(|r| (r.clone(), self.local[2].public()))
+                .collect()
+        })
     }
 }
 

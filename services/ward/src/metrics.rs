@@ -44,6 +44,30 @@ pub struct TrialMetrics {
     /// Who drove (evaluation runs of a controller that shares control).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub drivers: Option<crate::drivers::Drivers>,
+    /// Of `collisions`, contacts between two robots (each robot counts its own).
+    pub robot_collisions: u32,
+    /// Smallest gap between two robots' outlines, m (1e6: one robot, or none came near).
+    pub min_robot_clearance_m: f64,
+    /// A fleet trial: each robot's own figures. The fields above are then the
+    /// fleet's: the indices are the mean over robots (so they compare with
+    /// one robot's), collisions, goals and distance the totals, clearances the smallest.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub robots: Vec<RobotMetrics>,
+}
+
+/// One robot's figures in a fleet trial.
+#[derive(Debug, Clone, Default, Serialize, PartialEq)]
+pub struct RobotMetrics {
+    pub robot: String,
+    pub n_error: f64,
+    pub mean_abs_diff: f64,
+    pub std_diff: f64,
+    pub collisions: u32,
+    pub robot_collisions: u32,
+    pub goals_reached: u32,
+    pub min_clearance_m: f64,
+    pub min_robot_clearance_m: f64,
+    pub distance_m: f64,
 }
 
 /// The records sampled every 0.5 s. The sample at t = 0 is the trivial
@@ -139,6 +163,67 @@ pub fn trial_metrics(seed: u64, trace: &[TickRecord]) -> TrialMetrics {
         display: None,
         display_errors: Vec::new(),
         drivers: None,
+        robot_collisions: last.map_or(0, |r| r.robot_collisions),
+        min_robot_clearance_m: last
+            .map_or(ward_sim::world::CLEARANCE_NONE_M, |r| r.robot_clearance_m),
+        robots: Vec::new(),
+    }
+}
+
+/// A fleet trial's figures from every robot's trace (`(robot id, trace)`,
+/// in the fleet's order): each robot's, and the fleet's (see
+/// [`TrialMetrics::robots`]). One robot: exactly [`trial_metrics`].
+pub fn fleet_metrics(seed: u64, traces: &[(String, Vec<TickRecord>)]) -> TrialMetrics {
+    let per: Vec<TrialMetrics> = traces.iter().map(|(_, t)| trial_metrics(seed, t)).collect();
+    let Some(first) = per.first() else {
+        return trial_metrics(seed, &[]);
+    };
+    if per.len() == 1 {
+        return first.clone();
+    }
+    let n = per.len() as f64;
+    let avg = |f: &dyn Fn(&TrialMetrics) -> f64| per.iter().map(f).sum::<f64>() / n;
+    let avg_stats = |f: &dyn Fn(&TrialMetrics) -> Stats| Stats {
+        n_error: avg(&|t| f(t).n_error),
+        mean_abs_diff: avg(&|t| f(t).mean_abs_diff),
+        std_diff: avg(&|t| f(t).std_diff),
+        samples: per.iter().map(|t| f(t).samples).sum(),
+    };
+    let minf = |f: &dyn Fn(&TrialMetrics) -> f64| per.iter().map(f).fold(f64::INFINITY, f64::min);
+    TrialMetrics {
+        seed,
+        n_error: avg(&|t| t.n_error),
+        mean_abs_diff: avg(&|t| t.mean_abs_diff),
+        std_diff: avg(&|t| t.std_diff),
+        low_speed: avg_stats(&|t| t.low_speed),
+        high_speed: avg_stats(&|t| t.high_speed),
+        collisions: per.iter().map(|t| t.collisions).sum(),
+        goals_reached: per.iter().map(|t| t.goals_reached).sum(),
+        min_clearance_m: minf(&|t| t.min_clearance_m),
+        near_person_s: avg(&|t| t.near_person_s),
+        samples: per.iter().map(|t| t.samples).sum(),
+        distance_m: per.iter().map(|t| t.distance_m).sum(),
+        display: None,
+        display_errors: Vec::new(),
+        drivers: None,
+        robot_collisions: per.iter().map(|t| t.robot_collisions).sum(),
+        min_robot_clearance_m: minf(&|t| t.min_robot_clearance_m),
+        robots: traces
+            .iter()
+            .zip(&per)
+            .map(|((id, _), t)| RobotMetrics {
+                robot: id.clone(),
+                n_error: t.n_error,
+                mean_abs_diff: t.mean_abs_diff,
+                std_diff: t.std_diff,
+                collisions: t.collisions,
+                robot_collisions: t.robot_collisions,
+                goals_reached: t.goals_reached,
+                min_clearance_m: t.min_clearance_m,
+                min_robot_clearance_m: t.min_robot_clearance_m,
+                distance_m: t.distance_m,
+            })
+            .collect(),
     }
 }
 
@@ -209,6 +294,8 @@ mod tests {
             clearance_m: 1.0,
             near_person_s: 0.0,
             goals_reached: 0,
+            robot_collisions: 0,
+            robot_clearance_m: 1.0e6,
         }
     }
 

@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::display_error::DisplayError;
 use crate::drivers::Drivers;
-use crate::metrics::{Stats, TrialMetrics};
+use crate::metrics::{RobotMetrics, Stats, TrialMetrics};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct SpeedClass {
@@ -43,6 +43,14 @@ pub struct ControllerReport {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub drivers: Option<Drivers>,
     pub best: Best,
+    /// Total over all trials: contacts between robots (a fleet).
+    pub robot_collisions: u32,
+    /// Smallest gap between two robots over all trials, m (1e6: one robot).
+    pub min_robot_clearance_m: f64,
+    /// A fleet: each robot's figures over the trials (mean indices, total
+    /// collisions and goals, smallest clearances).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_robot: Vec<RobotMetrics>,
     pub per_trial: Vec<TrialMetrics>,
     /// The training world of the evaluated policy (one arm of a learned controller).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -110,10 +118,37 @@ pub(crate) fn summarise(per: Vec<TrialMetrics>, train_seed: Option<u64>) -> Cont
             mean_abs_diff: minf(&|t| t.mean_abs_diff),
             std_diff: minf(&|t| t.std_diff),
         },
+        robot_collisions: per.iter().map(|t| t.robot_collisions).sum(),
+        min_robot_clearance_m: minf(&|t| t.min_robot_clearance_m),
+        per_robot: per_robot(&per),
         per_trial: per,
         train_seed,
         per_train_seed: Vec::new(),
     }
+}
+
+/// Each robot's figures over the trials of a fleet (none: one robot).
+fn per_robot(per: &[TrialMetrics]) -> Vec<RobotMetrics> {
+    let robots = per.first().map_or(0, |t| t.robots.len());
+    (0..robots)
+        .map(|i| {
+            let all = || per.iter().filter_map(move |t| t.robots.get(i));
+            let minf =
+                |f: &dyn Fn(&RobotMetrics) -> f64| all().map(f).fold(f64::INFINITY, f64::min);
+            RobotMetrics {
+                robot: all().next().map(|r| r.robot.clone()).unwrap_or_default(),
+                n_error: mean(all().map(|r| r.n_error)),
+                mean_abs_diff: mean(all().map(|r| r.mean_abs_diff)),
+                std_diff: mean(all().map(|r| r.std_diff)),
+                collisions: all().map(|r| r.collisions).sum(),
+                robot_collisions: all().map(|r| r.robot_collisions).sum(),
+                goals_reached: all().map(|r| r.goals_reached).sum(),
+                min_clearance_m: minf(&|r| r.min_clearance_m),
+                min_robot_clearance_m: minf(&|r| r.min_robot_clearance_m),
+                distance_m: mean(all().map(|r| r.distance_m)),
+            }
+        })
+        .collect()
 }
 
 /// The mean over training seeds of arms evaluated once per seed: per trial
@@ -153,6 +188,12 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
                 display: None,
                 display_errors: Vec::new(),
                 drivers: None,
+                robot_collisions: all.clone().map(|t| t.robot_collisions).sum(),
+                min_robot_clearance_m: all
+                    .clone()
+                    .map(|t| t.min_robot_clearance_m)
+                    .fold(f64::INFINITY, f64::min),
+                robots: Vec::new(),
             }
         })
         .collect();
@@ -165,6 +206,12 @@ pub(crate) fn mean_over_train_seeds(per_seed: Vec<ControllerReport>) -> Controll
         std_diff: minf(&|r| r.best.std_diff),
     };
     mean.min_clearance_m = minf(&|r| r.min_clearance_m);
+    mean.min_robot_clearance_m = minf(&|r| r.min_robot_clearance_m);
+    let every_run: Vec<TrialMetrics> = per_seed
+        .iter()
+        .flat_map(|r| r.per_trial.iter().cloned())
+        .collect();
+    mean.per_robot = per_robot(&every_run);
     let displays: Option<Vec<DisplayError>> = per_seed.iter().map(|r| r.display).collect();
     mean.display = displays.and_then(|d| DisplayError::mean(&d));
     mean.drivers = Drivers::mean(per_seed.iter().filter_map(|r| r.drivers.as_ref()));

@@ -77,6 +77,7 @@ pub fn table(r: &EvalReport) -> String {
         }
     }
     s.push_str(&display_table(r));
+    s.push_str(&fleet_table(r));
     for (name, c) in &r.controllers {
         if let Some(d) = c.drivers {
             s.push_str(&format!(
@@ -86,6 +87,56 @@ pub fn table(r: &EvalReport) -> String {
         }
     }
     s.push_str(&paper_tables(r));
+    s
+}
+
+/// A fleet: each robot's figures per controller (the table above then gives
+/// the fleet's: the mean over robots of the indices, the totals of
+/// collisions and goals).
+fn fleet_table(r: &EvalReport) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    if r.controllers.values().all(|c| c.per_robot.is_empty()) {
+        return s;
+    }
+    let _ = writeln!(
+        s,
+        "\nFleet: each robot (the rows above are the fleet's: indices the mean over robots, collisions and goals the totals)"
+    );
+    let _ = writeln!(
+        s,
+        "{:<8} {:<6} {:>8} {:>8} {:>8} | {:>5} {:>9} {:>5} {:>7} {:>12} {:>8}",
+        "ctrl",
+        "robot",
+        "n_error",
+        "mean",
+        "std",
+        "coll",
+        "robot_col",
+        "goals",
+        "clear_m",
+        "robot_clr_m",
+        "dist_m"
+    );
+    for (name, c) in &r.controllers {
+        for p in &c.per_robot {
+            let _ = writeln!(
+                s,
+                "{:<8} {:<6} {:>8.3} {:>8.3} {:>8.3} | {:>5} {:>9} {:>5} {:>7.2} {:>12.2} {:>8.0}",
+                name,
+                p.robot,
+                p.n_error,
+                p.mean_abs_diff,
+                p.std_diff,
+                p.collisions,
+                p.robot_collisions,
+                p.goals_reached,
+                p.min_clearance_m,
+                p.min_robot_clearance_m,
+                p.distance_m
+            );
+        }
+    }
     s
 }
 

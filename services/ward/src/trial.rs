@@ -59,6 +59,8 @@ pub struct Trial {
     pub separation: bool,
     /// Who seals what, and whom each service trusts ([`crate::keys::Trust`]).
     pub trust: crate::keys::Trust,
+    /// Robots in the ward (none: the scenario's `[fleet]`).
+    pub robots: Option<usize>,
 }
 
 impl Trial {
@@ -87,6 +89,32 @@ impl Trial {
             operator: Default::default(),
             separation: false,
             trust: crate::keys::Trust::default(),
+            robots: None,
+        }
+    }
+
+    /// How many robots drive in this trial.
+    pub fn fleet_size(&self) -> usize {
+        self.robots
+            .unwrap_or(self.world.fleet.robots as usize)
+            .max(1)
+    }
+
+    /// The fleet's robot ids: `robot` first, then `r2`, `r3`, …
+    pub fn fleet_ids(&self) -> anyhow::Result<Vec<Id>> {
+        let mut ids = vec![self.robot.clone()];
+        for i in 1..self.fleet_size() {
+            ids.push(Id::new(format!("r{}", i + 1))?);
+        }
+        Ok(ids)
+    }
+
+    /// The teleop gateway instance that drives robot `i`: `main` for the
+    /// first (as with one robot), the robot's id for the others.
+    fn teleop_instance(i: usize, robot: &Id) -> Id {
+        match i {
+            0 => main_id(),
+            _ => robot.clone(),
         }
     }
 
@@ -105,7 +133,7 @@ impl Trial {
             checkpoint_every_batches: 6,
             max_updates_per_batch: 100,
             key: Some(self.trust.learner_key()),
-            robots: self.trust.trusted_robots(&self.robot),
+            robots: self.trust.trusted_robots(&self.fleet_ids()?),
         })
     }
 }
@@ -113,18 +141,25 @@ impl Trial {
 pub struct Tasks {
     pub sim: SimTask,
     pub sensors: SensorGateway<SimSensorDriver>,
+    /// The first robot's teleop gateway and agent.
     pub teleop: TeleopGateway,
     pub agent: RobotAgent,
+    /// The fleet's other robots, each with its own teleop gateway and agent.
+    pub others: Vec<(TeleopGateway, RobotAgent)>,
 }
 
 impl Tasks {
-    /// The four tasks on an in-process bus, in a fixed order.
+    /// The tasks on an in-process bus, in a fixed order.
     pub fn into_bus(self) -> ward_runtime::InProc {
         let mut bus = ward_runtime::InProc::new();
         bus.add(Box::new(self.sim));
         bus.add(Box::new(self.sensors));
         bus.add(Box::new(self.teleop));
         bus.add(Box::new(self.agent));
+        for (teleop, agent) in self.others {
+            bus.add(Box::new(teleop));
+            bus.add(Box::new(agent));
+        }
         bus
     }
 }
@@ -135,16 +170,32 @@ fn main_id() -> Id {
 
 impl Trial {
     pub fn build(&self, mission: Arc<Mission>) -> anyhow::Result<Tasks> {
+        // A fleet keeps right: every robot, its operator and its dashboard
+        // work on the lanes, so that robots meeting in a corridor pass.
+        let mission = match self.fleet_size() {
+            1 => mission,
+            _ => mission.fleet_lanes(),
+        };
         // The oracle is the zero-delay operator: it reads the undelayed intent,
         // so the uplink it would have used does not matter.
+        let ids = self.fleet_ids()?;
+        let robots = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| ward_sim_service::SimRobot {
+                id: id.clone(),
+                start_s_m: self.world.fleet.start_s_m(i),
+                uplink: self.uplink.clone(),
+                downlink: self.downlink.clone(),
+                teleop_instance: Self::teleop_instance(i, id),
+            })
+            .collect();
         let sim = SimTask::new(
             SimConfig {
                 site: self.site.clone(),
                 instance: main_id(),
-                robot: self.robot.clone(),
+                robots,
                 seed: self.seed,
-                uplink: self.uplink.clone(),
-                downlink: self.downlink.clone(),
                 operator: self.world.operator.clone(),
                 crowd: self.world.people.crowd(),
                 doors: self.world.doors.params(),
@@ -152,7 +203,6 @@ impl Trial {
                 lockstep: self.lockstep,
                 duration_s: self.duration_s,
                 stop_after_goals: self.stop_after_goals,
-                teleop_instance: main_id(),
             },
             mission.clone(),
         )?;
@@ -171,32 +221,62 @@ impl Trial {
                 self.world.sensors.periods(),
             ),
         )?;
+        let mut pairs = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| self.robot_tasks(i, id, mission.clone()))
+            .collect::<anyhow::Result<Vec<_>>>()?
+            .into_iter();
+        let (teleop, agent) = pairs.next().ok_or_else(|| anyhow::anyhow!("no robot"))?;
+        Ok(Tasks {
+            sim,
+            sensors,
+            teleop,
+            agent,
+            others: pairs.collect(),
+        })
+    }
+
+    /// Robot `i`'s teleop gateway and agent.
+    fn robot_tasks(
+        &self,
+        i: usize,
+        robot: &Id,
+        mission: Arc<Mission>,
+    ) -> anyhow::Result<(TeleopGateway, RobotAgent)> {
         let teleop = TeleopGateway::new(TeleopConfig {
             site: self.site.clone(),
-            instance: main_id(),
-            robot: self.robot.clone(),
+            instance: Self::teleop_instance(i, robot),
+            robot: robot.clone(),
             via_netem: true,
             scripted: true,
             lockstep: self.lockstep,
             tick_s: ward_sim::TICK_S,
             operator_key: Some(self.trust.operator_key()),
         })?;
-        let mut acfg = AgentConfig::new(self.site.clone(), self.robot.clone(), self.controller);
+        let mut acfg = AgentConfig::new(self.site.clone(), robot.clone(), self.controller);
         acfg.spid = self.spid.clone();
         acfg.initial_policy = self.policy.clone();
-        acfg.policy_store = self.policy_store.clone();
+        // Each robot keeps its own last good policy: `policy.json`, `policy.r2.json`, …
+        acfg.policy_store = self.policy_store.as_ref().map(|p| match i {
+            0 => p.clone(),
+            _ => p.with_extension(format!("{robot}.json")),
+        });
         acfg.operator = self.operator;
         acfg.separation.enabled = self.separation;
         acfg.trusted_operators = self.trust.trusted_operators();
         acfg.trusted_learners = self.trust.trusted_learners();
         acfg.robot_key = Some(self.trust.robot_key());
-        if let Some(d) = &self.agent_state_dir {
+        if let Some(d) = self.agent_state_dir.as_ref().map(|d| match i {
+            0 => d.clone(),
+            _ => d.join(robot.as_str()),
+        }) {
             acfg.estop_store = Some(d.join("estop.json"));
             acfg.policy_store = Some(d.join("policy.json"));
             acfg.experience_spool = Some(d.join("experience"));
         }
         acfg.explore = self.explore.map(|x| ward_robot_agent::ddpg::Explore {
-            seed: self.seed ^ 0x5eed,
+            seed: (self.seed ^ 0x5eed).wrapping_add(i as u64),
             ..x
         });
         if self.lockstep {
@@ -206,12 +286,7 @@ impl Trial {
             ]);
         }
         let agent = RobotAgent::new(acfg, mission)?;
-        Ok(Tasks {
-            sim,
-            sensors,
-            teleop,
-            agent,
-        })
+        Ok((teleop, agent))
     }
 
     /// Runs the trial in-process (lockstep) and returns the ground-truth trace.
@@ -246,6 +321,8 @@ impl Trial {
             .then(|| tasks.teleop.predict_on(mission, true))
             .flatten();
         let trace = tasks.sim.trace();
+        let traces = tasks.sim.traces();
+        let ids = s.fleet_ids()?;
         let mut bus = tasks.into_bus();
         let tally = match tally {
             true => {
@@ -269,8 +346,17 @@ impl Trial {
                 .clone(),
             None => Vec::new(),
         };
+        let mut fleet = Vec::with_capacity(traces.len());
+        for (id, t) in ids.iter().zip(&traces) {
+            let t = t
+                .lock()
+                .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
+                .clone();
+            fleet.push((id.to_string(), t));
+        }
         Ok(Observed {
             trace: out,
+            fleet,
             predictions,
             drivers: tally.and_then(|t| t.drivers()),
         })
@@ -279,8 +365,10 @@ impl Trial {
 
 /// What an observed in-process run leaves behind.
 pub struct Observed {
-    /// Ground truth, tick by tick.
+    /// Ground truth, tick by tick (the first robot's).
     pub trace: Vec<ward_sim_service::TickRecord>,
+    /// Every robot's ground truth, by robot id, in the fleet's order.
+    pub fleet: Vec<(String, Vec<ward_sim_service::TickRecord>)>,
     /// The predictive display's log (empty unless asked for).
     pub predictions: Vec<Prediction>,
     /// Who drove (none: the controller reports no arbitration).

@@ -83,6 +83,7 @@ pub fn tune(
                     policy: None,
                     operator: Default::default(),
                     separation: false,
+                    robots: None,
                 })?;
                 let c = r
                     .controllers

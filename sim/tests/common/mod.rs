@@ -23,6 +23,8 @@ pub fn robot_on_path(tick: u64, t_s: f64, path: &Path, s_m: f64, v_mps: f64) -> 
             collisions: 0,
             min_clearance_m: f64::INFINITY,
             near_person_s: 0.0,
+            robot_collisions: 0,
+            min_robot_clearance_m: 1.0e6,
         }],
         people: vec![],
         doors: vec![],

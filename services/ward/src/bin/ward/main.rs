@@ -174,6 +174,7 @@ fn main() -> anyhow::Result<()> {
                 },
                 operator: a.learner.operator(),
                 separation: a.separation,
+                robots: a.robots.map(|n| n as usize),
             };
             if a.delay_sweep.is_empty() {
                 let report = eval::run(&cfg)?;
@@ -251,10 +252,15 @@ fn main() -> anyhow::Result<()> {
                         let metrics = ward::metrics_endpoint::parse_listen(&a.metrics_listen)?;
                         let mut sc = scenario(&a.common, false)?;
                         sc.dashboard = a.dash.config()?;
+                        sc.robots = a.robots.map(|n| n as usize);
                         tracing::info!(
-                            "ward up: site {} robot {} controller {} delay {} (Ctrl-C to stop)",
+                            "ward up: site {} robots {} controller {} delay {} (Ctrl-C to stop)",
                             sc.site,
-                            sc.robot,
+                            sc.fleet_ids()?
+                                .iter()
+                                .map(|r| r.as_str())
+                                .collect::<Vec<_>>()
+                                .join(","),
                             sc.controller.as_str(),
                             a.common.delay
                         );

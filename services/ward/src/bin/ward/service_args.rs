@@ -226,6 +226,12 @@ pub(crate) struct UpArgs {
     /// (`GET /metrics`); `none`: nowhere.
     #[arg(long, env = "WARD_METRICS_LISTEN", default_value = ward::metrics_endpoint::DEFAULT_LISTEN)]
     pub(crate) metrics_listen: String,
+    /// Robots in the ward (default: the scenario's `[fleet] robots`, 1 unless it
+    /// says): `r1` (the dashboard's) and `r2`, `r3`, … each with its own
+    /// teleop gateway, robot agent and Zenoh session; the one learner learns
+    /// from all of them.
+    #[arg(long, env = "WARD_ROBOTS", value_parser = clap::value_parser!(u32).range(1..=50))]
+    pub(crate) robots: Option<u32>,
 }
 
 #[derive(Args)]

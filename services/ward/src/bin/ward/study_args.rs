@@ -56,6 +56,11 @@ pub(crate) struct EvalArgs {
     /// ahead, and a stop 0.25 m short of one in the way (`SafetyConfig::ssm_*`).
     #[arg(long)]
     pub(crate) separation: bool,
+    /// Robots in the ward (default: the scenario's `[fleet] robots`, 1 unless it says);
+    /// they start `[fleet] start_gap_m` apart along the route, each with its own
+    /// operator, and the report gives each robot's figures and the fleet's.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=50))]
+    pub(crate) robots: Option<u32>,
     /// Train `ddpg` online in the loop for this many episodes (mission legs)
     /// before evaluating it (learner and robot agent as deployed, exploring).
     #[arg(long)]
