@@ -30,6 +30,7 @@ impl PolicyWeights {
             params: self.params.clone(),
             checksum: self.checksum.to_vec(),
             stats,
+            to: Vec::new(),
             seal: None,
         }
     }

@@ -58,6 +58,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
         // The trial's keys: its robot trusts this learner, and it the robot.
         key: Some(sc.trust.learner_key()),
         robots: sc.trust.trusted_robots(std::slice::from_ref(&sc.robot)),
+        rollout: None,
     })
     .expect("learner");
     let published = learner.published.clone();

@@ -40,6 +40,34 @@ async fn zenoh_lockstep_matches_inprocess_trajectory() {
     );
 }
 
+/// `ward up --robots 3`'s shape in lockstep: three teleop gateways and three
+/// agents, each on its own Zenoh session beside the sim, sensor gateway,
+/// learner and monitor, drive exactly the in-process fleet's trajectories.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_fleet_over_zenoh_matches_the_inprocess_fleet() {
+    let mut sc = scenario(5, ControllerKind::Oracle, 1.0, 60.0);
+    sc.robots = Some(3);
+    let inproc = {
+        let sc = sc.clone();
+        tokio::task::spawn_blocking(move || sc.run_inproc_observed(sc.world.mission(), false))
+            .await
+            .expect("join")
+            .expect("in-process run")
+    };
+    let (_tx, rx) = watch::channel(false);
+    let over_zenoh = tokio::time::timeout(Duration::from_secs(240), embedded::run(&sc, rx, false))
+        .await
+        .expect("the fleet's lockstep run over zenoh finishes")
+        .expect("zenoh run");
+    assert_eq!(over_zenoh.traces.len(), 3);
+    for ((robot, a), b) in inproc.fleet.iter().zip(&over_zenoh.traces) {
+        assert_eq!(a.len(), 600, "{robot}: 60 s at 10 Hz");
+        assert_eq!(a, b, "{robot}: the trajectories diverge");
+        let moved = (a[599].x_m - a[0].x_m).hypot(a[599].y_m - a[0].y_m);
+        assert!(moved > 5.0, "{robot} drove ({moved:.1} m)");
+    }
+}
+
 fn wrong_version() -> Vec<u8> {
     #[derive(serde::Serialize)]
     struct Env {

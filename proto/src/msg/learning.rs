@@ -176,6 +176,10 @@ pub struct PolicyUpdate {
     /// SHA-256 over the `ward-rl` canonical encoding of version, shapes and params.
     pub checksum: Vec<u8>,
     pub stats: TrainingStats,
+    /// The robots this version is for (a staged rollout: the canary first,
+    /// then the rest); empty: every robot. Under the seal like the rest.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub to: Vec<Id>,
     /// The learner's seal: robots take a policy from the bus only when a
     /// learner key they pin has sealed it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -187,6 +191,8 @@ impl Message for PolicyUpdate {
     const MAX_BYTES: usize = 1024 * 1024;
     fn validate(&self) -> Result<(), Invalid> {
         check::len("obs_layout", self.obs_layout.len(), MAX_LAYOUT_NAME)?;
+        check::len("to", self.to.len(), MAX_FLEET)?;
+        check::len("to", self.to.len(), MAX_FLEET)?;
         check::len("layer_sizes", self.layer_sizes.len(), 16)?;
         if self.layer_sizes.len() < 2 || self.activations.len() + 1 != self.layer_sizes.len() {
             return Err(Invalid::Bad {

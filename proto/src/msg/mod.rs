@@ -35,6 +35,8 @@ pub const MAX_TEXT: usize = 128;
 /// Most people / doors in one truth frame.
 pub const MAX_PEOPLE: usize = 256;
 pub const MAX_DOORS: usize = 64;
+/// Most robots one message may name (a fleet).
+pub const MAX_FLEET: usize = 64;
 
 /// A planar pose in the map frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

@@ -69,7 +69,7 @@ impl Message for Truth {
     const MAX_BYTES: usize = 64 * 1024;
     fn validate(&self) -> Result<(), Invalid> {
         check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
-        check::len("robots", self.robots.len(), 64)?;
+        check::len("robots", self.robots.len(), MAX_FLEET)?;
         check::len("people", self.people.len(), MAX_PEOPLE)?;
         check::len("doors", self.doors.len(), MAX_DOORS)?;
         for r in &self.robots {

@@ -5,16 +5,19 @@
 //! rewarded transitions ([`Ready`]) once the late command for the step's consequence is
 //! known; the [`Trainer`] stores them in the weighted replay buffer, runs DDPG updates and
 //! hands out versioned [`ward_rl::PolicyWeights`]; [`checkpoint`] saves and resumes it all.
-//! [`task`] puts them on the bus; the other modules touch no network.
+//! [`rollout`] stages each new version over a fleet (a canary first). [`task`] puts them
+//! on the bus; the other modules touch no network.
 
 pub mod checkpoint;
 pub mod reward;
+pub mod rollout;
 pub mod task;
 pub mod trainer;
 pub mod types;
 
 pub use checkpoint::{load, save, save_with, CheckpointError, SaveOptions};
 pub use reward::{reward, JoinerConfig, JoinerStats, RewardConfig, RewardJoiner};
+pub use rollout::{Rollout, RolloutConfig, RolloutEvent};
 pub use task::{LearnerTask, LearnerTaskConfig};
 pub use trainer::{IngestStats, LearnerConfig, LearnerError, TrainStats, Trainer};
 pub use types::{CommandSample, Ready, Step};

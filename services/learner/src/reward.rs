@@ -260,7 +260,8 @@ impl RewardJoiner {
                 if !q.covered(t_next) {
                     break; // waiting for the operator's late commands
                 }
-                let r = reward(v_next, q.v_ref_at(t_next), &cfg.reward);
+                let v_ref = q.v_ref_at(t_next);
+                let r = reward(v_next, v_ref, &cfg.reward);
                 let Some(step) = q.pop_first() else { break };
                 out.push(Ready {
                     robot: robot.clone(),
@@ -273,6 +274,7 @@ impl RewardJoiner {
                     r,
                     done: step.done,
                     v_cmps: (step.v_mps.abs() * 100.0) as f32,
+                    err_cmps: ((v_next - v_ref).abs() * 100.0) as f32,
                 });
                 self.stats.emitted += 1;
             }

@@ -15,12 +15,14 @@ use std::collections::BTreeMap;
 
 use ward_proto::{
     decode, experience_bound, ExperienceAck, ExperienceBatch, Id, Keys, PublicKey, RejectReason,
-    SealKey, TrainingStats,
+    SealKey, Telemetry, TrainingStats,
 };
+use ward_rl::PolicyWeights;
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::checkpoint;
 use crate::reward::RewardJoiner;
+use crate::rollout::{Action, Rollout, RolloutConfig, RolloutEvent};
 use crate::trainer::{layout_mismatch, LearnerConfig, Trainer};
 use crate::types::{CommandSample, Ready, Step};
 
@@ -48,6 +50,9 @@ pub struct LearnerTaskConfig {
     /// The fleet's robot keys, by robot id: a batch is taken only sealed by
     /// its own robot's key. A robot not here has its experience refused.
     pub robots: BTreeMap<Id, PublicKey>,
+    /// A staged rollout over the fleet (`robots`): each new version to the
+    /// canary first ([`crate::rollout`]); none: every version to every robot.
+    pub rollout: Option<RolloutConfig>,
 }
 
 /// How often acks are repeated without new experience, s (real-time runs).
@@ -87,6 +92,22 @@ pub struct LearnerTask {
     pub published: Counter,
     pub checkpoints: Counter,
     key_policy: String,
+    staged: Option<Staged>,
+}
+
+/// A staged rollout's state beside the decisions: the weights it moves.
+struct Staged {
+    rollout: Rollout,
+    canary: Id,
+    key_telemetry: String,
+    /// What every robot drives (rolled back to).
+    fleet: PolicyWeights,
+    /// On trial at the canary.
+    candidate: Option<PolicyWeights>,
+    /// The newest version waiting for the canary.
+    pending: Option<PolicyWeights>,
+    /// Every rollout step, in order (for the audit trail and tests).
+    pub log: Vec<RolloutEvent>,
 }
 
 impl LearnerTask {
@@ -126,7 +147,29 @@ impl LearnerTask {
             },
         };
         let keys = Keys::new(cfg.site.clone());
+        let staged = match &cfg.rollout {
+            Some(rc) => {
+                let canary = Id::new(rc.canary.clone())?;
+                anyhow::ensure!(
+                    cfg.robots.contains_key(&canary),
+                    "rollout canary {canary} is not one of the fleet's robots"
+                );
+                let fleet = trainer.policy();
+                let current = (fleet.version > 0).then_some(fleet.version);
+                Some(Staged {
+                    rollout: Rollout::new(rc.clone(), current),
+                    key_telemetry: keys.robot_telemetry(&canary),
+                    canary,
+                    fleet,
+                    candidate: None,
+                    pending: None,
+                    log: Vec::new(),
+                })
+            }
+            None => None,
+        };
         Ok(LearnerTask {
+            staged,
             id: TaskId {
                 service: Id::new(SERVICE)?,
                 instance: cfg.instance.clone(),
@@ -205,13 +248,24 @@ impl LearnerTask {
         if let Some(&(_, r, _, _)) = eps.iter().rev().find(|e| e.3 > 0) {
             self.stats.avg_reward = r;
         }
-        if let Some(w) = self.trainer.due_policy() {
-            let mut u = w.to_update(self.stats);
-            if let Some(k) = &self.cfg.key {
-                k.seal(&mut u, rand::random());
+        if let Some(st) = &mut self.staged {
+            let canary = st.canary.as_str();
+            for r in self.ready.iter().filter(|r| r.robot == canary) {
+                st.rollout.on_joined(r.t_s, f64::from(r.err_cmps));
             }
-            out.publish(&self.key_policy, stamp_s, &u);
-            self.published.inc();
+        }
+        if let Some(w) = self.trainer.due_policy() {
+            match &mut self.staged {
+                None => self.publish(&w, Vec::new(), stamp_s, out),
+                Some(st) => {
+                    let action = st.rollout.on_version(w.version, stamp_s);
+                    match action {
+                        Some(_) => st.candidate = Some(w),
+                        None => st.pending = Some(w),
+                    }
+                    self.carry_out(action, stamp_s, out);
+                }
+            }
         }
         self.batches_since_checkpoint += 1;
         if let Some(path) = self.cfg.checkpoint.clone() {
@@ -224,6 +278,97 @@ impl LearnerTask {
         } else {
             // Nothing is durable without a checkpoint: acknowledge what was received.
             self.durable = self.trainer.streams.clone();
+        }
+    }
+
+    fn publish(&mut self, w: &PolicyWeights, to: Vec<Id>, stamp_s: f64, out: &mut Outbox) {
+        let mut u = w.to_update(self.stats);
+        u.to = to;
+        if let Some(k) = &self.cfg.key {
+            k.seal(&mut u, rand::random());
+        }
+        out.publish(&self.key_policy, stamp_s, &u);
+        self.published.inc();
+    }
+
+    /// Publishes what the staged rollout decided, and logs its steps.
+    fn carry_out(&mut self, action: Option<Action>, stamp_s: f64, out: &mut Outbox) {
+        let Some(st) = &mut self.staged else { return };
+        let canary = vec![st.canary.clone()];
+        let rest: Vec<Id> = self
+            .cfg
+            .robots
+            .keys()
+            .filter(|r| **r != st.canary)
+            .cloned()
+            .collect();
+        let publish = match action {
+            None => None,
+            Some(Action::Offer { version }) => {
+                if st.candidate.as_ref().is_none_or(|c| c.version != version) {
+                    st.candidate = st.pending.take().filter(|p| p.version == version);
+                }
+                st.candidate.clone().map(|w| (w, canary))
+            }
+            Some(Action::Promote { .. }) => st.candidate.take().map(|w| {
+                st.fleet = w.clone();
+                (w, rest)
+            }),
+            Some(Action::RollBack { .. }) => {
+                st.candidate = None;
+                let back = self.trainer.relabel(&st.fleet);
+                st.fleet = back.clone();
+                Some((back, canary))
+            }
+        };
+        let events = st.rollout.drain_events();
+        for e in &events {
+            tracing::info!(
+                target: "ward::rollout",
+                version = e.version,
+                robot = %e.robot,
+                step = e.kind,
+                "{}",
+                e.detail
+            );
+        }
+        st.log.extend(events);
+        if let Some((w, to)) = publish {
+            if !to.is_empty() {
+                self.publish(&w, to, stamp_s, out);
+            }
+        }
+    }
+
+    /// Every staged-rollout step so far (none without a rollout).
+    pub fn rollout_log(&self) -> &[RolloutEvent] {
+        self.staged.as_ref().map_or(&[], |s| &s.log)
+    }
+
+    /// The version every robot drives and the one on trial at the canary.
+    pub fn rollout_state(&self) -> Option<(Option<u64>, Option<u64>)> {
+        self.staged
+            .as_ref()
+            .map(|s| (s.rollout.fleet_version(), s.rollout.candidate()))
+    }
+
+    fn on_telemetry(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
+        let Some(st) = &mut self.staged else { return };
+        match decode::<Telemetry>(key, payload) {
+            Ok(env) => {
+                let t = env.body;
+                let at_end = t.route_len_m - t.route_s_m < 0.5 && t.v_mps.abs() < 0.05;
+                st.rollout.on_telemetry(
+                    t.t_s,
+                    t.policy_version,
+                    t.v_mps,
+                    t.last_cmd.map(|c| c.v_mps),
+                    t.estop || at_end,
+                );
+                let action = st.rollout.poll(t.t_s);
+                self.carry_out(action, env.stamp_s, out);
+            }
+            Err(e) => self.rejections.reject(SERVICE, key, &e),
         }
     }
 
@@ -278,10 +423,17 @@ impl Task for LearnerTask {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        vec![self.keys.all_experience()]
+        let mut s = vec![self.keys.all_experience()];
+        if let Some(st) = &self.staged {
+            s.push(st.key_telemetry.clone());
+        }
+        s
     }
 
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
+        if self.staged.as_ref().is_some_and(|s| s.key_telemetry == key) {
+            return self.on_telemetry(key, payload, out);
+        }
         match decode::<ExperienceBatch>(key, payload) {
             Ok(env) => {
                 let bound = experience_bound(&env.src, env.seq);

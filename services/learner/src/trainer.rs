@@ -362,6 +362,16 @@ impl Trainer {
         self.ddpg.policy_weights(self.version, &self.cfg.obs_layout)
     }
 
+    /// `w`'s weights again under the next version (robots only move forward:
+    /// a rollback is published as a new version of the old weights).
+    pub fn relabel(&mut self, w: &PolicyWeights) -> PolicyWeights {
+        self.version += 1;
+        let mut out = w.clone();
+        out.version = self.version;
+        out.checksum = out.compute_checksum();
+        out
+    }
+
     /// The current actor, labelled with the last published version (0 before the first);
     /// use [`Trainer::due_policy`] / [`Trainer::publish_now`] to deploy.
     pub fn policy(&self) -> PolicyWeights {

@@ -52,4 +52,8 @@ pub struct Ready {
     pub done: bool,
     /// |speed| at step k in cm/s: the speed of the replay weighting (Algorithm 1, line 10).
     pub v_cmps: f32,
+    /// |v − v_ref| at step k+1 in cm/s: the tracking error the reward is of
+    /// (what a staged rollout watches).
+    #[serde(default)]
+    pub err_cmps: f32,
 }

@@ -42,6 +42,7 @@ pub fn synth(n: usize, seed: u64) -> Vec<Ready> {
                 s2,
                 done: i % 50 == 49,
                 v_cmps: v,
+                err_cmps: 0.0,
             }
         })
         .collect()

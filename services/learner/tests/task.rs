@@ -27,6 +27,7 @@ fn task_cfg() -> LearnerTaskConfig {
         checkpoint_every_batches: 1_000,
         key: None,
         robots: [(id("r1"), robot_key().public())].into(),
+        rollout: None,
     }
 }
 

@@ -21,12 +21,18 @@ pub struct Handles {
     pub sensors: Rejections,
     pub teleop: Rejections,
     pub agent: Rejections,
+    /// The first robot's ground truth.
     pub trace: ward_sim_service::Trace,
+    /// Every robot's, in the fleet's order.
+    pub traces: Vec<ward_sim_service::Trace>,
 }
 
 /// What a finished run leaves behind.
 pub struct Outcome {
+    /// The first robot's ground truth.
     pub trace: Vec<TickRecord>,
+    /// Every robot's, in the fleet's order.
+    pub traces: Vec<Vec<TickRecord>>,
     pub handles: Handles,
     pub agent_ticks: u64,
 }
@@ -168,6 +174,7 @@ pub async fn run_observed(
         teleop: tasks.teleop.rejections.clone(),
         agent: tasks.agent.rejections.clone(),
         trace: tasks.sim.trace(),
+        traces: tasks.sim.traces(),
     };
     observe(&handles);
     let mut sessions = Vec::new();
@@ -309,8 +316,17 @@ pub async fn run_observed(
         .lock()
         .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
         .clone();
+    let mut traces = Vec::with_capacity(handles.traces.len());
+    for t in &handles.traces {
+        traces.push(
+            t.lock()
+                .map_err(|_| anyhow::anyhow!("trace lock poisoned"))?
+                .clone(),
+        );
+    }
     Ok(Outcome {
         trace,
+        traces,
         agent_ticks: agent.ticks,
         handles,
     })

@@ -61,6 +61,11 @@ pub struct Trial {
     pub trust: crate::keys::Trust,
     /// Robots in the ward (none: the scenario's `[fleet]`).
     pub robots: Option<usize>,
+    /// The learner's staged rollout starts each version at this robot
+    /// (none: the first robot of a fleet; one robot: no staging).
+    pub rollout_canary: Option<Id>,
+    /// How long the canary drives a version before the rest get it, s.
+    pub rollout_watch_s: f64,
 }
 
 impl Trial {
@@ -90,6 +95,8 @@ impl Trial {
             separation: false,
             trust: crate::keys::Trust::default(),
             robots: None,
+            rollout_canary: None,
+            rollout_watch_s: ward_learner::RolloutConfig::new("r1").watch_s,
         }
     }
 
@@ -134,7 +141,22 @@ impl Trial {
             max_updates_per_batch: 100,
             key: Some(self.trust.learner_key()),
             robots: self.trust.trusted_robots(&self.fleet_ids()?),
+            rollout: self.rollout()?,
         })
+    }
+
+    /// A fleet's staged rollout: `rollout_canary` first (default: the first
+    /// robot when there are several), watched for `rollout_watch_s`.
+    fn rollout(&self) -> anyhow::Result<Option<ward_learner::RolloutConfig>> {
+        let canary = match (&self.rollout_canary, self.fleet_size()) {
+            (Some(c), _) => c.clone(),
+            (None, 1) => return Ok(None),
+            (None, _) => self.robot.clone(),
+        };
+        Ok(Some(ward_learner::RolloutConfig {
+            watch_s: self.rollout_watch_s,
+            ..ward_learner::RolloutConfig::new(canary.as_str())
+        }))
     }
 }
 

@@ -298,6 +298,10 @@ impl DdpgController {
     }
 
     fn on_policy(&mut self, key: &str, u: &PolicyUpdate) {
+        if !u.to.is_empty() && !u.to.contains(&self.robot) {
+            // A staged rollout's version for other robots: not ours (yet).
+            return;
+        }
         match self.policy.offer_received(u) {
             Ok(v) => tracing::debug!(version = v, "policy accepted; swapping in at the next tick"),
             Err(e) => {

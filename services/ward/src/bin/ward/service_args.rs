@@ -180,6 +180,15 @@ pub(crate) struct Common {
     /// 1 m of a person ahead, a stop 0.25 m short of one in the way).
     #[arg(long, env = "WARD_SEPARATION")]
     pub(crate) separation: bool,
+    /// Learner: stage each new policy version at this robot first, and give
+    /// it to the rest of the fleet only after the canary drove it
+    /// --rollout-watch-s without a regression or a stall (default: the first
+    /// robot of a fleet; one robot: no staging).
+    #[arg(long, env = "WARD_ROLLOUT_CANARY")]
+    pub(crate) rollout_canary: Option<Id>,
+    /// Learner: how long the canary drives a new version before the rest get it, s.
+    #[arg(long, env = "WARD_ROLLOUT_WATCH_S", default_value_t = 300.0)]
+    pub(crate) rollout_watch_s: f64,
     /// Teleop gateway: the operator key (PKCS#8 PEM, `ward keys new`) that seals
     /// E-stop releases and mode changes. With neither this nor
     /// --trusted-operator-keys (`ward up`), a key is made at start and the
@@ -317,6 +326,8 @@ pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
     s.learner_checkpoint = c.learner_checkpoint.clone();
     s.agent_state_dir = c.agent_state_dir.clone();
     s.separation = c.separation;
+    s.rollout_canary = c.rollout_canary.clone();
+    s.rollout_watch_s = c.rollout_watch_s;
     let t = &mut s.trust;
     let key = |f: &Option<std::path::PathBuf>| f.as_deref().map(ward::keys::load_key).transpose();
     let folder = |d: &Option<std::path::PathBuf>, what: &str| {
