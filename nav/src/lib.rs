@@ -1,7 +1,7 @@
 //! `ward-nav`: the navigation logic of the ward robot, free of I/O apart from loading map
 //! files. Occupancy grids in the ROS map_server format, the ward's semantic layout, A*
 //! route planning, arc-length paths, the planned speed profile along the route and the
-//! keep-right lanes a fleet drives on.
+//! keep-right lanes a fleet drives on, with its traffic rule.
 
 pub mod astar;
 pub mod grid;
@@ -10,6 +10,7 @@ pub mod layout;
 pub mod mission;
 pub mod path;
 pub mod profile;
+pub mod traffic;
 
 pub use astar::{plan, PlanError};
 pub use grid::{MapError, OccupancyGrid};

@@ -11,6 +11,7 @@
 //! | `ward/<site>/robot/<robot>/hw/state` | [`crate::HwState`] |
 //! | `ward/<site>/robot/<robot>/hw/actuation` | [`crate::Actuation`] |
 //! | `ward/<site>/robot/<robot>/hw/depth` | [`crate::DepthScan`] |
+//! | `ward/<site>/robot/<robot>/hw/fleet` | [`crate::FleetView`] |
 //! | `ward/<site>/robot/<robot>/experience` | [`crate::ExperienceBatch`] |
 //! | `ward/<site>/learner/policy` | [`crate::PolicyUpdate`] |
 //! | `ward/<site>/iot/<kind>/<sensor>` | [`crate::IotReading`] |
@@ -159,6 +160,7 @@ pub enum KeyKind {
     HwState { robot: Id },
     HwActuation { robot: Id },
     HwDepth { robot: Id },
+    HwFleet { robot: Id },
     RobotExperience { robot: Id },
     LearnerPolicy,
     LearnerAck { robot: Id },
@@ -182,6 +184,7 @@ impl KeyKind {
             KeyKind::HwState { .. } => "hw_state",
             KeyKind::HwActuation { .. } => "hw_actuation",
             KeyKind::HwDepth { .. } => "hw_depth",
+            KeyKind::HwFleet { .. } => "hw_fleet",
             KeyKind::RobotExperience { .. } => "robot_experience",
             KeyKind::LearnerPolicy => "learner_policy",
             KeyKind::LearnerAck { .. } => "learner_ack",
@@ -205,6 +208,7 @@ impl KeyKind {
             | KeyKind::HwState { robot }
             | KeyKind::HwActuation { robot }
             | KeyKind::HwDepth { robot }
+            | KeyKind::HwFleet { robot }
             | KeyKind::RobotExperience { robot }
             | KeyKind::LearnerAck { robot }
             | KeyKind::SimOperator { robot } => Some(robot),
@@ -270,6 +274,9 @@ impl Keys {
     }
     pub fn hw_depth(&self, robot: &Id) -> String {
         self.robot(robot, "hw/depth")
+    }
+    pub fn hw_fleet(&self, robot: &Id) -> String {
+        self.robot(robot, "hw/fleet")
     }
     pub fn robot_experience(&self, robot: &Id) -> String {
         self.robot(robot, "experience")
@@ -381,6 +388,7 @@ impl Keys {
             ["robot", r, "hw", "state"] => KeyKind::HwState { robot: id(r)? },
             ["robot", r, "hw", "actuation"] => KeyKind::HwActuation { robot: id(r)? },
             ["robot", r, "hw", "depth"] => KeyKind::HwDepth { robot: id(r)? },
+            ["robot", r, "hw", "fleet"] => KeyKind::HwFleet { robot: id(r)? },
             ["robot", r, "experience"] => KeyKind::RobotExperience { robot: id(r)? },
             ["learner", "policy"] => KeyKind::LearnerPolicy,
             ["learner", "ack", r] => KeyKind::LearnerAck { robot: id(r)? },
@@ -457,6 +465,7 @@ mod tests {
                 KeyKind::HwActuation { robot: r.clone() },
             ),
             (k.hw_depth(&r), KeyKind::HwDepth { robot: r.clone() }),
+            (k.hw_fleet(&r), KeyKind::HwFleet { robot: r.clone() }),
             (
                 k.iot(SensorKind::Door, &id("d1")),
                 KeyKind::Iot {

@@ -46,6 +46,7 @@ pub fn lane_for(key: &str) -> Lane {
             | KeyKind::RobotAck { .. }
             | KeyKind::HwState { .. }
             | KeyKind::HwDepth { .. }
+            | KeyKind::HwFleet { .. }
             | KeyKind::HwActuation { .. },
         ) => Lane::Urgent,
         Ok(KeyKind::RobotTelemetry { .. } | KeyKind::SimTruth) => Lane::Latest,

@@ -54,7 +54,7 @@ impl Qos {
             // The camera's frames feed the same loop but rank below commands and
             // E-stops (a frame is ten times the body state's size); blocking keeps
             // lockstep runs whole.
-            Ok(KeyKind::HwDepth { .. }) => Qos {
+            Ok(KeyKind::HwDepth { .. } | KeyKind::HwFleet { .. }) => Qos {
                 priority: Priority::DataHigh,
                 express: true,
                 block: true,

@@ -124,3 +124,46 @@ impl Message for Watermark {
         }
     }
 }
+
+/// Another robot of the fleet, as the ward's fleet network reports it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetMember {
+    pub robot: Id,
+    pub pose: Pose2,
+    pub v_mps: f64,
+}
+
+/// The ward's other robots where they are now, to one robot, on
+/// `robot/<robot>/hw/fleet`, each tick before its body's state (as the
+/// fleet's local network carries their localisation: no operator delay).
+/// In simulation the sim publishes it, only with more than one robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FleetView {
+    pub robot: Id,
+    pub tick: u64,
+    pub t_s: f64,
+    pub others: Vec<FleetMember>,
+}
+
+impl Message for FleetView {
+    const KIND: &'static str = "fleet_view";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
+        check::len("others", self.others.len(), MAX_FLEET)?;
+        for o in &self.others {
+            o.pose.validate()?;
+            check::range("v_mps", o.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
+        }
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::HwFleet { robot } if *robot == self.robot => Ok(()),
+            KeyKind::HwFleet { robot } => Err(format!(
+                "fleet view for robot {} on robot {robot}'s key",
+                self.robot
+            )),
+            other => Err(format!("fleet view on a {} key", other.name())),
+        }
+    }
+}

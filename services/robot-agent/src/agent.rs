@@ -15,8 +15,8 @@ use std::sync::Arc;
 
 use ward_nav::Mission;
 use ward_proto::{
-    decode, Actuation, DecodeError, DepthScan, EStop, Envelope, HwState, Id, IotReading, KeyKind,
-    Keys, Mode, OperatorCommand, Pose2, RejectReason, SafetyLimit, SensorKind, Telemetry,
+    decode, Actuation, DecodeError, DepthScan, EStop, Envelope, FleetView, HwState, Id, IotReading,
+    KeyKind, Keys, Mode, OperatorCommand, Pose2, RejectReason, SafetyLimit, SensorKind, Telemetry,
     Watermark,
 };
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
@@ -51,6 +51,7 @@ pub const CONTROL_DEADLINE: std::time::Duration = std::time::Duration::from_mill
 struct AgentKeys {
     hw: String,
     depth: String,
+    fleet: String,
     cmd: String,
     estop: String,
     actuation: String,
@@ -97,6 +98,8 @@ pub struct RobotAgent {
     /// late it was is measured at the next tick, as shared control does.
     arrived_issued_s: Option<f64>,
     metrics: ward_runtime::metrics::RobotMetrics,
+    /// A fleet: the other robots, and the traffic rule they are kept by.
+    fleet: Option<crate::fleet::FleetAwareness>,
     pub rejections: Rejections,
     gate: Gate,
     pub ticks: u64,
@@ -124,6 +127,7 @@ impl RobotAgent {
             k: AgentKeys {
                 hw: keys.hw_state(r),
                 depth: keys.hw_depth(r),
+                fleet: keys.hw_fleet(r),
                 cmd: keys.robot_cmd(r),
                 estop: keys.robot_estop(r),
                 actuation: keys.hw_actuation(r),
@@ -148,6 +152,9 @@ impl RobotAgent {
             last_hw_s: None,
             arrived_issued_s: None,
             metrics: ward_runtime::metrics::global().robot(cfg.robot.as_str()),
+            fleet: cfg
+                .fleet
+                .then(|| crate::fleet::FleetAwareness::new(&mission)),
             mission,
             rejections,
             gate: Gate::default(),
@@ -225,6 +232,15 @@ impl RobotAgent {
         } else if key == self.k.depth {
             match decode::<DepthScan>(key, payload) {
                 Ok(env) => self.on_depth(key, env),
+                Err(e) => self.reject(key, &e),
+            }
+        } else if key == self.k.fleet && self.fleet.is_some() {
+            match decode::<FleetView>(key, payload) {
+                Ok(env) => {
+                    if let Some(f) = &mut self.fleet {
+                        f.on_view(env.body);
+                    }
+                }
                 Err(e) => self.reject(key, &e),
             }
         } else if key == self.k.estop {
@@ -378,6 +394,17 @@ impl RobotAgent {
             Mode::Manual => tick.command_mps,
             Mode::Assisted => r,
         };
+        let v_ref = match &self.fleet {
+            Some(f) => f.limit(
+                &self.cfg.robot,
+                &mission,
+                leg_index,
+                tick.s_m,
+                hw.pose,
+                v_ref,
+            ),
+            None => v_ref,
+        };
         let motion = Motion::plan(&self.cfg, &tick, &route, v_ref);
         let tracks_operator = self.controller.tracks_operator_now();
         if tracks_operator != self.tracks_operator {
@@ -493,6 +520,9 @@ impl Task for RobotAgent {
             self.k.cmd.clone(),
             self.k.estop.clone(),
         ];
+        if self.fleet.is_some() {
+            s.push(self.k.fleet.clone());
+        }
         // What it drives by; never a patient's vitals.
         s.extend(
             SensorKind::ALL

@@ -27,6 +27,9 @@ pub struct AgentConfig {
     pub perception: PerceptionConfig,
     /// Whether the people the camera tracks cap the speed ([`crate::separation`]).
     pub separation: SeparationConfig,
+    /// One of a fleet: keep the fleet's traffic rule with the other robots
+    /// reported on `hw/fleet` ([`crate::fleet`]).
+    pub fleet: bool,
     pub pursuit: PurePursuit,
     pub model: DriveModel,
     /// Lockstep: wait for these `(service, instance)` watermarks each tick.
@@ -110,6 +113,7 @@ impl AgentConfig {
             safety: SafetyConfig::default(),
             perception: PerceptionConfig::default(),
             separation: SeparationConfig::default(),
+            fleet: false,
             pursuit: PurePursuit::default(),
             model: DriveModel::default(),
             lockstep_upstreams: None,

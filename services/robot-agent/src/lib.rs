@@ -13,6 +13,7 @@ pub mod authority;
 pub mod config;
 pub mod controllers;
 pub mod drive_model;
+pub mod fleet;
 pub mod motion;
 pub mod odometry;
 pub mod operator;

@@ -4,7 +4,10 @@
 use std::sync::{Arc, Mutex};
 
 use ward_nav::Mission;
-use ward_proto::{decode, Action, Actuation, Id, KeyKind, Keys, OperatorCommand, Watermark};
+use ward_proto::{
+    decode, Action, Actuation, FleetMember, FleetView, Id, KeyKind, Keys, OperatorCommand,
+    Watermark,
+};
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
 use ward_sim::camera::CameraParams;
 use ward_sim::crowd::CrowdParams;
@@ -176,6 +179,25 @@ impl SimTask {
                 seal: None,
             };
             out.publish(&self.keys.sim_operator(&robot), t, &cmd);
+            if truth.robots.len() > 1 {
+                // The fleet's network: where the others are, before the body's state.
+                let view = FleetView {
+                    robot: robot.clone(),
+                    tick: truth.tick,
+                    t_s: t,
+                    others: truth
+                        .robots
+                        .iter()
+                        .filter(|r| r.robot != robot)
+                        .map(|r| FleetMember {
+                            robot: r.robot.clone(),
+                            pose: r.pose,
+                            v_mps: r.v_mps,
+                        })
+                        .collect(),
+                };
+                out.publish(&self.keys.hw_fleet(&robot), t, &view);
+            }
             // Before the body's state: the agent's tick k sees frame k.
             if let Some(scan) = self.world.depth_scan(i) {
                 out.publish(&self.keys.hw_depth(&robot), t, &scan);

@@ -286,6 +286,7 @@ impl Trial {
         });
         acfg.operator = self.operator;
         acfg.separation.enabled = self.separation;
+        acfg.fleet = self.fleet_size() > 1;
         acfg.trusted_operators = self.trust.trusted_operators();
         acfg.trusted_learners = self.trust.trusted_learners();
         acfg.robot_key = Some(self.trust.robot_key());

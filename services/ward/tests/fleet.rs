@@ -3,8 +3,10 @@
 //! keep-right lanes. They must share the corridor: the first to reach B
 //! turns back and meets the others head-on, so every robot finishing its
 //! legs means they passed each other, and no robot may touch another.
-//! The operators take the narrow stretches and the goal room one robot at a
-//! time; the robots follow their operators (`oracle`: no delay to model).
+//! The robots keep the fleet's traffic rule themselves, from where the
+//! fleet's network says the others are: the plan-tracking baseline (`spid`)
+//! at the operator's 30 s delay, which follows no operator's hold, still
+//! takes the narrow stretches and the goal room one robot at a time.
 
 use ward::metrics::fleet_metrics;
 use ward::trial::Trial;
@@ -13,7 +15,7 @@ use ward_sim::DelayProfile;
 
 #[test]
 fn three_robots_share_the_corridor_and_pass_without_touching() {
-    let mut t = Trial::new(11, ControllerKind::Oracle, DelayProfile::constant(1.0));
+    let mut t = Trial::new(11, ControllerKind::Spid, DelayProfile::constant(30.0));
     t.robots = Some(3);
     t.duration_s = Some(900.0);
     let run = t

@@ -22,8 +22,6 @@ use crate::rng::stream;
 
 mod fleet;
 
-pub use fleet::{END_ZONE_LATERAL_M, END_ZONE_M, FOLLOW_LATERAL_MARGIN_M, NARROW_M};
-
 /// How far ahead on the plan the operator (and the robot's planner) reads the
 /// target speed, m: at rest at the start the plan is 0, the intent is not.
 pub const PLAN_LOOKAHEAD_M: f64 = 0.25;
@@ -189,7 +187,7 @@ impl ScriptedOperator {
                 .path
                 .project(mission.layout.nurse_station_m, None)
         });
-        let narrow = [0, 1].map(|leg| fleet::narrow_stretches(&mission, leg));
+        let narrow = [0, 1].map(|leg| ward_nav::traffic::narrow_stretches(&mission, leg));
         ScriptedOperator {
             p: params,
             mission,
