@@ -188,3 +188,19 @@ fn the_readme_documents_every_key() {
         "sim/scenarios/README.md lacks {missing:?}"
     );
 }
+
+#[test]
+fn a_fleet_gives_its_robots_their_own_networks_or_is_refused_by_name() {
+    let text = "base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 3\nstart_gap_m = 8.0\ndelays = [\"1\", \"ramp:0:30:600\"]\n";
+    let s = Scenario::from_str("x.toml", text, None).expect("a fleet with delays loads");
+    assert_eq!(s.fleet.robots, 3);
+    assert_eq!(s.fleet.delay(0).map(|d| d.base.at(0.0)), Some(1.0));
+    assert_eq!(s.fleet.delay(1).map(|d| d.base.at(600.0)), Some(30.0));
+    assert!(s.fleet.delay(2).is_none(), "r3 takes the delay it is given");
+    let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 2\nstart_gap_m = 8.0\ndelays = [\"1\", \"soon\"]\n");
+    assert!(e.contains("fleet.delays[1]") && e.contains("soon"), "{e}");
+    let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 1\nstart_gap_m = 8.0\ndelays = [\"1\", \"2\"]\n");
+    assert!(e.contains("fleet.delays") && e.contains("names 2"), "{e}");
+    let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 50\nstart_gap_m = 10.0\n");
+    assert!(e.contains("fleet") && e.contains("route"), "{e}");
+}

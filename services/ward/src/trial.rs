@@ -207,8 +207,16 @@ impl Trial {
             .map(|(i, id)| ward_sim_service::SimRobot {
                 id: id.clone(),
                 start_s_m: self.world.fleet.start_s_m(i),
-                uplink: self.uplink.clone(),
-                downlink: self.downlink.clone(),
+                uplink: self
+                    .world
+                    .fleet
+                    .delay(i)
+                    .unwrap_or_else(|| self.uplink.clone()),
+                downlink: self
+                    .world
+                    .fleet
+                    .delay(i)
+                    .unwrap_or_else(|| self.downlink.clone()),
                 teleop_instance: Self::teleop_instance(i, id),
             })
             .collect();

@@ -354,6 +354,24 @@ impl Scenario {
                 ),
             });
         }
+        for (i, d) in self.fleet.delays.iter().enumerate() {
+            if let Err(e) = d.parse::<crate::DelayProfile>() {
+                return Err(ScenarioError::Invalid {
+                    source_name: source_name.to_string(),
+                    message: format!("`fleet.delays[{i}]` = {d:?}: {e}"),
+                });
+            }
+        }
+        if self.fleet.delays.len() > self.fleet.robots as usize {
+            return Err(ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                message: format!(
+                    "`fleet.delays` names {} robots; the fleet has {}",
+                    self.fleet.delays.len(),
+                    self.fleet.robots
+                ),
+            });
+        }
         Ok(())
     }
 

@@ -131,6 +131,10 @@ impl SensorsSpec {
 pub struct FleetSpec {
     pub robots: u32,
     pub start_gap_m: f64,
+    /// Robot `i`'s delay profile (the `--delay` syntax, both ways), for as
+    /// many robots as it names; the others take the delay they are given.
+    #[serde(default)]
+    pub delays: Vec<String>,
 }
 
 impl Default for FleetSpec {
@@ -138,6 +142,7 @@ impl Default for FleetSpec {
         FleetSpec {
             robots: 1,
             start_gap_m: 8.0,
+            delays: Vec::new(),
         }
     }
 }
@@ -146,6 +151,12 @@ impl FleetSpec {
     /// Where robot `i` starts along the route's first leg, m.
     pub fn start_s_m(&self, i: usize) -> f64 {
         i as f64 * self.start_gap_m
+    }
+
+    /// Robot `i`'s own delay profile, if the file gives it one (checked
+    /// when the scenario loads, so a bad one never reaches a trial).
+    pub fn delay(&self, i: usize) -> Option<crate::DelayProfile> {
+        self.delays.get(i).and_then(|d| d.parse().ok())
     }
 }
 
