@@ -108,8 +108,12 @@ async fn the_metrics_pass_promtool_and_show_the_ticks_the_delay_and_the_requests
     .expect("the robot's state messages counted");
     assert!(hw >= ticks, "{hw} body states for {ticks} ticks");
     let delay = sample(&text, "ward_uplink_delay_seconds", &r1).expect("uplink delay");
+    // A dashboard command is stamped with the gateway's simulated clock,
+    // extrapolated on the wall clock between the sim's stamps: on a loaded
+    // machine, where the sim's ticks run late, it reads up to a control tick
+    // (0.1 s) ahead, and the command then looks that much less late.
     assert!(
-        (DELAY_S - 0.05..DELAY_S + 0.5).contains(&delay),
+        (DELAY_S - 0.1..DELAY_S + 0.5).contains(&delay),
         "measured uplink delay {delay} s with {DELAY_S} s emulated"
     );
     let version = sample(&text, "ward_policy_version", &r1).expect("policy version");
