@@ -91,11 +91,15 @@ impl TrafficRule {
                 v_mps = v_mps.min(stop_within(along - 2.0 * r - self.standoff_m));
             }
         }
-        let on_leg = |o: &Other| {
-            let s = me.path.project(o.xy_m, None);
-            let q = me.path.point_at(s);
-            ((o.xy_m[0] - q[0]).hypot(o.xy_m[1] - q[1]) < END_ZONE_LATERAL_M).then_some(s)
-        };
+        // Each other robot's arc length on this leg, if it is on it (projected once).
+        let along_leg: Vec<Option<f64>> = others
+            .iter()
+            .map(|o| {
+                let s = me.path.project(o.xy_m, None);
+                let q = me.path.point_at(s);
+                ((o.xy_m[0] - q[0]).hypot(o.xy_m[1] - q[1]) < END_ZONE_LATERAL_M).then_some(s)
+            })
+            .collect();
         let len = me.path.length_m();
         for &(a, b) in me.narrow {
             if me.s_m >= a || a - me.s_m > self.look_m.max(NARROW_APPROACH_M) {
@@ -106,8 +110,8 @@ impl TrafficRule {
             // either way, or at the end, has it. Otherwise whoever is in it, or
             // nearer to it (the lower id when level), goes first.
             let dead_end = b >= len - 1e-6;
-            let yield_to = others.iter().any(|o| {
-                let Some(s) = on_leg(o) else { return false };
+            let yield_to = others.iter().zip(&along_leg).any(|(o, s)| {
+                let Some(s) = *s else { return false };
                 if dead_end {
                     return s >= a;
                 }
@@ -127,9 +131,9 @@ impl TrafficRule {
         // leaving on the next leg) has it; the others hold at its edge, or
         // where they stopped if they had overshot it.
         let zone_s = len - END_ZONE_M;
-        let taken = others
+        let taken = along_leg
             .iter()
-            .any(|o| on_leg(o).is_some_and(|s| s >= zone_s.max(me.s_m + 2.0 * r)));
+            .any(|s| s.is_some_and(|s| s >= zone_s.max(me.s_m + 2.0 * r)));
         if taken {
             v_mps = v_mps.min(stop_within(zone_s - me.s_m - self.standoff_m));
         }

@@ -204,20 +204,15 @@ impl Trial {
         let robots = ids
             .iter()
             .enumerate()
-            .map(|(i, id)| ward_sim_service::SimRobot {
-                id: id.clone(),
-                start_s_m: self.world.fleet.start_s_m(i),
-                uplink: self
-                    .world
-                    .fleet
-                    .delay(i)
-                    .unwrap_or_else(|| self.uplink.clone()),
-                downlink: self
-                    .world
-                    .fleet
-                    .delay(i)
-                    .unwrap_or_else(|| self.downlink.clone()),
-                teleop_instance: Self::teleop_instance(i, id),
+            .map(|(i, id)| {
+                let own = self.world.fleet.delay(i);
+                ward_sim_service::SimRobot {
+                    id: id.clone(),
+                    start_s_m: self.world.fleet.start_s_m(i),
+                    uplink: own.clone().unwrap_or_else(|| self.uplink.clone()),
+                    downlink: own.unwrap_or_else(|| self.downlink.clone()),
+                    teleop_instance: Self::teleop_instance(i, id),
+                }
             })
             .collect();
         let sim = SimTask::new(

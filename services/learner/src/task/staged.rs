@@ -78,13 +78,6 @@ impl LearnerTask {
     pub(super) fn carry_out(&mut self, action: Option<Action>, stamp_s: f64, out: &mut Outbox) {
         let Some(st) = &mut self.staged else { return };
         let canary = vec![st.canary.clone()];
-        let rest: Vec<Id> = self
-            .cfg
-            .robots
-            .keys()
-            .filter(|r| **r != st.canary)
-            .cloned()
-            .collect();
         let publish = match action {
             None => None,
             Some(Action::Offer { version }) => {
@@ -95,6 +88,13 @@ impl LearnerTask {
             }
             Some(Action::Promote { .. }) => st.candidate.take().map(|w| {
                 st.fleet = w.clone();
+                let rest = self
+                    .cfg
+                    .robots
+                    .keys()
+                    .filter(|r| **r != st.canary)
+                    .cloned()
+                    .collect();
                 (w, rest)
             }),
             Some(Action::RollBack { .. }) => {
