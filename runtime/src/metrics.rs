@@ -8,7 +8,8 @@
 //! key kind, times every handler and counts what an inbox turns away;
 //! [`crate::Rejections`] counts every rejection by service, key kind and
 //! reason; the robot agent times its control step, counts missed deadlines
-//! and sets its gauges; the dashboard counts and times its HTTP requests.
+//! and sets its gauges; the learner counts its transitions and updates; the
+//! dashboard counts and times its HTTP requests.
 
 use std::sync::LazyLock;
 use std::time::Duration;
@@ -80,6 +81,9 @@ pub struct Metrics {
     pub uplink_delay_seconds: Family<RobotLabel, FloatGauge>,
     pub policy_version: Family<RobotLabel, Gauge>,
     pub experience_backlog: Family<RobotLabel, Gauge>,
+    /// The learner's transitions taken in and DDPG updates made (one learner per process).
+    pub learner_transitions: Counter,
+    pub learner_updates: Counter,
     pub http_requests: Family<HttpLabels, Counter>,
     pub http_seconds: Family<RouteLabel, Histogram, fn() -> Histogram>,
 }
@@ -98,6 +102,8 @@ impl Metrics {
             uplink_delay_seconds: Family::default(),
             policy_version: Family::default(),
             experience_backlog: Family::default(),
+            learner_transitions: Counter::default(),
+            learner_updates: Counter::default(),
             http_requests: Family::default(),
             http_seconds: Family::new_with_constructor(seconds_histogram),
             registry: Registry::default(),
@@ -155,6 +161,16 @@ impl Metrics {
             "ward_experience_backlog",
             "Experience batches the robot has sent and the learner not yet acknowledged",
             m.experience_backlog.clone(),
+        );
+        r.register(
+            "ward_learner_transitions",
+            "Transitions the learner took into its replay (joined with the operator's commands)",
+            m.learner_transitions.clone(),
+        );
+        r.register(
+            "ward_learner_updates",
+            "DDPG updates the learner made",
+            m.learner_updates.clone(),
         );
         r.register(
             "ward_http_requests",

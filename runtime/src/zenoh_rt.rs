@@ -76,6 +76,29 @@ impl ZenohConfig {
             .collect())
     }
 
+    /// `n` client configs on loopback and, last, the config of the router
+    /// they all connect to (open it first: a client needs its router).
+    pub fn loopback_star(n: usize) -> anyhow::Result<Vec<ZenohConfig>> {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .context("pick a free port")?
+            .local_addr()?
+            .port();
+        let at = format!("tcp/127.0.0.1:{port}");
+        let mut v: Vec<ZenohConfig> = (0..n)
+            .map(|_| ZenohConfig {
+                mode: "client".into(),
+                connect: vec![at.clone()],
+                ..ZenohConfig::default()
+            })
+            .collect();
+        v.push(ZenohConfig {
+            mode: "router".into(),
+            listen: vec![at],
+            ..ZenohConfig::default()
+        });
+        Ok(v)
+    }
+
     fn to_zenoh(&self) -> anyhow::Result<zenoh::Config> {
         let mut c = match &self.config_file {
             Some(p) => zenoh::Config::from_file(p)

@@ -204,3 +204,35 @@ fn a_fleet_gives_its_robots_their_own_networks_or_is_refused_by_name() {
     let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 50\nstart_gap_m = 10.0\n");
     assert!(e.contains("fleet") && e.contains("route"), "{e}");
 }
+
+#[test]
+fn a_fleet_gives_its_robots_their_own_operators_over_the_operator_table_or_is_refused_by_name() {
+    let text = "base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 3\nstart_gap_m = 8.0\n\
+                operators = [{ reaction_s = 1.5 }, {}, { preference = [0.5, 0.6] }]\n";
+    let s = Scenario::from_str("x.toml", text, None).expect("a fleet with operators loads");
+    let base = Scenario::busy();
+    assert_eq!(s.operator_for(0).reaction_s, 1.5);
+    assert_eq!(
+        s.operator_for(0).preview_s,
+        base.operator.preview_s,
+        "the keys not given are the [operator] table's"
+    );
+    assert_eq!(s.operator_for(1), &base.operator);
+    assert_eq!(s.operator_for(2).preference, [0.5, 0.6]);
+    assert_eq!(s.operator_for(2).reaction_s, base.operator.reaction_s);
+    let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 2\nstart_gap_m = 8.0\noperators = [{}, { reaction_s = 9.0 }]\n");
+    assert!(
+        e.contains("fleet.operators[1].reaction_s") && e.contains('9'),
+        "{e}"
+    );
+    let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 2\nstart_gap_m = 8.0\noperators = [{ hurry = 1.0 }]\n");
+    assert!(
+        e.contains("fleet.operators[0]") && e.contains("hurry"),
+        "{e}"
+    );
+    let e = err("base = \"busy\"\nname = \"x\"\n[fleet]\nrobots = 1\nstart_gap_m = 8.0\noperators = [{}, {}]\n");
+    assert!(
+        e.contains("fleet.operators") && e.contains("names 2"),
+        "{e}"
+    );
+}

@@ -47,7 +47,7 @@ impl RobotSlot {
             i => format!("netem/{dir}/{i}"),
         };
         let operator = ScriptedOperator::for_robot(
-            cfg.operator.clone(),
+            r.operator.clone().unwrap_or_else(|| cfg.operator.clone()),
             mission,
             cfg.seed,
             r.id.clone(),

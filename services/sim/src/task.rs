@@ -34,6 +34,8 @@ pub struct SimRobot {
     pub downlink: DelayProfile,
     /// The teleop gateway instance whose watermarks gate lockstep ticks.
     pub teleop_instance: Id,
+    /// Its scripted operator (none: [`SimConfig::operator`]).
+    pub operator: Option<OperatorParams>,
 }
 
 #[derive(Debug, Clone)]

@@ -76,7 +76,7 @@ struct Bus {
     tel_at: HashMap<u64, Instant>,
 }
 
-fn pct(v: &mut [f64], p: f64) -> f64 {
+pub(crate) fn pct(v: &mut [f64], p: f64) -> f64 {
     if v.is_empty() {
         return f64::NAN;
     }
@@ -85,30 +85,37 @@ fn pct(v: &mut [f64], p: f64) -> f64 {
     v[i.min(v.len() - 1)]
 }
 
+/// CPU time (user + system) in a `/proc/.../stat` line, s.
+fn stat_cpu_s(stat: &str) -> f64 {
+    // Fields after the parenthesised name: state is field 3; utime 14, stime 15.
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let u: f64 = f.get(11).and_then(|x| x.parse().ok()).unwrap_or(0.0);
+    let s: f64 = f.get(12).and_then(|x| x.parse().ok()).unwrap_or(0.0);
+    // USER_HZ is 100 on Linux.
+    (u + s) / 100.0
+}
+
+/// CPU time (user + system) of the whole process, s.
+pub(crate) fn process_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/self/stat").map_or(0.0, |s| stat_cpu_s(&s))
+}
+
 /// CPU time (user + system) of the process and of its threads whose name starts with `prefix`, s.
 fn cpu_s(prefix: &str) -> (f64, f64) {
-    // USER_HZ is 100 on Linux.
-    let ticks = |stat: &str| -> f64 {
-        // Fields after the parenthesised name: state is field 3; utime 14, stime 15.
-        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
-            return 0.0;
-        };
-        let f: Vec<&str> = rest.split_whitespace().collect();
-        let u: f64 = f.get(11).and_then(|x| x.parse().ok()).unwrap_or(0.0);
-        let s: f64 = f.get(12).and_then(|x| x.parse().ok()).unwrap_or(0.0);
-        (u + s) / 100.0
-    };
-    let total = std::fs::read_to_string("/proc/self/stat").map_or(0.0, |s| ticks(&s));
     let mut part = 0.0;
     if let Ok(dir) = std::fs::read_dir("/proc/self/task") {
         for e in dir.flatten() {
             let comm = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
             if comm.trim_end().starts_with(prefix) {
-                part += std::fs::read_to_string(e.path().join("stat")).map_or(0.0, |s| ticks(&s));
+                part +=
+                    std::fs::read_to_string(e.path().join("stat")).map_or(0.0, |s| stat_cpu_s(&s));
             }
         }
     }
-    (total, part)
+    (process_cpu_s(), part)
 }
 
 const CLIENT_THREAD: &str = "bench-client";

@@ -14,9 +14,11 @@
 //! - [`router`]: `ward router`, a hospital node's Zenoh router, counting ACL denials;
 //! - [`keys`]: `ward keys`, operator keys on disk and the robot's trust folder;
 //! - [`probe`]: `ward probe`, health checks, waits and the chaos test's monitor;
-//! - [`bench_dash`]: `ward bench-dashboard`, dashboard clients against the live control loop.
+//! - [`bench_dash`]: `ward bench-dashboard`, dashboard clients against the live control loop;
+//! - [`bench_fleet`]: `ward bench-fleet`, the platform's cost and latencies against fleet size.
 
 pub mod bench_dash;
+pub mod bench_fleet;
 pub mod config_file;
 pub mod display_error;
 pub mod drivers;

@@ -212,6 +212,7 @@ impl Trial {
                     uplink: own.clone().unwrap_or_else(|| self.uplink.clone()),
                     downlink: own.unwrap_or_else(|| self.downlink.clone()),
                     teleop_instance: Self::teleop_instance(i, id),
+                    operator: self.world.fleet_operators.get(i).cloned(),
                 }
             })
             .collect();

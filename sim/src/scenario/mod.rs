@@ -96,6 +96,8 @@ pub struct Scenario {
     pub sensors: SensorsSpec,
     pub camera: CameraParams,
     pub fleet: FleetSpec,
+    /// Each robot's operator, from `fleet.operators` over `operator` (as many as it names).
+    pub fleet_operators: Vec<OperatorParams>,
     /// Folder that relative map paths are read from (none: a shipped scenario).
     dir: Option<PathBuf>,
     mission: OnceLock<Arc<Mission>>,
@@ -131,6 +133,89 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
             }
         }
     }
+}
+
+/// The `[operator]` keys with their ranges.
+fn operator_ranges(o: &OperatorParams, dwell_s: f64) -> Vec<Range> {
+    vec![
+        r("operator.reaction_s", o.reaction_s, 0.0, 5.0),
+        r("operator.preview_s", o.preview_s, 0.0, 10.0),
+        r("operator.ramp_up_mps2", o.ramp_up_mps2, 0.01, 5.0),
+        r("operator.ramp_down_mps2", o.ramp_down_mps2, 0.01, 5.0),
+        r(
+            "operator.start_ramp_mps2",
+            o.start_ramp_mps2.unwrap_or(o.ramp_up_mps2),
+            0.01,
+            5.0,
+        ),
+        r("operator.preference[0]", o.preference[0], 0.1, 1.5),
+        r(
+            "operator.preference[1]",
+            o.preference[1],
+            o.preference[0],
+            1.5,
+        ),
+        r("operator.jitter_mps", o.jitter_mps, 0.0, 0.5),
+        r("operator.jitter_tau_s", o.jitter_tau_s, 0.0, 60.0),
+        r("operator.people_ahead_m", o.people_ahead_m, 0.0, 20.0),
+        r("operator.people_lateral_m", o.people_lateral_m, 0.0, 5.0),
+        r("operator.people_slow_mps", o.people_slow_mps, 0.0, 2.0),
+        r("operator.door_gap_m", o.door_gap_m, 0.0, 5.0),
+        r("operator.door_look_m", o.door_look_m, 0.0, 30.0),
+        r("operator.door_slow_m", o.door_slow_m, 0.0, 10.0),
+        r("operator.stop_decel_mps2", o.stop_decel_mps2, 0.01, 5.0),
+        r("operator.dwell_jitter_s", o.dwell_jitter_s, 0.0, dwell_s),
+        r("operator.nurse_pause_prob", o.nurse_pause_prob, 0.0, 1.0),
+        r("operator.nurse_pause_s[0]", o.nurse_pause_s[0], 0.0, 600.0),
+        r(
+            "operator.nurse_pause_s[1]",
+            o.nurse_pause_s[1],
+            o.nurse_pause_s[0],
+            600.0,
+        ),
+        r("operator.arrive_tol_m", o.arrive_tol_m, 0.05, 5.0),
+    ]
+}
+
+/// `fleet.operators`: each entry's keys over the file's `[operator]` table.
+fn fleet_operators(
+    source_name: &str,
+    table: &toml::Table,
+) -> Result<Vec<OperatorParams>, ScenarioError> {
+    let overrides = match table.get("fleet").and_then(|f| f.get("operators")) {
+        None => return Ok(Vec::new()),
+        Some(toml::Value::Array(a)) => a,
+        Some(_) => {
+            return Err(ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                message: "`fleet.operators` must be an array of tables of `[operator]` keys".into(),
+            })
+        }
+    };
+    let base = match table.get("operator") {
+        Some(toml::Value::Table(t)) => t.clone(),
+        _ => toml::Table::new(),
+    };
+    let mut out = Vec::with_capacity(overrides.len());
+    for (i, over) in overrides.iter().enumerate() {
+        let toml::Value::Table(over) = over else {
+            return Err(ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                message: format!("`fleet.operators[{i}]` must be a table of `[operator]` keys"),
+            });
+        };
+        let mut t = base.clone();
+        merge(&mut t, over.clone());
+        let o: OperatorParams =
+            toml::Value::Table(t)
+                .try_into()
+                .map_err(|e: toml::de::Error| ScenarioError::Parse {
+                    source_name: source_name.to_string(),
+                    message: format!("`fleet.operators[{i}]`: {e}"),
+                })?;
+        out.push(o);
+    }
+    Ok(out)
 }
 
 impl Scenario {
@@ -185,6 +270,7 @@ impl Scenario {
             merge(&mut merged, table);
             table = merged;
         }
+        let fleet_operators = fleet_operators(source_name, &table)?;
         let file: File = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| ScenarioError::Parse {
@@ -203,6 +289,7 @@ impl Scenario {
             sensors: file.sensors,
             camera: file.camera,
             fleet: file.fleet,
+            fleet_operators,
             dir,
             mission: OnceLock::new(),
         };
@@ -215,7 +302,6 @@ impl Scenario {
 
     /// Every numeric key with its range (the README's table documents the same).
     pub fn ranges(&self) -> Vec<Range> {
-        let o = &self.operator;
         let p = &self.people;
         let d = &self.doors;
         let s = &self.sensors;
@@ -243,47 +329,6 @@ impl Scenario {
             r("doors.closed_s[1]", d.closed_s[1], d.closed_s[0], 3600.0),
             r("doors.auto_open_dwell_s", d.auto_open_dwell_s, 0.0, 60.0),
             r("doors.block_below_frac", d.block_below_frac, 0.0, 1.0),
-            r("operator.reaction_s", o.reaction_s, 0.0, 5.0),
-            r("operator.preview_s", o.preview_s, 0.0, 10.0),
-            r("operator.ramp_up_mps2", o.ramp_up_mps2, 0.01, 5.0),
-            r("operator.ramp_down_mps2", o.ramp_down_mps2, 0.01, 5.0),
-            r(
-                "operator.start_ramp_mps2",
-                o.start_ramp_mps2.unwrap_or(o.ramp_up_mps2),
-                0.01,
-                5.0,
-            ),
-            r("operator.preference[0]", o.preference[0], 0.1, 1.5),
-            r(
-                "operator.preference[1]",
-                o.preference[1],
-                o.preference[0],
-                1.5,
-            ),
-            r("operator.jitter_mps", o.jitter_mps, 0.0, 0.5),
-            r("operator.jitter_tau_s", o.jitter_tau_s, 0.0, 60.0),
-            r("operator.people_ahead_m", o.people_ahead_m, 0.0, 20.0),
-            r("operator.people_lateral_m", o.people_lateral_m, 0.0, 5.0),
-            r("operator.people_slow_mps", o.people_slow_mps, 0.0, 2.0),
-            r("operator.door_gap_m", o.door_gap_m, 0.0, 5.0),
-            r("operator.door_look_m", o.door_look_m, 0.0, 30.0),
-            r("operator.door_slow_m", o.door_slow_m, 0.0, 10.0),
-            r("operator.stop_decel_mps2", o.stop_decel_mps2, 0.01, 5.0),
-            r(
-                "operator.dwell_jitter_s",
-                o.dwell_jitter_s,
-                0.0,
-                self.route.dwell_s,
-            ),
-            r("operator.nurse_pause_prob", o.nurse_pause_prob, 0.0, 1.0),
-            r("operator.nurse_pause_s[0]", o.nurse_pause_s[0], 0.0, 600.0),
-            r(
-                "operator.nurse_pause_s[1]",
-                o.nurse_pause_s[1],
-                o.nurse_pause_s[0],
-                600.0,
-            ),
-            r("operator.arrive_tol_m", o.arrive_tol_m, 0.05, 5.0),
             r(
                 "sensors.occupancy_period_s",
                 s.occupancy_period_s,
@@ -307,6 +352,14 @@ impl Scenario {
             ),
             r("fleet.start_gap_m", self.fleet.start_gap_m, 0.7, 50.0),
         ]
+        .into_iter()
+        .chain(operator_ranges(&self.operator, self.route.dwell_s))
+        .collect()
+    }
+
+    /// Robot `i`'s scripted operator's parameters.
+    pub fn operator_for(&self, i: usize) -> &OperatorParams {
+        self.fleet_operators.get(i).unwrap_or(&self.operator)
     }
 
     fn check(&self, source_name: &str) -> Result<(), ScenarioError> {
@@ -318,6 +371,19 @@ impl Scenario {
                     value: c.value.to_string(),
                     range: format!("[{}, {}]", c.lo, c.hi),
                 });
+            }
+        }
+        for (i, o) in self.fleet_operators.iter().enumerate() {
+            for c in operator_ranges(o, self.route.dwell_s) {
+                if !(c.value.is_finite() && c.value >= c.lo && c.value <= c.hi) {
+                    let key = c.key.strip_prefix("operator.").unwrap_or(c.key);
+                    return Err(ScenarioError::OutOfRange {
+                        source_name: source_name.to_string(),
+                        key: format!("fleet.operators[{i}].{key}"),
+                        value: c.value.to_string(),
+                        range: format!("[{}, {}]", c.lo, c.hi),
+                    });
+                }
             }
         }
         for (id, l) in &self.people.lanes {
@@ -368,6 +434,16 @@ impl Scenario {
                 message: format!(
                     "`fleet.delays` names {} robots; the fleet has {}",
                     self.fleet.delays.len(),
+                    self.fleet.robots
+                ),
+            });
+        }
+        if self.fleet_operators.len() > self.fleet.robots as usize {
+            return Err(ScenarioError::Invalid {
+                source_name: source_name.to_string(),
+                message: format!(
+                    "`fleet.operators` names {} robots; the fleet has {}",
+                    self.fleet_operators.len(),
                     self.fleet.robots
                 ),
             });

@@ -135,6 +135,11 @@ pub struct FleetSpec {
     /// many robots as it names; the others take the delay they are given.
     #[serde(default)]
     pub delays: Vec<String>,
+    /// Robot `i`'s operator: these `[operator]` keys over the scenario's
+    /// `[operator]` table, for as many robots as it names; the others drive
+    /// with `[operator]` as it is. Checked like `[operator]` when the file loads.
+    #[serde(default)]
+    pub operators: Vec<toml::Table>,
 }
 
 impl Default for FleetSpec {
@@ -143,6 +148,7 @@ impl Default for FleetSpec {
             robots: 1,
             start_gap_m: 8.0,
             delays: Vec::new(),
+            operators: Vec::new(),
         }
     }
 }

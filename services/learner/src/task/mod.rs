@@ -76,6 +76,8 @@ pub struct LearnerTask {
     gap_seen: BTreeMap<String, u64>,
     timer_calls: u64,
     last_checkpoint_updates: u64,
+    /// Transitions already counted in the process's metrics (a resumed run's are not new).
+    metered_transitions: u64,
     stats: TrainingStats,
     pub rejections: Rejections,
     /// Batches accepted (in order) and trained on.
@@ -153,6 +155,7 @@ impl LearnerTask {
             gap_seen: BTreeMap::new(),
             timer_calls: 0,
             last_checkpoint_updates: trainer.total_updates(),
+            metered_transitions: trainer.ingest_stats().transitions,
             trainer,
             joiner: RewardJoiner::default_config(),
             ready: Vec::new(),
@@ -208,8 +211,14 @@ impl LearnerTask {
             self.stats.critic_loss = f64::from(ts.critic_loss);
             self.stats.avg_q = f64::from(ts.mean_q);
         }
+        let m = ward_runtime::metrics::global();
+        m.learner_updates.inc_by(ts.updates);
+        let transitions = self.trainer.ingest_stats().transitions;
+        m.learner_transitions
+            .inc_by(transitions.saturating_sub(self.metered_transitions));
+        self.metered_transitions = transitions;
         self.stats.updates = self.trainer.total_updates();
-        self.stats.transitions = self.trainer.ingest_stats().transitions;
+        self.stats.transitions = transitions;
         let eps = self.trainer.episode_stats();
         self.stats.episodes = eps.len() as u64;
         if let Some(&(_, r, _, _)) = eps.iter().rev().find(|e| e.3 > 0) {

@@ -108,6 +108,8 @@ enum Cmd {
     Keys(KeysCmd),
     /// Benchmark: many dashboard clients on the WebSocket while the control loop runs.
     BenchDashboard(ward::bench_dash::BenchArgs),
+    /// Benchmark: the platform's deadlines, latencies, learner rate and cost for each fleet size.
+    BenchFleet(ward::bench_fleet::BenchFleetArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -119,7 +121,9 @@ fn main() -> anyhow::Result<()> {
     // warning in its log always means something is wrong; services that
     // connect across a network keep its warnings (a router not reached).
     let default_filter = match cli.cmd {
-        Cmd::Up(_) => "info,zenoh=warn,zenoh::net::runtime::orchestrator=error",
+        Cmd::Up(_) | Cmd::BenchFleet(_) => {
+            "info,zenoh=warn,zenoh::net::runtime::orchestrator=error"
+        }
         _ => "info,zenoh=warn",
     };
     let filter = || {
@@ -281,6 +285,7 @@ fn main() -> anyhow::Result<()> {
                     Cmd::RobotAgent(a) => run_service("robot-agent", a, None).await,
                     Cmd::Learner(a) => run_service("learner", a, None).await,
                     Cmd::BenchDashboard(a) => ward::bench_dash::run(a).await,
+                    Cmd::BenchFleet(a) => ward::bench_fleet::run(a).await,
                     Cmd::Router(a) => {
                         let stop = shutdown_on_ctrl_c();
                         ward::router::run(&a.zenoh.config(Some("router")), stop).await
