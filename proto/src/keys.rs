@@ -14,6 +14,8 @@
 //! | `ward/<site>/robot/<robot>/hw/fleet` | [`crate::FleetView`] |
 //! | `ward/<site>/robot/<robot>/experience` | [`crate::ExperienceBatch`] |
 //! | `ward/<site>/learner/policy` | [`crate::PolicyUpdate`] |
+//! | `ward/<site>/learner/ack/<robot>` | [`crate::ExperienceAck`] |
+//! | `ward/<site>/learner/rollout` | [`crate::RolloutStep`] |
 //! | `ward/<site>/iot/<kind>/<sensor>` | [`crate::IotReading`] |
 //! | `ward/<site>/sim/truth` | [`crate::Truth`] |
 //! | `ward/<site>/sim/operator/<robot>` | [`crate::OperatorIntent`] |
@@ -164,6 +166,7 @@ pub enum KeyKind {
     RobotExperience { robot: Id },
     LearnerPolicy,
     LearnerAck { robot: Id },
+    LearnerRollout,
     Iot { kind: SensorKind, sensor: Id },
     SimTruth,
     SimOperator { robot: Id },
@@ -188,6 +191,7 @@ impl KeyKind {
             KeyKind::RobotExperience { .. } => "robot_experience",
             KeyKind::LearnerPolicy => "learner_policy",
             KeyKind::LearnerAck { .. } => "learner_ack",
+            KeyKind::LearnerRollout => "learner_rollout",
             KeyKind::Iot { .. } => "iot",
             KeyKind::SimTruth => "sim_truth",
             KeyKind::SimOperator { .. } => "sim_operator",
@@ -293,6 +297,10 @@ impl Keys {
     pub fn learner_ack(&self, robot: &Id) -> String {
         format!("{}/learner/ack/{robot}", self.base())
     }
+    /// `ward/<site>/learner/rollout`: each step of the learner's staged rollout.
+    pub fn learner_rollout(&self) -> String {
+        format!("{}/learner/rollout", self.base())
+    }
     /// `ward/<site>/robot/*/telemetry`: every robot's telemetry.
     pub fn all_telemetry(&self) -> String {
         format!("{}/robot/*/telemetry", self.base())
@@ -392,6 +400,7 @@ impl Keys {
             ["robot", r, "experience"] => KeyKind::RobotExperience { robot: id(r)? },
             ["learner", "policy"] => KeyKind::LearnerPolicy,
             ["learner", "ack", r] => KeyKind::LearnerAck { robot: id(r)? },
+            ["learner", "rollout"] => KeyKind::LearnerRollout,
             ["iot", k, s] => KeyKind::Iot {
                 kind: SensorKind::parse(k).ok_or_else(|| err("unknown sensor kind"))?,
                 sensor: id(s)?,
@@ -480,6 +489,7 @@ mod tests {
             ),
             (k.learner_policy(), KeyKind::LearnerPolicy),
             (k.learner_ack(&r), KeyKind::LearnerAck { robot: r.clone() }),
+            (k.learner_rollout(), KeyKind::LearnerRollout),
             (
                 k.sim_operator(&r),
                 KeyKind::SimOperator { robot: r.clone() },

@@ -180,9 +180,26 @@ components:
         instance: { type: string }
         alive: { type: boolean }
         since_unix_s: { type: number }
+    FleetRobot:
+      type: object
+      required: [robot, t_s, pose, v_mps, controller, mode, goal, estop, safety, policy_version, downlink_delay_s, received_ago_s, this_gateway]
+      properties:
+        robot: { type: string }
+        t_s: { type: number, description: the robot's stamp on its latest telemetry (Ward clock) }
+        pose: { type: object, required: [x_m, y_m, theta_rad], properties: { x_m: { type: number }, y_m: { type: number }, theta_rad: { type: number } } }
+        v_mps: { type: number }
+        controller: { type: string }
+        mode: { type: string }
+        goal: { type: string }
+        estop: { type: boolean }
+        safety: { type: string }
+        policy_version: { type: integer, nullable: true }
+        downlink_delay_s: { type: number, nullable: true, description: arrival (Ward clock) minus the robot's stamp }
+        received_ago_s: { type: number }
+        this_gateway: { type: boolean, description: the robot this gateway drives (the others have gateways of their own) }
     Policy:
       type: object
-      required: [version, history]
+      required: [version, history, rollout]
       properties:
         version: { type: integer, nullable: true }
         history:
@@ -198,6 +215,28 @@ components:
               avg_reward: { type: number }
               avg_q: { type: number }
               critic_loss: { type: number }
+        rollout:
+          description: The learner's staged rollout (a fleet with a canary); empty fields without one.
+          type: object
+          required: [canary, fleet_version, candidate, steps]
+          properties:
+            canary: { type: string, nullable: true }
+            fleet_version: { type: integer, nullable: true, description: the version every robot drives }
+            candidate: { type: integer, nullable: true, description: the version on trial at the canary }
+            steps:
+              type: array
+              description: latest steps, oldest first (every step is also in the audit trail, kind `rollout`)
+              items:
+                type: object
+                required: [t_s, version, canary, step, detail]
+                properties:
+                  t_s: { type: number }
+                  version: { type: integer }
+                  canary: { type: string }
+                  step: { type: string, enum: [offered, in_use, watch_restarted, promoted, rolled_back] }
+                  detail: { type: string }
+                  fleet_version: { type: integer, nullable: true }
+                  candidate: { type: integer, nullable: true }
     AuditRow:
       type: object
       required: [id, run, wall_unix_s, user, kind, action, outcome]
@@ -207,7 +246,7 @@ components:
         wall_unix_s: { type: number }
         user: { type: string }
         role: { type: string, nullable: true }
-        kind: { type: string, description: "command | estop | control | login | vitals | authority | script (a window of scripted commands, or its summary) | ack (the robot's acks of one window) | seal (closes a retention segment)" }
+        kind: { type: string, description: "command | estop | control | login | vitals | authority | rollout (a step of the learner's staged rollout, by user `learner`) | script (a window of scripted commands, or its summary) | ack (the robot's acks of one window) | seal (closes a retention segment)" }
         action: { type: string }
         detail: { type: string, nullable: true }
         key: { type: string, nullable: true }
@@ -350,6 +389,13 @@ paths:
       x-min-role: viewer
       responses:
         "200": { description: PNG, content: { image/png: {} } }
+        "401": { $ref: "#/components/responses/Unauthenticated" }
+  /api/v1/fleet:
+    get:
+      summary: Every robot's latest telemetry as it reached this gateway (position, state, controller, policy version, how late), by robot id
+      x-min-role: viewer
+      responses:
+        "200": { description: fleet, content: { application/json: { schema: { type: array, items: { $ref: "#/components/schemas/FleetRobot" } } } } }
         "401": { $ref: "#/components/responses/Unauthenticated" }
   /api/v1/sensors:
     get:

@@ -320,6 +320,13 @@ async fn dashboard_in_a_real_browser() {
     )
     .await;
     eprintln!("map note: {note}");
+    // The fleet table: this robot's line, with its controller.
+    let fleet = until("the fleet table", Duration::from_secs(10), || async {
+        let t = text(&c, "#fleet tbody").await;
+        (t.contains("r1 (driven here)") && t.contains("spid")).then_some(t)
+    })
+    .await;
+    eprintln!("fleet: {fleet}");
     shot(&c, "01-dashboard-robot-moving.png").await;
 
     // Take control, drive manually, send a speed: v_ref changes at once, the robot gets it one uplink delay later.

@@ -192,7 +192,6 @@ impl Message for PolicyUpdate {
     fn validate(&self) -> Result<(), Invalid> {
         check::len("obs_layout", self.obs_layout.len(), MAX_LAYOUT_NAME)?;
         check::len("to", self.to.len(), MAX_FLEET)?;
-        check::len("to", self.to.len(), MAX_FLEET)?;
         check::len("layer_sizes", self.layer_sizes.len(), 16)?;
         if self.layer_sizes.len() < 2 || self.activations.len() + 1 != self.layer_sizes.len() {
             return Err(Invalid::Bad {
@@ -236,6 +235,70 @@ impl Message for PolicyUpdate {
         match kind {
             KeyKind::LearnerPolicy => Ok(()),
             other => Err(format!("{other:?} is not the policy key")),
+        }
+    }
+}
+
+/// A step of a staged rollout (the learner's `rollout` module says when each is taken).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RolloutStepKind {
+    /// The version went to the canary alone.
+    Offered,
+    /// The canary reported driving it: its watch began.
+    InUse,
+    /// The canary's telemetry had a gap: the watch starts over.
+    WatchRestarted,
+    /// The canary drove it through the watch: it went to the rest of the fleet.
+    Promoted,
+    /// The canary regressed or stalled on it: back to the fleet's weights, never offered again.
+    RolledBack,
+}
+
+impl RolloutStepKind {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RolloutStepKind::Offered => "offered",
+            RolloutStepKind::InUse => "in_use",
+            RolloutStepKind::WatchRestarted => "watch_restarted",
+            RolloutStepKind::Promoted => "promoted",
+            RolloutStepKind::RolledBack => "rolled_back",
+        }
+    }
+}
+
+/// Longest [`RolloutStep::detail`], bytes.
+pub const MAX_ROLLOUT_DETAIL: usize = 256;
+
+/// Learner → dashboards and the audit trail, on `learner/rollout`: one step of
+/// a staged rollout, with where the rollout stands after it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RolloutStep {
+    /// When the learner took the step (Ward clock, the canary's telemetry time), s.
+    pub t_s: f64,
+    /// The version the step is about.
+    pub version: u64,
+    pub canary: Id,
+    pub step: RolloutStepKind,
+    /// Why, in words (the errors compared, the stall, the gap).
+    pub detail: String,
+    /// The version every robot drives once the learner has acted on the step.
+    pub fleet_version: Option<u64>,
+    /// The version on trial at the canary once the learner has acted on the step.
+    pub candidate: Option<u64>,
+}
+
+impl Message for RolloutStep {
+    const KIND: &'static str = "rollout_step";
+    fn validate(&self) -> Result<(), Invalid> {
+        check::finite("t_s", self.t_s)?;
+        check::len("detail", self.detail.len(), MAX_ROLLOUT_DETAIL)?;
+        Ok(())
+    }
+    fn check_key(&self, kind: &KeyKind) -> Result<(), String> {
+        match kind {
+            KeyKind::LearnerRollout => Ok(()),
+            other => Err(format!("{other:?} is not the rollout key")),
         }
     }
 }

@@ -25,6 +25,7 @@
 use std::collections::{BTreeSet, VecDeque};
 
 use serde::Serialize;
+use ward_proto::RolloutStepKind;
 
 /// How a rollout decides (the learner's `--rollout-*` settings).
 #[derive(Debug, Clone, PartialEq)]
@@ -62,6 +63,16 @@ impl RolloutConfig {
             reoffer_s: 10.0,
         }
     }
+
+    /// Watching for `watch_s`: a watch shorter than the default asks for
+    /// fewer joined steps, at most [`MIN_COVER`] of the steps it can hold
+    /// (else a short watch could never promote).
+    pub fn with_watch_s(mut self, watch_s: f64) -> Self {
+        self.watch_s = watch_s;
+        let fits = (MIN_COVER * watch_s / STEP_S).floor().max(1.0) as usize;
+        self.min_joined = self.min_joined.min(fits);
+        self
+    }
 }
 
 /// What the learner does next.
@@ -82,8 +93,7 @@ pub struct RolloutEvent {
     pub t_s: f64,
     pub version: u64,
     pub robot: String,
-    /// `offered`, `in_use`, `watch_restarted`, `promoted`, `rolled_back`.
-    pub kind: &'static str,
+    pub kind: RolloutStepKind,
     pub detail: String,
 }
 
@@ -108,6 +118,9 @@ enum Stage {
 
 /// The robot's RL step, s: one joined error per step.
 const STEP_S: f64 = 0.5;
+/// Share of a watch's steps that must be joined (some are lost to a gap or
+/// held back while the operator's commands are still on their way).
+pub const MIN_COVER: f64 = 0.8;
 /// Errors kept, in watches of the canary's driving: a baseline and a watch.
 const HISTORY_S_FACTOR: f64 = 3.0;
 /// Operator asks for more than this: the robot should move, m/s.
@@ -184,7 +197,7 @@ impl Rollout {
         std::mem::take(&mut self.events)
     }
 
-    fn event(&mut self, t_s: f64, version: u64, kind: &'static str, detail: String) {
+    fn event(&mut self, t_s: f64, version: u64, kind: RolloutStepKind, detail: String) {
         self.events.push(RolloutEvent {
             t_s,
             version,
@@ -214,7 +227,12 @@ impl Rollout {
             version,
             last_offer_s: t_s,
         };
-        self.event(t_s, version, "offered", "to the canary".into());
+        self.event(
+            t_s,
+            version,
+            RolloutStepKind::Offered,
+            "to the canary".into(),
+        );
         Action::Offer { version }
     }
 
@@ -247,7 +265,7 @@ impl Rollout {
                     self.event(
                         t_s,
                         version,
-                        "watch_restarted",
+                        RolloutStepKind::WatchRestarted,
                         format!("the canary was silent for {:.1} s", t_s - last),
                     );
                 }
@@ -263,7 +281,12 @@ impl Rollout {
                     watch_from_s: t_s,
                     baseline: self.baseline_before(t_s),
                 };
-                self.event(t_s, version, "in_use", "the canary drives it".into());
+                self.event(
+                    t_s,
+                    version,
+                    RolloutStepKind::InUse,
+                    "the canary drives it".into(),
+                );
             }
         }
         let wants_motion = cmd_mps.is_some_and(|c| c > STALL_CMD_MPS);
@@ -392,7 +415,7 @@ impl Rollout {
                     self.cfg.watch_s
                 );
                 self.fleet = Some(version);
-                self.event(t_s, version, "promoted", detail);
+                self.event(t_s, version, RolloutStepKind::Promoted, detail);
                 self.stage = Stage::Idle;
                 Some(Action::Promote { version })
             }
@@ -403,7 +426,7 @@ impl Rollout {
         self.rejected.insert(version);
         self.standing_since_s = None;
         self.resume_at_s = t_s + self.cfg.watch_s;
-        self.event(t_s, version, "rolled_back", reason.clone());
+        self.event(t_s, version, RolloutStepKind::RolledBack, reason.clone());
         self.stage = Stage::Idle;
         Action::RollBack { version, reason }
     }

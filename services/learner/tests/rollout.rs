@@ -8,8 +8,8 @@ mod common;
 use ward_learner::{LearnerTask, LearnerTaskConfig, RolloutConfig};
 use ward_proto::{
     decode, encode, experience_bound, CommandSample, ControllerKind, ExperienceBatch,
-    ExperienceStep, Goal, Id, Keys, LastCommand, Mode, PolicyUpdate, Pose2, SafetyLimit, SealKey,
-    Telemetry,
+    ExperienceStep, Goal, Id, Keys, LastCommand, Mode, PolicyUpdate, Pose2, RolloutStep,
+    RolloutStepKind, SafetyLimit, SealKey, Telemetry,
 };
 use ward_runtime::{Outbox, Task};
 
@@ -75,8 +75,13 @@ fn telemetry(t_s: f64, v_mps: f64, policy_version: Option<u64>) -> Telemetry {
 /// The canary drives for `until_s`: the operator asks 0.5 m/s throughout;
 /// the robot drives `v_on_candidate` once it has taken the version on trial
 /// (it takes every version offered to it at once), 0.5 m/s before. Returns
-/// every policy the learner published: (time, version, to).
-fn drive(t: &mut LearnerTask, until_s: f64, v_on_candidate: f64) -> Vec<(f64, PolicyUpdate)> {
+/// every policy the learner published (time, update) and every rollout step
+/// it published.
+fn drive(
+    t: &mut LearnerTask,
+    until_s: f64,
+    v_on_candidate: f64,
+) -> (Vec<(f64, PolicyUpdate)>, Vec<RolloutStep>) {
     let keys = Keys::new(id("gh1"));
     let (k_exp, k_tel, k_pol) = (
         keys.robot_experience(&id("r1")),
@@ -85,6 +90,8 @@ fn drive(t: &mut LearnerTask, until_s: f64, v_on_candidate: f64) -> Vec<(f64, Po
     );
     let mut out = Outbox::new(t.id());
     let mut published = Vec::new();
+    let mut steps = Vec::new();
+    let k_rollout = keys.learner_rollout();
     let mut driving: Option<u64> = None;
     let (mut seq, mut index) = (0u64, 0u64);
     let mut step_t = 0.0;
@@ -132,7 +139,18 @@ fn drive(t: &mut LearnerTask, until_s: f64, v_on_candidate: f64) -> Vec<(f64, Po
                 &mut out,
             );
         }
-        for o in out.drain().filter(|o| o.key == k_pol) {
+        for o in out.drain() {
+            if o.key == k_rollout {
+                steps.push(
+                    decode::<RolloutStep>(&o.key, &o.payload)
+                        .expect("step")
+                        .body,
+                );
+                continue;
+            }
+            if o.key != k_pol {
+                continue;
+            }
             let u = decode::<PolicyUpdate>(&o.key, &o.payload)
                 .expect("policy")
                 .body;
@@ -142,13 +160,13 @@ fn drive(t: &mut LearnerTask, until_s: f64, v_on_candidate: f64) -> Vec<(f64, Po
             published.push((step_t, u));
         }
     }
-    published
+    (published, steps)
 }
 
 #[test]
 fn a_version_that_holds_up_reaches_the_canary_first_then_the_rest() {
     let mut t = learner();
-    let published = drive(&mut t, 200.0, 0.5);
+    let (published, steps) = drive(&mut t, 200.0, 0.5);
     let first = &published.first().expect("the learner published").1;
     assert_eq!(
         first.to,
@@ -164,8 +182,22 @@ fn a_version_that_holds_up_reaches_the_canary_first_then_the_rest() {
         published.iter().all(|(_, u)| !u.to.is_empty()),
         "no version goes to everyone at once"
     );
-    let kinds: Vec<&str> = t.rollout_log().iter().map(|e| e.kind).collect();
+    let kinds: Vec<&str> = t.rollout_log().iter().map(|e| e.kind.as_str()).collect();
     assert_eq!(&kinds[..3], ["offered", "in_use", "promoted"], "{kinds:?}");
+    // Each step also went out on the bus, for the dashboard and the audit trail.
+    let on_bus: Vec<(u64, RolloutStepKind)> = steps.iter().map(|s| (s.version, s.step)).collect();
+    let logged: Vec<(u64, RolloutStepKind)> = t
+        .rollout_log()
+        .iter()
+        .map(|e| (e.version, e.kind))
+        .collect();
+    assert_eq!(on_bus, logged);
+    let promoted_step = steps
+        .iter()
+        .find(|s| s.step == RolloutStepKind::Promoted)
+        .expect("promotion on the bus");
+    assert_eq!(promoted_step.fleet_version, Some(first.version));
+    assert_eq!(promoted_step.canary, id("r1"));
     assert!(t.rollout_state().and_then(|s| s.0) >= Some(first.version));
 }
 
@@ -173,13 +205,13 @@ fn a_version_that_holds_up_reaches_the_canary_first_then_the_rest() {
 fn a_version_that_tracks_worse_is_rolled_back_and_never_offered_again() {
     let mut t = learner();
     // On the version on trial the canary drives 0.2 m/s against the 0.5 asked.
-    let published = drive(&mut t, 200.0, 0.2);
+    let (published, _) = drive(&mut t, 200.0, 0.2);
     let first = &published.first().expect("the learner published").1;
     assert_eq!(first.to, [id("r1")]);
     let log = t.rollout_log();
     let rolled = log
         .iter()
-        .find(|e| e.kind == "rolled_back")
+        .find(|e| e.kind == ward_proto::RolloutStepKind::RolledBack)
         .unwrap_or_else(|| panic!("rolled back: {log:?}"));
     assert!(rolled.detail.contains("regression"), "{}", rolled.detail);
     assert!(
@@ -200,7 +232,7 @@ fn a_version_that_tracks_worse_is_rolled_back_and_never_offered_again() {
             .all(|(s, _)| *s
                 <= log
                     .iter()
-                    .find(|e| e.kind == "rolled_back")
+                    .find(|e| e.kind == ward_proto::RolloutStepKind::RolledBack)
                     .map_or(0.0, |e| e.t_s)
                     + 2.0),
         "{} was never offered again",

@@ -12,6 +12,7 @@ let ws = null, wsRetry = null;
 let lastTick = null, lastSlow = null;
 let speedPlot = null, delayPlot = null, trainPlot = null;
 let policySeen; // undefined until the first slow frame, so the first one fetches the curve
+let rolloutSeen; // the newest rollout step shown, as `step@t_s`
 let dirty = false;
 let auditTimer = null;
 const buf = { t: [], v: [], vt: [], vr: [], vc: [], vp: [], up: [], down: [] };
@@ -324,6 +325,15 @@ function drawMap() {
     g.strokeStyle = ghost ? color : '#0b2e6b'; g.lineWidth = 3; g.stroke();
     g.setLineDash([]);
   };
+  // The rest of the fleet, as their latest reports place them (once a second).
+  if (lastSlow) {
+    for (const r of lastSlow.fleet) {
+      if (r.this_gateway) continue;
+      robot(r.pose, true, r.estop ? '#c62828' : '#495057');
+      g.fillStyle = '#343a40'; g.font = `${Math.max(10, 0.9 * s)}px system-ui, sans-serif`;
+      g.fillText(r.robot, X(r.pose.x_m) + rr + 3, Y(r.pose.y_m) - rr);
+    }
+  }
   if (f.truth_pose) robot(f.truth_pose, true);
   // The predictive display: where the robot is now, by prediction from the late report.
   if (f.predicted_pose) robot(f.predicted_pose, true, '#2f9e44');
@@ -352,6 +362,24 @@ function onSlow(f) {
   $('driver').textContent = d.kind === 'human' ? d.user : (d.kind === 'script' ? 'scripted operator' : 'nobody');
   if (me) me.driver = d.kind === 'human' && d.user === me.user;
   updateControls();
+  // The fleet.
+  const ft = $('fleet').querySelector('tbody');
+  ft.replaceChildren(...f.fleet.map((r) => {
+    const tr = document.createElement('tr');
+    if (r.estop) tr.className = 'stale';
+    const state = r.estop ? 'E-STOP' : `${r.mode}, to ${r.goal}${r.safety === 'none' ? '' : ` (${r.safety.replace(/_/g, ' ')})`}`;
+    for (const [txt, cls] of [
+      [r.this_gateway ? `${r.robot} (driven here)` : r.robot], [state], [`${fmt(r.v_mps)} m/s`, 'num'],
+      [r.downlink_delay_s === null ? '—' : `${fmt(r.downlink_delay_s, 1)} s`, 'num'], [r.controller],
+      [r.policy_version === null ? '—' : `v${r.policy_version}`, 'num'],
+    ]) {
+      const td = document.createElement('td');
+      td.textContent = txt;
+      if (cls) td.className = cls;
+      tr.appendChild(td);
+    }
+    return tr;
+  }));
   // Sensors.
   const tb = $('sensors').querySelector('tbody');
   tb.replaceChildren(...f.sensors.map((r) => {
@@ -386,7 +414,27 @@ function onSlow(f) {
   // Policy.
   const v = f.policy ? f.policy.version : null;
   $('policy-version').textContent = v === null ? '(none published yet)' : `v${v}, ${f.policy.updates} updates, ${f.policy.episodes} episodes`;
-  if (v !== policySeen) { policySeen = v; refreshPolicy(); }
+  const last = f.rollout.last;
+  const stepSeen = last ? `${last.step}@${last.t_s}` : null;
+  if (v !== policySeen || stepSeen !== rolloutSeen) { policySeen = v; rolloutSeen = stepSeen; refreshPolicy(); }
+}
+
+// The staged rollout: what every robot drives, what is on trial at the canary, its latest steps.
+function showRollout(r) {
+  if (r.canary === null) {
+    $('rollout').textContent = '';
+    $('rollout-steps').replaceChildren();
+    return;
+  }
+  const fleet = r.fleet_version === null ? 'none yet' : `v${r.fleet_version}`;
+  const trial = r.candidate === null ? 'nothing on trial' : `v${r.candidate} on trial at ${r.canary}`;
+  $('rollout').textContent = `Staged rollout: the fleet drives ${fleet}; ${trial} (canary ${r.canary}).`;
+  $('rollout-steps').replaceChildren(...r.steps.slice(-6).reverse().map((s) => {
+    const li = document.createElement('li');
+    li.className = s.step === 'rolled_back' ? '' : 'alive';
+    li.textContent = `t ${fmt(s.t_s, 0)} s: v${s.version} ${s.step.replace('_', ' ')}${s.detail ? ' — ' + s.detail : ''}`;
+    return li;
+  }));
 }
 
 function sensorValue(v) {
@@ -407,6 +455,7 @@ async function refreshPolicy() {
     trainPlot.setData([h.map((x) => x.version), h.map((x) => x.avg_reward), h.map((x) => x.avg_q)]);
     $('train-note').textContent = h.length ? `${h.length} policy versions received` :
       'No policy yet: the learner publishes once it has trained (ward up --controller ddpg).';
+    showRollout(p.rollout);
   } catch (e) { if (e.status === 401) showLogin('Your session ended; log in again.'); }
 }
 

@@ -177,6 +177,10 @@ pub struct View {
     pub truth: Option<TruthView>,
     pub presence: BTreeMap<String, Presence>,
     pub policy: VecDeque<PolicyPoint>,
+    /// Every robot's latest report.
+    pub fleet: crate::fleet::FleetView,
+    /// The learner's staged rollout, when it runs one.
+    pub rollout: crate::rollout::RolloutView,
     pub counts: Counts,
     /// The scripted operator drives when no human holds control (simulation).
     pub scripted: bool,
@@ -227,6 +231,8 @@ impl View {
             truth: None,
             presence: BTreeMap::new(),
             policy: VecDeque::new(),
+            fleet: Default::default(),
+            rollout: Default::default(),
             counts: Counts::default(),
             scripted,
             predicted: None,

@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use ward_proto::{
     decode, AckOutcome, Action, CommandAck, EStop, Id, IotReading, Keys, OperatorCommand,
-    PolicyUpdate, RejectReason, SealKey, Sealable, Telemetry, Truth, Watermark,
+    PolicyUpdate, RejectReason, RolloutStep, SealKey, Sealable, Telemetry, Truth, Watermark,
 };
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
@@ -30,6 +30,14 @@ use crate::state::{
 };
 
 pub const SERVICE: &str = "teleop-gateway";
+
+/// A robot's telemetry key, straight or through the emulated downlink.
+fn is_telemetry(key: &str) -> bool {
+    matches!(
+        Keys::parse(&Keys::strip_netem(key)).map(|p| p.kind),
+        Ok(ward_proto::KeyKind::RobotTelemetry { .. })
+    )
+}
 
 /// The scripted operator's name in commands and the audit trail.
 pub const SCRIPT_USER: &str = "script";
@@ -60,6 +68,8 @@ pub struct TeleopGateway {
     estop_key: String,
     intent_key: String,
     telemetry_key: String,
+    /// Every robot's telemetry (the dashboard's fleet view).
+    fleet_telemetry_key: String,
     ack_key: String,
     pub last_telemetry: Option<Telemetry>,
     pub rejections: Rejections,
@@ -101,6 +111,7 @@ impl TeleopGateway {
             cmd_key,
             estop_key: up(keys.robot_estop(&cfg.robot)),
             telemetry_key: down(keys.robot_telemetry(&cfg.robot)),
+            fleet_telemetry_key: down(keys.all_telemetry()),
             ack_key: down(keys.robot_ack(&cfg.robot)),
             keys,
             cfg,
@@ -261,6 +272,7 @@ impl TeleopGateway {
                     v.predicted = Some(p);
                 }
                 v.counts.telemetry += 1;
+                v.fleet.observe(&tel, now, downlink_delay_s);
                 v.telemetry = Some(TelView {
                     tel: tel.clone(),
                     received: now,
@@ -274,6 +286,15 @@ impl TeleopGateway {
             }
         }
         self.last_telemetry = Some(tel);
+    }
+
+    /// Another robot's telemetry, for the dashboard's fleet view.
+    fn on_fleet_telemetry(&mut self, tel: &Telemetry) {
+        let Some(l) = &self.link else { return };
+        let now = Instant::now();
+        let mut v = l.shared.view();
+        let downlink_delay_s = v.clock.now_s(now).map(|n| n - tel.t_s);
+        v.fleet.observe(tel, now, downlink_delay_s);
     }
 
     fn on_ack(&mut self, ack: CommandAck) {
@@ -489,7 +510,13 @@ impl Task for TeleopGateway {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        let mut s = vec![self.telemetry_key.clone()];
+        // With a dashboard, every robot's telemetry (its own among them: one
+        // subscription, so each report arrives once).
+        let mut s = vec![if self.link.is_some() {
+            self.fleet_telemetry_key.clone()
+        } else {
+            self.telemetry_key.clone()
+        }];
         if self.cfg.scripted {
             s.push(self.intent_key.clone());
         }
@@ -497,6 +524,7 @@ impl Task for TeleopGateway {
             s.push(self.ack_key.clone());
             s.push(self.keys.all_iot());
             s.push(self.keys.learner_policy());
+            s.push(self.keys.learner_rollout());
             if self.cfg.via_netem {
                 s.push(self.keys.sim_truth());
             }
@@ -528,6 +556,11 @@ impl Task for TeleopGateway {
         } else if key == self.telemetry_key {
             match decode::<Telemetry>(&Keys::strip_netem(key), payload) {
                 Ok(env) => self.on_telemetry(env.body),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if self.link.is_some() && is_telemetry(key) {
+            match decode::<Telemetry>(&Keys::strip_netem(key), payload) {
+                Ok(env) => self.on_fleet_telemetry(&env.body),
                 Err(e) => self.rejections.reject(SERVICE, key, &e),
             }
         } else if key == self.ack_key && self.link.is_some() {
@@ -595,6 +628,17 @@ impl Task for TeleopGateway {
                             while v.policy.len() > POLICY_HISTORY {
                                 v.policy.pop_front();
                             }
+                        }
+                        Err(e) => self.rejections.reject(SERVICE, key, &e),
+                    }
+                }
+                Ok(ward_proto::KeyKind::LearnerRollout) => {
+                    match decode::<RolloutStep>(key, payload) {
+                        Ok(env) => {
+                            l.shared
+                                .audit
+                                .record(crate::rollout::audit_event(&env.body, unix_now_s()));
+                            l.shared.view().rollout.apply(env.body);
                         }
                         Err(e) => self.rejections.reject(SERVICE, key, &e),
                     }

@@ -153,10 +153,9 @@ impl Trial {
             (None, 1) => return Ok(None),
             (None, _) => self.robot.clone(),
         };
-        Ok(Some(ward_learner::RolloutConfig {
-            watch_s: self.rollout_watch_s,
-            ..ward_learner::RolloutConfig::new(canary.as_str())
-        }))
+        Ok(Some(
+            ward_learner::RolloutConfig::new(canary.as_str()).with_watch_s(self.rollout_watch_s),
+        ))
     }
 }
 

@@ -82,7 +82,7 @@ struct File {
 }
 
 /// A checked scenario.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Scenario {
     pub name: String,
     pub description: String,

@@ -46,7 +46,7 @@ fn a_version_that_holds_up_goes_to_the_fleet_after_the_watch() {
     // Watched 60 s from 100 s, and decided once the joined errors (30 s late) covered it.
     assert!((190.0..191.0).contains(t), "promoted at {t}");
     assert_eq!(r.fleet_version(), Some(4));
-    let kinds: Vec<&str> = r.drain_events().iter().map(|e| e.kind).collect();
+    let kinds: Vec<&str> = r.drain_events().iter().map(|e| e.kind.as_str()).collect();
     assert_eq!(kinds, ["offered", "in_use", "promoted"]);
 }
 
@@ -121,7 +121,7 @@ fn a_silent_canary_restarts_the_watch_so_nothing_is_promoted_across_a_fault() {
         *t >= 170.0 + 60.0 + 30.0,
         "the watch began again at 170 s: promoted at {t}"
     );
-    let kinds: Vec<&str> = r.drain_events().iter().map(|e| e.kind).collect();
+    let kinds: Vec<&str> = r.drain_events().iter().map(|e| e.kind.as_str()).collect();
     assert_eq!(kinds, ["offered", "in_use", "watch_restarted", "promoted"]);
 }
 

@@ -3,7 +3,7 @@
 //! waiting), the canary's telemetry in, and the policies out, each
 //! addressed to the robots it is for.
 
-use ward_proto::{decode, Id, Keys, Telemetry};
+use ward_proto::{decode, Id, Keys, RolloutStep, Telemetry, MAX_ROLLOUT_DETAIL};
 use ward_rl::PolicyWeights;
 use ward_runtime::Outbox;
 
@@ -16,6 +16,7 @@ pub(super) struct Staged {
     pub rollout: Rollout,
     pub canary: Id,
     pub key_telemetry: String,
+    pub key_rollout: String,
     /// What every robot drives (rolled back to).
     pub fleet: PolicyWeights,
     /// On trial at the canary.
@@ -45,6 +46,7 @@ impl Staged {
                 Ok(Some(Staged {
                     rollout: Rollout::new(rc.clone(), current),
                     key_telemetry: keys.robot_telemetry(&canary),
+                    key_rollout: keys.learner_rollout(),
                     canary,
                     fleet,
                     candidate: None,
@@ -110,9 +112,22 @@ impl LearnerTask {
                 target: "ward::rollout",
                 version = e.version,
                 robot = %e.robot,
-                step = e.kind,
+                step = e.kind.as_str(),
                 "{}",
                 e.detail
+            );
+            out.publish(
+                &st.key_rollout,
+                stamp_s,
+                &RolloutStep {
+                    t_s: e.t_s,
+                    version: e.version,
+                    canary: st.canary.clone(),
+                    step: e.kind,
+                    detail: clip(&e.detail, MAX_ROLLOUT_DETAIL).to_string(),
+                    fleet_version: st.rollout.fleet_version(),
+                    candidate: st.rollout.candidate(),
+                },
             );
         }
         st.log.extend(events);
@@ -154,4 +169,13 @@ impl LearnerTask {
             Err(e) => self.rejections.reject(SERVICE, key, &e),
         }
     }
+}
+
+/// `s` cut to at most `max` bytes, at a character boundary.
+fn clip(s: &str, max: usize) -> &str {
+    let mut end = s.len().min(max);
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    &s[..end]
 }

@@ -118,6 +118,8 @@ pub async fn presence(State(app): State<App>, _a: Authed) -> Json<Vec<state::Pre
 pub struct PolicyDto {
     pub version: Option<u64>,
     pub history: Vec<state::PolicyPoint>,
+    /// The learner's staged rollout (empty without one).
+    pub rollout: crate::rollout::RolloutView,
 }
 
 pub async fn policy(State(app): State<App>, _a: Authed) -> Json<PolicyDto> {
@@ -125,7 +127,13 @@ pub async fn policy(State(app): State<App>, _a: Authed) -> Json<PolicyDto> {
     Json(PolicyDto {
         version: v.policy.back().map(|p| p.version),
         history: v.policy.iter().cloned().collect(),
+        rollout: v.rollout.clone(),
     })
+}
+
+pub async fn fleet(State(app): State<App>, _a: Authed) -> Json<Vec<crate::fleet::FleetRobotDto>> {
+    let v = app.shared.view();
+    Json(v.fleet.dto(Instant::now(), app.shared.robot.as_str()))
 }
 
 #[derive(Debug, Deserialize)]

@@ -282,6 +282,7 @@ fn table() -> Vec<(Method, &'static str, MethodRouter<App>)> {
         (Method::GET, "/api/v1/sensors", get(api::sensors)),
         (Method::GET, "/api/v1/presence", get(api::presence)),
         (Method::GET, "/api/v1/policy", get(api::policy)),
+        (Method::GET, "/api/v1/fleet", get(api::fleet)),
         (Method::GET, "/api/v1/audit", get(api::audit)),
         (
             Method::POST,

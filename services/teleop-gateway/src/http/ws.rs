@@ -157,6 +157,8 @@ struct SlowFrame {
     presence: Vec<state::Presence>,
     policy: Option<state::PolicyPoint>,
     policy_points: usize,
+    rollout: crate::rollout::RolloutSummary,
+    fleet: Vec<crate::fleet::FleetRobotDto>,
     dashboards: usize,
 }
 
@@ -171,6 +173,8 @@ fn slow_frame(app: &App, with_vitals: bool) -> Option<String> {
         presence: v.presence.values().cloned().collect(),
         policy: v.policy.back().cloned(),
         policy_points: v.policy.len(),
+        rollout: v.rollout.summary(),
+        fleet: v.fleet.dto(now, app.shared.robot.as_str()),
         dashboards: app.shared.frames.receiver_count(),
     };
     serde_json::to_string(&f).ok()

@@ -18,6 +18,7 @@
 //! - the process's CPU and resident memory, per robot.
 
 pub mod bus;
+mod report;
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -58,6 +59,13 @@ pub struct BenchFleetArgs {
     /// One JSON object on stdout instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Write the figures of cost and latency against fleet size here
+    /// (`fleet_cost.{svg,png}`, `fleet_latency.{svg,png}`).
+    #[arg(long)]
+    pub figures: Option<std::path::PathBuf>,
+    /// Run nothing: print the table (and write `--figures`) of an earlier `--json` output.
+    #[arg(long)]
+    pub from_json: Option<std::path::PathBuf>,
     /// Run the one size given in this process and print its run as JSON (used by the parent).
     #[arg(long, hide = true)]
     pub single: bool,
@@ -78,6 +86,8 @@ pub struct Run {
     pub topology: Topology,
     pub sessions: usize,
     pub window_s: f64,
+    /// The convoy's gap at the start, m (closer than the scenario's for a large fleet).
+    pub start_gap_m: f64,
     pub ticks: u64,
     pub missed_deadlines: u64,
     pub control_step_p50_ms: f64,
@@ -136,6 +146,18 @@ fn trial(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Trial> {
     t.duration_s = None;
     t.robots = Some(robots);
     t.rollout_watch_s = a.rollout_watch_s;
+    // The convoy fits on the first leg however many robots there are: their
+    // usual gap, closer for a large fleet (the bench measures the platform's
+    // cost, and standing robots run the same control loop as driving ones).
+    if robots > 1 {
+        let leg_m = t.world.mission().legs[0].path.length_m();
+        let mut w = (*t.world).clone();
+        w.fleet.start_gap_m = w
+            .fleet
+            .start_gap_m
+            .min((leg_m - CONVOY_MARGIN_M) / (robots - 1) as f64);
+        t.world = Arc::new(w);
+    }
     let mut lc = crate::train::learner_config();
     // Train from the first transitions: the window measures a learner at work.
     lc.warmup_transitions = 100;
@@ -146,6 +168,9 @@ fn trial(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Trial> {
     }
     Ok(t)
 }
+
+/// Route kept free ahead of the convoy's last robot, m.
+const CONVOY_MARGIN_M: f64 = 5.0;
 
 /// One fleet size, in this process.
 pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
@@ -190,10 +215,14 @@ pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
     let ids: Vec<String> = sc.fleet_ids()?.iter().map(|r| r.to_string()).collect();
     let started = Instant::now();
     loop {
-        anyhow::ensure!(
-            !platform.is_finished(),
-            "the platform stopped during start-up"
-        );
+        if platform.is_finished() {
+            let why = match platform.await {
+                Ok(Ok(_)) => "without an error".to_string(),
+                Ok(Err(e)) => format!("{e:#}"),
+                Err(e) => format!("{e}"),
+            };
+            anyhow::bail!("the platform stopped during start-up: {why}");
+        }
         anyhow::ensure!(
             started.elapsed() < Duration::from_secs(300),
             "not every robot drove within 300 s"
@@ -264,6 +293,7 @@ pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
         topology: a.topology,
         sessions: peers + 3 + usize::from(a.topology == Topology::Star),
         window_s: wall,
+        start_gap_m: sc.world.fleet.start_gap_m,
         ticks: f.ticks,
         missed_deadlines: f.missed_deadlines,
         control_step_p50_ms: step50,
@@ -299,6 +329,21 @@ pub async fn run(a: BenchFleetArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&r)?);
         return Ok(());
     }
+    if let Some(path) = &a.from_json {
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not bench-fleet's JSON", path.display()))?;
+        let runs = v["runs"]
+            .as_array()
+            .with_context(|| format!("{} has no `runs`", path.display()))?;
+        let cores = v["cores"].as_u64().unwrap_or(0) as usize;
+        report::print_table(runs, cores);
+        if let Some(dir) = &a.figures {
+            report::write_figures(dir, runs)?;
+        }
+        return Ok(());
+    }
     let exe = std::env::current_exe().context("this program's path")?;
     let mut runs = Vec::new();
     for &n in &a.robots {
@@ -320,17 +365,24 @@ pub async fn run(a: BenchFleetArgs) -> anyhow::Result<()> {
         let out = tokio::task::spawn_blocking(move || cmd.output())
             .await?
             .context("start the run's process")?;
-        anyhow::ensure!(
-            out.status.success(),
-            "the {n}-robot run failed ({})",
-            out.status
-        );
+        // A size that fails is reported as such; the others still run.
+        if !out.status.success() {
+            eprintln!("bench-fleet: the {n}-robot run failed ({})", out.status);
+            runs.push(serde_json::json!({
+                "robots": n,
+                "error": format!("the run's process ended with {}", out.status),
+            }));
+            continue;
+        }
         let line = String::from_utf8_lossy(&out.stdout);
         let r: serde_json::Value = serde_json::from_str(line.lines().last().unwrap_or_default())
             .with_context(|| format!("the {n}-robot run's output: {line}"))?;
         runs.push(r);
     }
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
+    if let Some(dir) = &a.figures {
+        report::write_figures(dir, &runs)?;
+    }
     if a.json {
         println!(
             "{}",
@@ -338,30 +390,6 @@ pub async fn run(a: BenchFleetArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    print_table(&runs, cores);
+    report::print_table(&runs, cores);
     Ok(())
-}
-
-fn print_table(runs: &[serde_json::Value], cores: usize) {
-    println!("bench-fleet on {cores} cores (times ms; cpu % of one core)");
-    println!(
-        "{:>6} {:>8} {:>6} {:>7} {:>7} {:>7} {:>7} {:>6} {:>8} {:>7} {:>7} {:>7} {:>8} {:>7} {:>8} {:>7}",
-        "robots", "ticks", "missed", "step50", "step99", "cmd99", "raw99", "ratio", "applied99",
-        "trans/s", "upd/s", "upd/tr", "pol99", "cpu%", "cpu%/rob", "MB/rob"
-    );
-    for r in runs {
-        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
-        println!(
-            "{:>6} {:>8} {:>6} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>6.2} {:>8.1} {:>7.0} {:>7.0} {:>7.2} {:>8.0} {:>7.1} {:>8.2} {:>7.1}",
-            f("robots"), f("ticks"), f("missed_deadlines"), f("control_step_p50_ms"), f("control_step_p99_ms"),
-            f("cmd_latency_p99_ms"), f("raw_zenoh_p99_ms"), f("cmd_vs_raw_p99"), f("cmd_applied_p99_ms"),
-            f("transitions_per_s"), f("updates_per_s"), f("updates_per_transition"), f("policy_to_all_p99_ms"),
-            f("cpu_total_pct"), f("cpu_pct_per_robot"), f("rss_mb_per_robot")
-        );
-    }
-    println!(
-        "(step = hw/state → hw/actuation on the bus, deadline 100 ms; cmd = operator's command → teleop gateway's; \
-         raw = a raw Zenoh relay of the same shape in the same run; applied = operator's command → robot's ack at its next control tick; \
-         pol = policy published → driven by every robot it was for)"
-    );
 }
