@@ -14,8 +14,9 @@
 //! same robot, in the same way, close in time.
 //!
 //! Without a baseline (too few steps on the fleet's weights) nothing is
-//! promoted; after a rollback the canary drives the fleet's weights for a
-//! watch before the next offer, which gives that offer its baseline.
+//! offered, so a watch can always be decided; after a rollback the canary
+//! drives the fleet's weights for a watch before the next offer, which gives
+//! that offer its baseline.
 //!
 //! A fault never lets a version through: the watch restarts whenever the
 //! canary's telemetry falls silent for more than `max_gap_s` (its agent
@@ -214,12 +215,18 @@ impl Rollout {
             return None;
         }
         match self.stage {
-            Stage::Idle if t_s >= self.resume_at_s => Some(self.offer(version, t_s)),
+            Stage::Idle if self.may_offer(t_s) => Some(self.offer(version, t_s)),
             _ => {
                 self.pending = Some(version);
                 None
             }
         }
+    }
+
+    /// An offer needs the canary's baseline first (enough joined steps on
+    /// the fleet's weights): a watch without one could never be decided.
+    fn may_offer(&self, t_s: f64) -> bool {
+        t_s >= self.resume_at_s && self.baseline_before(t_s).is_some()
     }
 
     fn offer(&mut self, version: u64, t_s: f64) -> Action {
@@ -434,7 +441,7 @@ impl Rollout {
     /// Idle (after a promotion or a rollback, which go out first): offers
     /// the newest version waiting, if any, on the next [`Rollout::poll`].
     fn offer_pending(&mut self, t_s: f64) -> Option<Action> {
-        if self.stage != Stage::Idle || t_s < self.resume_at_s {
+        if self.stage != Stage::Idle || self.pending.is_none() || !self.may_offer(t_s) {
             return None;
         }
         let v = self.pending.take()?;

@@ -41,6 +41,7 @@ impl Fixture {
             ("teleop-gateway", "pw-teleop"),
             ("robot-r1", "pw-agent"),
             ("monitor", "pw-monitor"),
+            ("learner", "pw-learner"),
         ];
         let dict: String = users.iter().map(|(u, p)| format!("{u}:{p}\n")).collect();
         std::fs::write(dir.join("users.txt"), dict).expect("users");
@@ -285,4 +286,52 @@ async fn vitals_reach_only_the_dashboards_gateway() {
         s.close().await.expect("close");
     }
     router.close().await.expect("close");
+}
+
+/// The learner's staged rollout reaches the dashboard's gateway, and only
+/// the learner's identity may publish it (a robot's may not forge a step).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_the_learner_publishes_rollout_steps_and_the_dashboards_gateway_hears_them() {
+    let f = Fixture::new("rollout");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    let teleop = open_session(&f.client(Some("teleop-gateway"), Some("teleop-gateway")))
+        .await
+        .expect("teleop gateway");
+    let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();
+    let _sub = teleop
+        .declare_subscriber("ward/gh1/learner/rollout")
+        .callback(move |s| {
+            let _ = tx.send(s.payload().to_bytes().to_vec());
+        })
+        .await
+        .expect("subscribe");
+    let learner = open_session(&f.client(Some("learner"), Some("learner")))
+        .await
+        .expect("learner");
+    let r1 = open_session(&f.client(Some("robot-r1"), Some("robot-r1")))
+        .await
+        .expect("robot r1's agent");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for _ in 0..3 {
+        for (s, who) in [(&learner, b"learner".to_vec()), (&r1, b"robot-r1".to_vec())] {
+            s.put("ward/gh1/learner/rollout", who).await.expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let got: Vec<Vec<u8>> = rx.try_iter().collect();
+    let n = |who: &[u8]| got.iter().filter(|g| g.as_slice() == who).count();
+    assert_eq!(
+        n(b"learner"),
+        3,
+        "the learner's steps reach the dashboard's gateway"
+    );
+    assert_eq!(
+        n(b"robot-r1"),
+        0,
+        "a robot's identity published a rollout step"
+    );
+    for s in [r1, learner, teleop, router] {
+        s.close().await.expect("close");
+    }
 }

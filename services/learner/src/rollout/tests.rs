@@ -158,3 +158,17 @@ fn too_few_joined_steps_decide_nothing() {
     }
     assert_eq!(r.candidate(), Some(4));
 }
+
+#[test]
+fn a_version_that_comes_before_the_canary_has_a_baseline_waits_for_one() {
+    let mut r = Rollout::new(cfg(), Some(3));
+    // 10 s of driving: 20 joined steps, fewer than the half of min_joined a baseline needs.
+    drive(&mut r, 0.0, 10.0, Some(3), 4.0, 0.0);
+    assert_eq!(r.on_version(4, 10.0), None, "no offer without a baseline");
+    assert_eq!(r.candidate(), None);
+    // Once the canary has driven long enough on the fleet's weights, the waiting version goes out.
+    let acts = drive(&mut r, 10.0, 40.0, Some(3), 4.0, 0.0);
+    let (t, a) = acts.first().expect("an offer once the baseline exists");
+    assert_eq!(*a, Action::Offer { version: 4 });
+    assert!((24.0..26.0).contains(t), "offered at {t}");
+}
