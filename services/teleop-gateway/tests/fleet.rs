@@ -172,16 +172,17 @@ async fn the_fleet_view_shows_every_robot_s_latest_report_and_marks_the_one_driv
     let http = reqwest::Client::new();
     let keys = Keys::new(Id::new("gh1").expect("id"));
     let nurse = login(&http, &s, "nurse", pw("nurse")).await;
-    let reports = [
-        ("r1", telemetry("r1", 10.0, Some(4), false)),
-        ("r2", telemetry("r2", 30.0, Some(5), false)),
-        ("r3", telemetry("r3", 50.0, None, true)),
-    ];
-    // A report whose robot is not its key's: refused, so r9 never shows.
-    let forged = telemetry("r9", 70.0, None, false);
     let deadline = Instant::now() + Duration::from_secs(15);
     let mut seq = 0;
     let fleet = loop {
+        // Stamped now, each round: the view gives each report's lateness.
+        let reports = [
+            ("r1", telemetry("r1", 10.0, Some(4), false)),
+            ("r2", telemetry("r2", 30.0, Some(5), false)),
+            ("r3", telemetry("r3", 50.0, None, true)),
+        ];
+        // A report whose robot is not its key's: refused, so r9 never shows.
+        let forged = telemetry("r9", 70.0, None, false);
         for (robot, tel) in &reports {
             seq += 1;
             s.session()

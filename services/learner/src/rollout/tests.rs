@@ -73,21 +73,27 @@ fn a_regression_rolls_the_canary_back_and_the_version_is_never_offered_again() {
 }
 
 #[test]
-fn a_candidate_without_a_baseline_is_not_promoted() {
+fn no_version_is_offered_while_the_canary_has_no_baseline() {
     let mut r = Rollout::new(cfg(), Some(3));
-    r.on_version(4, 0.0);
-    assert!(drive(&mut r, 0.0, 300.0, Some(4), 1.0, 0.0).is_empty());
-    assert_eq!(r.candidate(), Some(4));
+    assert_eq!(r.on_version(4, 0.0), None);
+    // Telemetry for five minutes, but the operator's commands never arrive: no joined steps.
+    for k in 0..3000 {
+        let t = f64::from(k) * 0.1;
+        r.on_telemetry(t, Some(3), 0.8, Some(0.8), false);
+        assert_eq!(r.poll(t), None);
+    }
+    assert_eq!(r.candidate(), None);
     assert_eq!(r.fleet_version(), Some(3));
 }
 
 #[test]
 fn a_stall_rolls_back_before_the_watch_ends() {
     let mut r = Rollout::new(cfg(), Some(3));
-    r.on_version(4, 0.0);
+    drive(&mut r, 0.0, 100.0, Some(3), 4.0, 0.0);
+    assert_eq!(r.on_version(4, 100.0), Some(Action::Offer { version: 4 }));
     let mut acts = Vec::new();
-    let mut t = 0.0;
-    while t < 60.0 && acts.is_empty() {
+    let mut t = 100.0;
+    while t < 160.0 && acts.is_empty() {
         // The operator asks for 0.8 m/s; the canary stands.
         r.on_telemetry(t, Some(4), 0.0, Some(0.8), false);
         acts.extend(r.poll(t));
@@ -97,13 +103,15 @@ fn a_stall_rolls_back_before_the_watch_ends() {
         [Action::RollBack { version: 4, reason }] => assert!(reason.contains("stall")),
         a => panic!("want a rollback, got {a:?}"),
     }
-    assert!((30.0..31.0).contains(&t), "after the 30 s stall: {t}");
+    assert!((130.0..131.0).contains(&t), "after the 30 s stall: {t}");
     // Standing while held on purpose (E-stop, a dwell) is no stall.
     let mut r = Rollout::new(cfg(), Some(3));
-    r.on_version(4, 0.0);
+    drive(&mut r, 0.0, 100.0, Some(3), 4.0, 0.0);
+    assert_eq!(r.on_version(4, 100.0), Some(Action::Offer { version: 4 }));
     for k in 0..600 {
-        r.on_telemetry(f64::from(k) * 0.1, Some(4), 0.0, Some(0.8), true);
-        assert_eq!(r.poll(f64::from(k) * 0.1), None);
+        let t = 100.0 + f64::from(k) * 0.1;
+        r.on_telemetry(t, Some(4), 0.0, Some(0.8), true);
+        assert_eq!(r.poll(t), None);
     }
 }
 
@@ -128,16 +136,17 @@ fn a_silent_canary_restarts_the_watch_so_nothing_is_promoted_across_a_fault() {
 #[test]
 fn an_offer_waits_for_the_canary_and_only_the_newest_version_waits_behind_it() {
     let mut r = Rollout::new(cfg(), Some(3));
-    assert_eq!(r.on_version(4, 0.0), Some(Action::Offer { version: 4 }));
+    drive(&mut r, 0.0, 100.0, Some(3), 4.0, 0.0);
+    assert_eq!(r.on_version(4, 100.0), Some(Action::Offer { version: 4 }));
     // Not in use yet: offered again after `reoffer_s`, never promoted.
-    let acts = drive(&mut r, 0.0, 25.0, Some(3), 4.0, 0.0);
+    let acts = drive(&mut r, 100.0, 125.0, Some(3), 4.0, 0.0);
     assert_eq!(
         acts.iter().map(|(_, a)| a.clone()).collect::<Vec<_>>(),
         [Action::Offer { version: 4 }, Action::Offer { version: 4 }]
     );
-    assert_eq!(r.on_version(5, 25.0), None);
-    assert_eq!(r.on_version(6, 26.0), None);
-    let acts = drive(&mut r, 26.0, 200.0, Some(4), 4.0, 0.0);
+    assert_eq!(r.on_version(5, 125.0), None);
+    assert_eq!(r.on_version(6, 126.0), None);
+    let acts = drive(&mut r, 126.0, 300.0, Some(4), 4.0, 0.0);
     assert_eq!(acts[0].1, Action::Promote { version: 4 });
     assert_eq!(
         acts[1].1,
@@ -149,10 +158,11 @@ fn an_offer_waits_for_the_canary_and_only_the_newest_version_waits_behind_it() {
 #[test]
 fn too_few_joined_steps_decide_nothing() {
     let mut r = Rollout::new(cfg(), Some(3));
-    r.on_version(4, 0.0);
-    // Telemetry for two minutes, but the operator's commands never arrive.
+    drive(&mut r, 0.0, 100.0, Some(3), 4.0, 0.0);
+    assert_eq!(r.on_version(4, 100.0), Some(Action::Offer { version: 4 }));
+    // Telemetry for two minutes on the candidate, but the operator's commands never arrive.
     for k in 0..1200 {
-        let t = f64::from(k) * 0.1;
+        let t = 100.0 + f64::from(k) * 0.1;
         r.on_telemetry(t, Some(4), 0.8, Some(0.8), false);
         assert_eq!(r.poll(t), None);
     }
