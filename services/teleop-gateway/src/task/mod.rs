@@ -15,29 +15,21 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use ward_proto::{
-    decode, AckOutcome, Action, CommandAck, EStop, Id, IotReading, Keys, OperatorCommand,
-    PolicyUpdate, RejectReason, RolloutStep, SealKey, Sealable, Telemetry, Truth, Watermark,
+    decode, AckOutcome, Action, CommandAck, Id, Keys, OperatorCommand, RejectReason, SealKey,
+    Sealable, Telemetry, Watermark,
 };
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::audit::AuditEvent;
-use crate::control::{action_label, Refusal, Role};
+use crate::control::Refusal;
 use crate::predict::{PredictionLog, PredictiveDisplay};
 use crate::script_trail::ScriptTrail;
-use crate::state::{
-    tick_frame, unix_now_s, HumanCmd, Input, PolicyPoint, SensorView, Sent, TaskLink, TelView,
-    TruthView, VRef, POLICY_HISTORY,
-};
+use crate::state::{tick_frame, unix_now_s, TaskLink, TelView, VRef};
+
+mod inputs;
+mod views;
 
 pub const SERVICE: &str = "teleop-gateway";
-
-/// A robot's telemetry key, straight or through the emulated downlink.
-fn is_telemetry(key: &str) -> bool {
-    matches!(
-        Keys::parse(&Keys::strip_netem(key)).map(|p| p.kind),
-        Ok(ward_proto::KeyKind::RobotTelemetry { .. })
-    )
-}
 
 /// The scripted operator's name in commands and the audit trail.
 pub const SCRIPT_USER: &str = "script";
@@ -288,15 +280,6 @@ impl TeleopGateway {
         self.last_telemetry = Some(tel);
     }
 
-    /// Another robot's telemetry, for the dashboard's fleet view.
-    fn on_fleet_telemetry(&mut self, tel: &Telemetry) {
-        let Some(l) = &self.link else { return };
-        let now = Instant::now();
-        let mut v = l.shared.view();
-        let downlink_delay_s = v.clock.now_s(now).map(|n| n - tel.t_s);
-        v.fleet.observe(tel, now, downlink_delay_s);
-    }
-
     fn on_ack(&mut self, ack: CommandAck) {
         let Some(l) = &self.link else { return };
         let now = Instant::now();
@@ -351,148 +334,6 @@ impl TeleopGateway {
             }
         }
     }
-
-    /// A dashboard command or E-stop: checked against the control lease under
-    /// its lock, stamped, published, audited.
-    fn on_input(&mut self, input: Input, out: &mut Outbox) {
-        let Some(l) = &self.link else { return };
-        let shared = Arc::clone(&l.shared);
-        let now = Instant::now();
-        let (user, role, kind, label, detail, check) = match &input {
-            Input::Command {
-                user, role, action, ..
-            } => (
-                user.clone(),
-                *role,
-                "command",
-                action_label(action),
-                serde_json::to_string(action).unwrap_or_default(),
-                shared.control().check_drive(user, *role),
-            ),
-            Input::EStop {
-                user,
-                role,
-                engaged,
-                reason,
-                ..
-            } => (
-                user.clone(),
-                *role,
-                "estop",
-                if *engaged {
-                    "e-stop engage"
-                } else {
-                    "e-stop release"
-                }
-                .to_string(),
-                serde_json::json!({"engaged": engaged, "reason": reason}).to_string(),
-                shared.control().check_estop(user, *role, *engaged),
-            ),
-        };
-        let needs_seal = match &input {
-            Input::Command { action, .. } => matches!(action, Action::SetMode { .. }),
-            Input::EStop { engaged, .. } => !engaged,
-        };
-        let stamp = check
-            .and_then(|()| self.check_sealable(needs_seal))
-            .and_then(|()| {
-                shared.view().clock.issue(now).ok_or_else(|| {
-                    Refusal::NotReady(
-                        "the gateway has not learnt the Ward clock yet (no simulator stamp seen)"
-                            .into(),
-                    )
-                })
-            });
-        let result = stamp.map(|issued_at_s| {
-            let (key, seq) = match &input {
-                Input::Command { action, .. } => {
-                    // This command takes the next number: the script's window ends before it.
-                    if let Some(e) = self.script_trail.close() {
-                        shared.audit.record(e);
-                    }
-                    let seq = self.submit(&user, issued_at_s, *action, out);
-                    (self.cmd_key.clone(), seq)
-                }
-                Input::EStop {
-                    engaged, reason, ..
-                } => {
-                    let mut e = EStop {
-                        robot: self.cfg.robot.clone(),
-                        engaged: *engaged,
-                        operator: user.clone(),
-                        issued_at_s,
-                        reason: reason.clone(),
-                        seal: None,
-                    };
-                    if !engaged {
-                        self.seal(&mut e);
-                    }
-                    let seq = out.publish_numbered(&self.estop_key, issued_at_s, &e);
-                    self.sent.inc();
-                    (self.estop_key.clone(), seq)
-                }
-            };
-            Sent {
-                seq,
-                issued_at_s,
-                key,
-            }
-        });
-        let wall = unix_now_s();
-        match &result {
-            Ok(s) => {
-                shared.audit.record_durable(AuditEvent::Sent {
-                    user: user.clone(),
-                    role: Some(role.as_str().into()),
-                    kind,
-                    action: label.clone(),
-                    detail,
-                    key: s.key.clone(),
-                    seq: s.seq,
-                    sent_at_s: s.issued_at_s,
-                    wall_unix_s: wall,
-                });
-                let mut v = shared.view();
-                v.counts.human_sent += 1;
-                v.last_human = Some(HumanCmd {
-                    user: user.clone(),
-                    kind,
-                    action: label,
-                    seq: s.seq,
-                    issued_at_s: s.issued_at_s,
-                    applied_at_s: None,
-                    outcome: None,
-                });
-                if let Input::Command { action, .. } = &input {
-                    if let Some(r) = speed_of(action) {
-                        v.push_v_ref(VRef {
-                            v_mps: r,
-                            by: user.clone(),
-                            issued_at_s: s.issued_at_s,
-                        });
-                    }
-                }
-            }
-            Err(r) => shared.audit.record(AuditEvent::Note {
-                user: user.clone(),
-                role: Some(role_str(role)),
-                kind,
-                action: label,
-                detail,
-                outcome: format!("refused: {r}"),
-                wall_unix_s: wall,
-            }),
-        }
-        let reply = match input {
-            Input::Command { reply, .. } | Input::EStop { reply, .. } => reply,
-        };
-        // The requester may have gone (closed connection): nothing to tell.
-        let _ = reply.send(result);
-    }
-}
-
-fn role_str(r: Role) -> String {
-    r.as_str().to_string()
 }
 
 /// The speed an action asks for (a stop asks for 0).
@@ -558,7 +399,7 @@ impl Task for TeleopGateway {
                 Ok(env) => self.on_telemetry(env.body),
                 Err(e) => self.rejections.reject(SERVICE, key, &e),
             }
-        } else if self.link.is_some() && is_telemetry(key) {
+        } else if self.link.is_some() && views::is_telemetry(key) {
             match decode::<Telemetry>(&Keys::strip_netem(key), payload) {
                 Ok(env) => self.on_fleet_telemetry(&env.body),
                 Err(e) => self.rejections.reject(SERVICE, key, &e),
@@ -568,88 +409,8 @@ impl Task for TeleopGateway {
                 Ok(env) => self.on_ack(env.body),
                 Err(e) => self.rejections.reject(SERVICE, key, &e),
             }
-        } else if let Some(l) = &self.link {
-            let now = Instant::now();
-            match Keys::parse(key).map(|p| p.kind) {
-                Ok(ward_proto::KeyKind::Iot { .. }) => match decode::<IotReading>(key, payload) {
-                    Ok(env) => {
-                        let mut v = l.shared.view();
-                        v.counts.sensor_readings += 1;
-                        // Sensor ids come from the bus: the view keeps at most MAX_SENSORS.
-                        let id = env.body.sensor.to_string();
-                        if v.sensors.len() >= crate::state::MAX_SENSORS
-                            && !v.sensors.contains_key(&id)
-                        {
-                            v.counts.sensors_ignored += 1;
-                            return;
-                        }
-                        v.sensors.insert(
-                            env.body.sensor.to_string(),
-                            SensorView {
-                                reading: env.body,
-                                received: now,
-                            },
-                        );
-                    }
-                    Err(e) => self.rejections.reject(SERVICE, key, &e),
-                },
-                Ok(ward_proto::KeyKind::SimTruth) => match decode::<Truth>(key, payload) {
-                    Ok(env) => {
-                        let t = env.body;
-                        let mut v = l.shared.view();
-                        v.clock.observe(t.t_s, now);
-                        let robot = t.robots.iter().find(|r| r.robot == self.cfg.robot).cloned();
-                        // The prediction for the truth's time, against the truth.
-                        if let (Some(p), Some(r)) = (
-                            self.display.as_ref().and_then(|d| d.predict(t.t_s)),
-                            robot.as_ref(),
-                        ) {
-                            v.prediction_error_m =
-                                Some((p.pose.x_m - r.pose.x_m).hypot(p.pose.y_m - r.pose.y_m));
-                        }
-                        v.truth = Some(TruthView {
-                            t_s: t.t_s,
-                            people: t.people,
-                            robot,
-                        });
-                    }
-                    Err(e) => self.rejections.reject(SERVICE, key, &e),
-                },
-                Ok(ward_proto::KeyKind::LearnerPolicy) => {
-                    match decode::<PolicyUpdate>(key, payload) {
-                        Ok(env) => {
-                            let mut v = l.shared.view();
-                            v.counts.policies += 1;
-                            v.policy.push_back(PolicyPoint {
-                                version: env.body.version,
-                                received_unix_s: unix_now_s(),
-                                stats: env.body.stats,
-                            });
-                            while v.policy.len() > POLICY_HISTORY {
-                                v.policy.pop_front();
-                            }
-                        }
-                        Err(e) => self.rejections.reject(SERVICE, key, &e),
-                    }
-                }
-                Ok(ward_proto::KeyKind::LearnerRollout) => {
-                    match decode::<RolloutStep>(key, payload) {
-                        Ok(env) => {
-                            l.shared
-                                .audit
-                                .record(crate::rollout::audit_event(&env.body, unix_now_s()));
-                            l.shared.view().rollout.apply(env.body);
-                        }
-                        Err(e) => self.rejections.reject(SERVICE, key, &e),
-                    }
-                }
-                _ => self.rejections.reject_reason(
-                    SERVICE,
-                    key,
-                    RejectReason::KeyMismatch,
-                    "unexpected key",
-                ),
-            }
+        } else if self.link.is_some() {
+            self.on_view_message(key, payload);
         } else {
             self.rejections.reject_reason(
                 SERVICE,
