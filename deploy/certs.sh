@@ -35,7 +35,7 @@ OUT=keystore
 SECRETS=secrets
 SERVICE_UID=10001
 NODES=(ops ward compute)
-ROBOTS=(r1)
+ROBOTS=(r1 r2 r3)
 # One Zenoh user per robot (robot-<id>): the ACL gives each only its own robot's keys.
 USERS=(router-ops router-ward router-compute sim sensor-gateway teleop-gateway learner monitor "${ROBOTS[@]/#/robot-}")
 DAYS="${CERT_DAYS:-825}"

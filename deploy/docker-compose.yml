@@ -1,9 +1,14 @@
 # The hospital deployment: three nodes, each with its own Zenoh router.
 #
-#   ops      router-ops      + teleop-gateway (operator API + dashboard, the only port published)
-#   ward     router-ward     + sim + sensor-gateway + robot-agent
-#   compute  router-compute  + learner
+#   ops      router-ops      + teleop-gateway (operator API + dashboard, the only port published;
+#                              it drives r1) + teleop-gateway-r2, -r3 (the other robots' operators)
+#   ward     router-ward     + sim (the ward and its three robots) + sensor-gateway
+#                            + robot-agent (r1), robot-agent-r2, robot-agent-r3
+#   compute  router-compute  + learner (one for the fleet: staged rollout, canary r1)
 #
+# The fleet is r1, r2, r3 (`robots` in deploy/nodes/*.toml): each robot's agent
+# runs in its own container with its own Zenoh identity (robot-<id>), key
+# and state volume; the routers' ACL gives each only its own robot's keys.
 # One container per service (restart, kill and health per service); the
 # containers of a node share that node's private network and reach the other
 # nodes only through their router, which alone sits on the `backbone`
@@ -42,6 +47,8 @@ x-knobs: &knobs
   WARD_SEED: ${WARD_SEED:-1}
   WARD_CONTROLLER: ${WARD_CONTROLLER:-ddpg}
   WARD_DELAY: ${WARD_DELAY:-30}
+  # How long the rollout's canary (r1) drives a new version before the rest get it.
+  WARD_ROLLOUT_WATCH_S: ${WARD_ROLLOUT_WATCH_S:-300}
   # Every service serves its Prometheus metrics on its node's network.
   WARD_METRICS_LISTEN: 0.0.0.0:9464
 
@@ -124,6 +131,48 @@ services:
       <<: *health
       test: ["CMD", "ward", "probe", "wait", "--alive", "teleop-gateway/main", "--timeout-s", "8"]
 
+  teleop-gateway-r2:
+    <<: *ward
+    # r2's operator (the simulator's scripted one, over the emulated link);
+    # no dashboard: the page is served by r1's gateway.
+    command: ["teleop-gateway", "--no-dashboard"]
+    environment:
+      <<: *knobs
+      WARD_ROBOT: r2
+      WARD_ZENOH_USER: teleop-gateway
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ops.toml:/etc/ward/node.toml:ro
+      - ./secrets/pw/teleop-gateway:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/operator-ops.key:/run/secrets/operator.key:ro
+    networks: [ops]
+    depends_on: [router-ops]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "teleop-gateway/r2", "--timeout-s", "8"]
+
+  teleop-gateway-r3:
+    <<: *ward
+    # r3's operator (the simulator's scripted one, over the emulated link);
+    # no dashboard: the page is served by r1's gateway.
+    command: ["teleop-gateway", "--no-dashboard"]
+    environment:
+      <<: *knobs
+      WARD_ROBOT: r3
+      WARD_ZENOH_USER: teleop-gateway
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ops.toml:/etc/ward/node.toml:ro
+      - ./secrets/pw/teleop-gateway:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/operator-ops.key:/run/secrets/operator.key:ro
+    networks: [ops]
+    depends_on: [router-ops]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "teleop-gateway/r3", "--timeout-s", "8"]
+
   monitor-ops:
     <<: *ward
     command: ["probe", "watch", "--interval-s", "1"]
@@ -203,6 +252,7 @@ services:
     environment:
       <<: *knobs
       # Its robot's own identity: the ACL gives it robot r1's keys only.
+      WARD_ROBOT: r1
       WARD_ZENOH_USER: robot-r1
     volumes:
       - ./zenoh:/etc/ward/zenoh:ro
@@ -218,6 +268,50 @@ services:
     healthcheck:
       <<: *health
       test: ["CMD", "ward", "probe", "wait", "--alive", "robot-agent/r1", "--timeout-s", "8"]
+
+  robot-agent-r2:
+    <<: *ward
+    command: ["robot-agent"]
+    environment:
+      <<: *knobs
+      WARD_ROBOT: r2
+      WARD_ZENOH_USER: robot-r2
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ward.toml:/etc/ward/node.toml:ro
+      - ./secrets/pw/robot-r2:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/robot-r2.key:/run/secrets/robot.key:ro
+      - ./secrets/trust/operators:/etc/ward/trust/operators:ro
+      - ./secrets/trust/learners:/etc/ward/trust/learners:ro
+      - agent-state-r2:/var/lib/ward/agent
+    networks: [ward]
+    depends_on: [router-ward]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "robot-agent/r2", "--timeout-s", "8"]
+
+  robot-agent-r3:
+    <<: *ward
+    command: ["robot-agent"]
+    environment:
+      <<: *knobs
+      WARD_ROBOT: r3
+      WARD_ZENOH_USER: robot-r3
+    volumes:
+      - ./zenoh:/etc/ward/zenoh:ro
+      - ./nodes/ward.toml:/etc/ward/node.toml:ro
+      - ./secrets/pw/robot-r3:/run/secrets/zenoh-password:ro
+      - ./secrets/ca.pem:/run/secrets/ca.pem:ro
+      - ./secrets/robot-r3.key:/run/secrets/robot.key:ro
+      - ./secrets/trust/operators:/etc/ward/trust/operators:ro
+      - ./secrets/trust/learners:/etc/ward/trust/learners:ro
+      - agent-state-r3:/var/lib/ward/agent
+    networks: [ward]
+    depends_on: [router-ward]
+    healthcheck:
+      <<: *health
+      test: ["CMD", "ward", "probe", "wait", "--alive", "robot-agent/r3", "--timeout-s", "8"]
 
   monitor-ward:
     <<: *ward
@@ -311,4 +405,6 @@ volumes:
   audit: {}
   checkpoints: {}
   agent-state: {}
+  agent-state-r2: {}
+  agent-state-r3: {}
   metrics: {}

@@ -9,9 +9,14 @@
 # $CHAOS_DELAY: 0 → 30 s ramp with jitter and spikes, 20 % loss. On top, in
 # order, each followed by a measured recovery:
 #   kill -9 learner (docker restarts it), 60 s partition of the ward node
-#   (docker network disconnect), kill -9 robot-agent, kill -9 teleop-gateway
-#   (the audit trail's owner), kill -9 router-ward, docker pause of the ops
-#   node (router-ops + teleop-gateway) for 30 s.
+#   (docker network disconnect), kill -9 robot-agent (r1's, the rollout's
+#   canary), a 40 s partition of robot r2 alone (its agent off the ward
+#   node's network) while r1 and r3 drive on, kill -9 teleop-gateway (the
+#   audit trail's owner), kill -9 router-ward, docker pause of the ops node
+#   (router-ops + teleop-gateway) for 30 s.
+# The fleet is three robots (r1, r2, r3), each with its own agent and
+# operator gateway; the learner stages every new version at r1 and watches
+# it for $WARD_ROLLOUT_WATCH_S before the others get it.
 # Asserts (exit 1 with the reason): 0 collisions; the robot reaches B and
 # keeps driving (ddpg, or the spid fallback before a policy arrives or while
 # the stall guard benches one); a policy version the learner sends after the
@@ -25,8 +30,11 @@
 # published port, shows the robot again after each fault; a sensor
 # gateway's robot command is dropped and counted, a client without
 # credentials cannot connect, and only the dashboard port is published; the
-# deployment's Prometheus scrapes all five services again after the faults
-# (the summary's prom_* figures are read from it).
+# deployment's Prometheus scrapes all nine services again after the faults
+# (the summary's prom_* figures are read from it); 0 collisions in the whole
+# fleet; while r2 is cut off it stops and r1 and r3 keep driving, and the
+# learner keeps taking experience; no version is promoted on a watch of the
+# canary that a fault at the canary fell into.
 # Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log,human-commands.jsonl,audit-*.json}.
 # Needs docker (with compose), curl-free python3 (deploy/chaos/dash.py is the dashboard client).
 set -euo pipefail
@@ -44,6 +52,9 @@ export WARD_DASHBOARD_PORT="${WARD_DASHBOARD_PORT:-18080}"
 # than the paper's 1000, so the faults after the learner's hit a robot driving
 # a learned policy (the script waits for the first one, up to POLICY_WAIT_S).
 export WARD_LEARNER_WARMUP_TRANSITIONS="${WARD_LEARNER_WARMUP_TRANSITIONS:-60}"
+# A watch short enough that versions are promoted (or rolled back) between
+# the faults, so the check that none is promoted across one has cases.
+export WARD_ROLLOUT_WATCH_S="${WARD_ROLLOUT_WATCH_S:-40}"
 POLICY_WAIT_S="${POLICY_WAIT_S:-120}"
 # The dashboard is HTTPS, its certificate (localhost) checked against the hospital CA.
 export DASH_URL="https://localhost:$WARD_DASHBOARD_PORT"
@@ -51,8 +62,15 @@ export DASH_CA="$DEPLOY/keystore/ca.pem"
 RECOVERY_BOUND_S="${RECOVERY_BOUND_S:-15}"
 PARTITION_S="${PARTITION_S:-60}"
 PAUSE_S="${PAUSE_S:-30}"
+ROBOT_PARTITION_S="${ROBOT_PARTITION_S:-40}"
 SITE=gh1 ROBOT=r1
-ALL="sim/main,sensor-gateway/main,teleop-gateway/main,robot-agent/$ROBOT,learner/main"
+ALL="sim/main,sensor-gateway/main,teleop-gateway/main,robot-agent/$ROBOT,learner/main,robot-agent/r2,robot-agent/r3,teleop-gateway/r2,teleop-gateway/r3"
+SERVICES="router-ops teleop-gateway teleop-gateway-r2 teleop-gateway-r3 monitor-ops router-ward sim sensor-gateway robot-agent robot-agent-r2 robot-agent-r3 monitor-ward router-compute learner prometheus"
+# The canary's faults (the ward partition, its agent's kill), as "start heal"
+# in Unix seconds: a promotion must rest on a watch that began after the
+# last of them healed.
+CANARY_FAULTS=()
+now_s() { date +%s.%N; }
 
 mkdir -p "$ARTIFACTS/logs"
 : >"$ARTIFACTS/timeline.txt"
@@ -86,7 +104,7 @@ json_num() { { grep -o "\"$2\":[-0-9.eE+]*" <<<"$1" || true; } | head -1 | cut -
 # grep that never fails the script (set -e, pipefail) when nothing matches.
 g() { grep "$@" || true; }
 collect_logs() {
-    for s in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner prometheus; do
+    for s in $SERVICES; do
         docker logs "$(cname "$s")" >"$ARTIFACTS/logs/$s.log" 2>&1 || true
     done
 }
@@ -177,8 +195,10 @@ kill9() { # kill -9 the service's process from the host: docker's restart policy
         (( SECONDS < deadline )) || { fail "$1 not restarted by docker"; docker start "$c" >/dev/null; break; }
         sleep 0.5
     done
-    local took
-    took="$(awk -v a="$t_kill" -v b="$(date +%s.%N)" 'BEGIN{printf "%.2f", b-a}')"
+    local took t_back
+    t_back="$(date +%s.%N)"
+    took="$(awk -v a="$t_kill" -v b="$t_back" 'BEGIN{printf "%.2f", b-a}')"
+    [[ "${2:-}" == canary ]] && CANARY_FAULTS+=("$t_kill $t_back")
     say "heal: $1 running again after ${took} s (restart count $(docker inspect -f '{{.RestartCount}}' "$c"))"
     kv "restart_${1//-/_}_s" "$took"
 }
@@ -333,7 +353,7 @@ say "robot drives $(driving) (waited $((SECONDS - t_w)) s for a policy)"
 say "fault: partition of the ward node for ${PARTITION_S} s (router-ward off the backbone)"
 backbone="$(net backbone)"
 docker network disconnect "$backbone" "$(cname router-ward)"
-t_cut=$SECONDS
+t_cut=$SECONDS cut_s="$(now_s)"
 fault_ctl
 sleep 5
 human "ward partitioned"
@@ -342,15 +362,67 @@ say "during partition: operator side sees telemetry $(json_num "$(g -o '"tel_dow
 sleep_until() { local left=$(( $1 - SECONDS )); (( left > 0 )) && sleep "$left"; return 0; }
 sleep_until $((t_cut + PARTITION_S))
 docker network connect --alias router-ward "$backbone" "$(cname router-ward)"
+CANARY_FAULTS+=("$cut_s $(now_s)")
 say "heal: ward node reconnected to the backbone"
 # The operator's view first (timed from the heal), then every service.
 dash_back "ward partition"
 recover "ward partition" monitor-ops down
 
-kill9 robot-agent
+kill9 robot-agent canary
 fault_ctl
 human "robot agent restarting"
 recover "robot agent kill" monitor-ward direct
+
+# One robot cut off: r2's agent loses the ward node's network (its body,
+# the router, everyone). The motor driver's watchdog stops r2; r1 and r3
+# drive on and the learner keeps learning from them. Ground truth: the
+# simulator's, as monitor-ward sees it.
+fleet_xy() { # fleet_xy <watch line> <robot>: "x y" from the truth's fleet
+    g -o "\[\"$2\",[-0-9.eE+]*,[-0-9.eE+]*\]" <<<"$1" | head -1 | tr -d '[]"' | cut -d, -f2- | tr , ' '
+}
+path_add() { # path_add <sum> <"x y" before> <"x y" now>
+    awk -v d="$1" -v p="$2" -v c="$3" 'BEGIN{split(p,a," "); split(c,b," "); if (a[1]!="" && b[1]!="") d+=sqrt((b[1]-a[1])^2+(b[2]-a[2])^2); printf "%.2f", d}'
+}
+promq() { # promq EXPR: the first value of an instant query (empty if none, or not a number)
+    docker exec "$(cname prometheus)" promtool query instant http://localhost:9090 "$1" 2>/dev/null \
+        | g -o '=> [-0-9.eE+]*' | head -1 | cut -d' ' -f2
+}
+say "fault: partition of robot r2 for ${ROBOT_PARTITION_S} s (robot-agent-r2 off the ward node's network)"
+trans_before="$(promq 'sum(ward_learner_transitions_total)')"
+docker network disconnect "$wardnet" "$(cname robot-agent-r2)"
+t_cut=$SECONDS
+sleep 3   # the watchdog's half second and the braking
+declare -A fpath fprev
+w="$(last_watch monitor-ward)"
+for r in r1 r2 r3; do fpath[$r]=0; fprev[$r]="$(fleet_xy "$w" $r)"; done
+while (( SECONDS < t_cut + ROBOT_PARTITION_S )); do
+    sleep 3
+    w="$(last_watch monitor-ward)"
+    for r in r1 r2 r3; do
+        cur="$(fleet_xy "$w" $r)"
+        fpath[$r]="$(path_add "${fpath[$r]}" "${fprev[$r]}" "$cur")"
+        fprev[$r]="$cur"
+    done
+done
+trans_after="$(promq 'sum(ward_learner_transitions_total)')"
+docker network connect --alias robot-agent-r2 "$wardnet" "$(cname robot-agent-r2)"
+say "heal: robot-agent-r2 back on the ward node's network"
+learned="$(awk -v a="${trans_before:-0}" -v b="${trans_after:-0}" 'BEGIN{printf "%d", b-a}')"
+say "during r2's partition: r1 drove ${fpath[r1]} m, r3 ${fpath[r3]} m, r2 (cut off) ${fpath[r2]} m; the learner took ${learned} transitions"
+awk "BEGIN{exit !(${fpath[r1]} >= 2.0 && ${fpath[r3]} >= 2.0)}" || fail "r1 or r3 stopped while r2 was cut off (r1 ${fpath[r1]} m, r3 ${fpath[r3]} m)"
+awk "BEGIN{exit !(${fpath[r2]} < 1.5)}" || fail "r2 drove ${fpath[r2]} m cut off from its agent"
+(( learned > 0 )) || fail "the learner took no experience while r2 was cut off"
+kv robot_partition_r1_driven_m "${fpath[r1]}"; kv robot_partition_r3_driven_m "${fpath[r3]}"
+kv robot_partition_r2_driven_m "${fpath[r2]}"; kv robot_partition_transitions "$learned"
+if out="$(probe monitor-ward --robot r2 wait --alive robot-agent/r2 --telemetry direct --timeout-s 120)"; then
+    el="$(json_num "$out" elapsed_s)"
+    say "recovered after robot partition: r2's agent alive and its telemetry flowing in ${el} s"
+    kv recovery_robot_partition_s "$el"
+    awk "BEGIN{exit !($el > $RECOVERY_BOUND_S)}" && fail "r2 recovered only after ${el} s > ${RECOVERY_BOUND_S} s"
+else
+    fail "r2 did not recover within 120 s after its partition: $out"
+    kv recovery_robot_partition_s null
+fi
 
 # The audit trail's owner: its rows are committed before each command leaves,
 # so a kill must not leave an applied command without its row (checked at the end).
@@ -364,6 +436,8 @@ else fail "dashboard login after the gateway restart failed: $out"; fi
 dash_back "teleop gateway kill"
 human "teleop gateway restarted"
 
+# Not a fault at the canary for the rollout: r1's link rides out a router
+# restart in well under the learner's 5 s telemetry gap (its watch goes on).
 kill9 router-ward
 fault_ctl
 human "router-ward restarting"
@@ -400,7 +474,8 @@ versions_after_heal() {
     docker logs "$(cname robot-agent)" 2>&1 | awk -v t="$HEAL_TS" '$1 >= t && /policy in use/' \
         | g -o 'version=[0-9]*' | cut -d= -f2 | tr '\n' ' '
 }
-deadline=$((SECONDS + ${FINAL_WAIT_S:-240}))
+# In the fleet r1 also waits for the others at narrow stretches: up to 6 min.
+deadline=$((SECONDS + ${FINAL_WAIT_S:-360}))
 since=$SECONDS
 driven=0
 prev="$(xy "$(last_watch monitor-ward)")"
@@ -426,10 +501,11 @@ done
 tel2="$(g -o '"tel":{[^}]*}' <<<"$w")"
 ctrl="$(g -o '"controller":"[a-z]*"' <<<"$tel2" | cut -d'"' -f4)"
 pol="$(g -o '"policy_version":[0-9a-z]*' <<<"$tel2" | cut -d: -f2)"
-coll="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w")" collisions)"
+coll="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w")" fleet_collisions)"
+coll_rr="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w")" fleet_robot_collisions)"
 clear="$(json_num "$(g -o '"truth":{[^}]*}' <<<"$w")" min_clearance_m)"
 b="$(json_num "$w" b_arrivals)"
-say "robot: arrivals at B ${b:-0}; drove ${driven} m in the $((SECONDS - since)) s after the last fault healed; controller ${ctrl} (policy ${pol:-none}: $([[ "$pol" == null || -z "$pol" ]] && echo 'spid fallback' || echo 'ddpg')); collisions ${coll}; min clearance ${clear} m"
+say "robot: arrivals at B ${b:-0}; drove ${driven} m in the $((SECONDS - since)) s after the last fault healed; controller ${ctrl} (policy ${pol:-none}: $([[ "$pol" == null || -z "$pol" ]] && echo 'spid fallback' || echo 'ddpg')); fleet collisions ${coll} (between robots ${coll_rr:-?}); r1's min clearance ${clear} m"
 [[ "${coll:-x}" == 0 ]] || fail "collisions: ${coll:-unknown}"
 [[ "${b:-0}" -ge 1 ]] || fail "the robot never reached B"
 awk "BEGIN{exit !($driven >= 5.0)}" || fail "the robot is not driving (drove $driven m after the last fault)"
@@ -443,6 +519,38 @@ after_heal="$(versions_after_heal)"
 say "policy: versions put in use after the last heal: ${after_heal:-none}; in use at the end: ${pol:-none}$([[ "$pol" == null || -z "$pol" ]] && echo ' (benched or none: spid drives)')"
 [[ -n "$after_heal" ]] || fail "no policy version from the learner reached the robot after the last fault healed"
 kv policy_versions_after_heal "\"${after_heal% }\""
+
+# ---------------------------------------------------------------- staged rollout
+# Every promotion rests on a watch of the canary (r1) that no fault at the
+# canary fell into: promoted at P after a watch of W s, the watch began at
+# P − W, after every such fault had healed (1 s of slack for the clocks).
+docker logs "$(cname learner)" 2>&1 | g 'ward::rollout' >"$ARTIFACTS/rollout.log"
+promos=0 across=0 restarted=0 rolled_back=0 offered=0
+while read -r line; do
+    [[ -n "$line" ]] || continue
+    step="$(g -o 'step="\?[a-z_]*' <<<"$line" | cut -d= -f2 | tr -d '"')"
+    case "$step" in
+        offered) offered=$((offered + 1)) ;;
+        watch_restarted) restarted=$((restarted + 1)) ;;
+        rolled_back) rolled_back=$((rolled_back + 1)) ;;
+        promoted)
+            promos=$((promos + 1))
+            ts="${line%% *}"
+            p="$(date -d "$ts" +%s.%N 2>/dev/null || echo 0)"
+            for f in "${CANARY_FAULTS[@]}"; do
+                read -r fs fh <<<"$f"
+                if awk -v p="$p" -v w="$WARD_ROLLOUT_WATCH_S" -v s="$fs" -v h="$fh" 'BEGIN{exit !(s < p && p - w + 1 < h)}'; then
+                    across=$((across + 1))
+                    fail "rollout: $(g -o 'version=[0-9]*' <<<"$line") promoted at $ts on a watch that a fault at the canary ($fs…$fh) fell into"
+                fi
+            done
+            ;;
+    esac
+done <"$ARTIFACTS/rollout.log"
+say "rollout: ${offered} offers to the canary, ${promos} promoted to the fleet, ${rolled_back} rolled back, ${restarted} watches restarted by a fault; ${#CANARY_FAULTS[@]} faults at the canary; promoted across a fault: ${across}"
+kv rollout_offered "$offered"; kv rollout_promoted "$promos"; kv rollout_rolled_back "$rolled_back"
+kv rollout_watch_restarts "$restarted"; kv rollout_canary_faults "${#CANARY_FAULTS[@]}"
+kv rollout_promoted_across_fault "$across"
 
 # No experience batch lost: the learner takes the stream strictly in order, so
 # once it has accepted up to the robot's numbering, every batch got there once.
@@ -510,12 +618,8 @@ kv audit_human_accepted "$(json_num "$h1" accepted)"; kv audit_human_applied "$(
 # The deployment's Prometheus, as hospital IT reads it: every service's
 # endpoint scraped again after the faults (docker brought the killed ones
 # back), and the figures the services report.
-promq() { # promq EXPR: the first value of an instant query (empty if none, or not a number)
-    docker exec "$(cname prometheus)" promtool query instant http://localhost:9090 "$1" 2>/dev/null \
-        | g -o '=> [-0-9.eE+]*' | head -1 | cut -d' ' -f2
-}
 deadline=$((SECONDS + 60))
-until [[ "$(promq 'count(up{job="ward"} == 1)')" == 5 ]]; do
+until [[ "$(promq 'count(up{job="ward"} == 1)')" == 9 ]]; do
     (( SECONDS < deadline )) || break
     sleep 2
 done
@@ -526,8 +630,8 @@ step_p99="$(promq 'histogram_quantile(0.99, sum by (le) (rate(ward_control_step_
 rejected="$(promq 'sum(ward_messages_rejected_total) or vector(0)')"
 uplink="$(promq 'max(ward_uplink_delay_seconds)')"
 prom_policy="$(promq 'max(ward_policy_version)')"
-say "metrics (Prometheus): scrape targets up ${targets_up:-0} of 5; robot-agent since its restart: ${ticks:-?} control ticks, ${misses:-?} over the 0.1 s deadline, step p99 ${step_p99:-?} s (last 2 min); messages rejected (all services, since their starts): ${rejected:-?}; uplink delay now ${uplink:-?} s; policy version ${prom_policy:-?} (telemetry: ${pol:-none})"
-[[ "${targets_up:-0}" == 5 ]] || fail "Prometheus scrapes ${targets_up:-0} of the 5 services after the faults"
+say "metrics (Prometheus): scrape targets up ${targets_up:-0} of 9; robot agents since their starts: ${ticks:-?} control ticks, ${misses:-?} over the 0.1 s deadline, step p99 ${step_p99:-?} s (last 2 min); messages rejected (all services, since their starts): ${rejected:-?}; uplink delay now ${uplink:-?} s; policy version ${prom_policy:-?} (telemetry: ${pol:-none})"
+[[ "${targets_up:-0}" == 9 ]] || fail "Prometheus scrapes ${targets_up:-0} of the 9 services after the faults"
 awk "BEGIN{exit !(${ticks:-0} > 0)}" || fail "Prometheus has no control ticks of the robot"
 if [[ "$pol" =~ ^[0-9]+$ ]]; then
     awk "BEGIN{exit !(${prom_policy:-0} >= 1)}" || fail "Prometheus shows no policy version while the robot drives v$pol"
@@ -540,7 +644,7 @@ kv prom_policy_version "${prom_policy:-null}"
 # Nothing restarted but what the test killed: a service that dies on its own
 # (and is brought back by docker) is a failure even if everything recovers.
 unexpected=0 restarts=""
-for svc in router-ops teleop-gateway monitor-ops router-ward sim sensor-gateway robot-agent monitor-ward router-compute learner prometheus; do
+for svc in $SERVICES; do
     n="$(docker inspect -f '{{.RestartCount}}' "$(cname "$svc")" 2>/dev/null || echo '?')"
     case "$svc" in learner|robot-agent|router-ward|teleop-gateway) want=1 ;; *) want=0 ;; esac
     restarts+="$svc=$n "

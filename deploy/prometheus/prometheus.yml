@@ -8,9 +8,9 @@ global:
 scrape_configs:
   - job_name: ward
     static_configs:
-      - targets: ["teleop-gateway:9464"]
+      - targets: ["teleop-gateway:9464", "teleop-gateway-r2:9464", "teleop-gateway-r3:9464"]
         labels: { node: ops }
-      - targets: ["sim:9464", "sensor-gateway:9464", "robot-agent:9464"]
+      - targets: ["sim:9464", "sensor-gateway:9464", "robot-agent:9464", "robot-agent-r2:9464", "robot-agent-r3:9464"]
         labels: { node: ward }
       - targets: ["learner:9464"]
         labels: { node: compute }

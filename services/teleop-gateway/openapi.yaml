@@ -518,12 +518,13 @@ paths:
   /api/v1/estop:
     post:
       summary: Engage (any operator) or release (the driver or an admin) the E-stop; Zenoh express, real-time priority
+      description: "`robot` names who it is for: none, the robot this dashboard drives; a robot id of the fleet view; or `all`, this dashboard's robot and every robot of the fleet view, one message (and one audit row) each, the answer being this robot's. An engage may go to any of them; a release only to this dashboard's robot (400 otherwise), since another robot is released from its own operator's station. A robot the fleet view does not know is refused (400)."
       x-min-role: operator
       requestBody:
         required: true
         content:
           application/json:
-            schema: { type: object, required: [engaged], properties: { engaged: { type: boolean }, reason: { type: string, maxLength: 128 } } }
+            schema: { type: object, required: [engaged], properties: { engaged: { type: boolean }, reason: { type: string, maxLength: 128 }, robot: { type: string, description: "a robot id, or `all`; default: this dashboard's robot" } } }
             example: { engaged: true, reason: conformance test }
       responses:
         "202": { $ref: "#/components/responses/Accepted" }

@@ -208,6 +208,7 @@ fn nan_payload(keys: &Keys, key: &str) -> Vec<u8> {
                 cmd_gaps: 0,
                 rejected: 0,
                 arbitration: None,
+                run_started_s: 0.0,
             },
         )
     }

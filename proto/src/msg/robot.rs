@@ -179,12 +179,17 @@ pub struct Telemetry {
     /// the controllers that always or never follow the operator.
     #[serde(default)]
     pub arbitration: Option<Arbitration>,
+    /// Time of this agent run's first tick, s: a new value means the agent
+    /// restarted (a staged rollout restarts its watch of the canary then).
+    #[serde(default)]
+    pub run_started_s: f64,
 }
 
 impl Message for Telemetry {
     const KIND: &'static str = "telemetry";
     fn validate(&self) -> Result<(), Invalid> {
         check::range("t_s", self.t_s, 0.0, MAX_TIME_S)?;
+        check::range("run_started_s", self.run_started_s, 0.0, MAX_TIME_S)?;
         self.pose.validate()?;
         check::range("v_mps", self.v_mps, -MAX_SPEED_MPS, MAX_SPEED_MPS)?;
         check::range(

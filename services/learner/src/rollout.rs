@@ -19,9 +19,13 @@
 //! that offer its baseline.
 //!
 //! A fault never lets a version through: the watch restarts whenever the
-//! canary's telemetry falls silent for more than `max_gap_s` (its agent
-//! restarted, a partition), so a promotion always rests on `watch_s` of
-//! watching without a gap, and on joined errors that cover all of it.
+//! canary's telemetry falls silent for more than `max_gap_s` (a partition, a
+//! router lost for longer than that), and goes back to the offer when the
+//! telemetry comes from a new run of its agent (a restart, however quick), so
+//! a promotion always rests on `watch_s` of watching one run of the canary
+//! driving the version without a gap, and on joined errors that cover all of
+//! it. The canary reporting another version, or none (its stall guard
+//! benched it), while watched is a stall: the version is rolled back.
 
 use std::collections::{BTreeSet, VecDeque};
 
@@ -145,6 +149,11 @@ pub struct Rollout {
     /// before the next offer: that is the next version's baseline.
     resume_at_s: f64,
     last_telemetry_s: Option<f64>,
+    /// The run of the canary's agent last heard from (its first tick's time, s).
+    agent_run_s: Option<f64>,
+    /// The canary, watched on a version, reported driving another (or none:
+    /// its stall guard benched it): why, for the next poll to roll back.
+    left_candidate: Option<String>,
     standing_since_s: Option<f64>,
     events: Vec<RolloutEvent>,
 }
@@ -167,6 +176,8 @@ impl Rollout {
             rolled_back_spans: Vec::new(),
             resume_at_s: f64::NEG_INFINITY,
             last_telemetry_s: None,
+            agent_run_s: None,
+            left_candidate: None,
             standing_since_s: None,
             events: Vec::new(),
         }
@@ -256,27 +267,10 @@ impl Rollout {
     ) {
         if let Some(last) = self.last_telemetry_s {
             if t_s - last > self.cfg.max_gap_s {
-                if let Stage::Watching {
-                    version,
-                    since_s,
-                    baseline,
-                    ..
-                } = self.stage
-                {
-                    self.stage = Stage::Watching {
-                        version,
-                        since_s,
-                        watch_from_s: t_s,
-                        baseline,
-                    };
-                    self.event(
-                        t_s,
-                        version,
-                        RolloutStepKind::WatchRestarted,
-                        format!("the canary was silent for {:.1} s", t_s - last),
-                    );
-                }
-                self.standing_since_s = None;
+                self.restart_watch(
+                    t_s,
+                    format!("the canary was silent for {:.1} s", t_s - last),
+                );
             }
         }
         self.last_telemetry_s = Some(t_s);
@@ -296,12 +290,66 @@ impl Rollout {
                 );
             }
         }
+        if let Stage::Watching { version, .. } = self.stage {
+            if policy_version != Some(version) && self.left_candidate.is_none() {
+                self.left_candidate = Some(match policy_version {
+                    None => "the canary stopped driving it: its stall guard benched it".into(),
+                    Some(v) => format!("the canary drives v{v} instead"),
+                });
+            }
+        }
         let wants_motion = cmd_mps.is_some_and(|c| c > STALL_CMD_MPS);
         if wants_motion && !held && v_mps.abs() < STALL_V_MPS {
             self.standing_since_s.get_or_insert(t_s);
         } else {
             self.standing_since_s = None;
         }
+    }
+
+    /// Which run of the canary's agent reports (its first tick's time, s):
+    /// another run means the agent restarted, a fault however short its
+    /// silence, so the watch starts again.
+    /// A restarted agent may come back on another version, so a watch goes
+    /// back to the offer, repeated at once.
+    pub fn on_agent_run(&mut self, t_s: f64, run_started_s: f64) {
+        let before = self.agent_run_s.replace(run_started_s);
+        if !before.is_some_and(|b| b != run_started_s) {
+            return;
+        }
+        self.standing_since_s = None;
+        if let Stage::Watching { version, .. } = self.stage {
+            self.stage = Stage::Offered {
+                version,
+                last_offer_s: f64::NEG_INFINITY,
+            };
+            self.left_candidate = None;
+            self.event(
+                t_s,
+                version,
+                RolloutStepKind::WatchRestarted,
+                "the canary's agent restarted: offered again".into(),
+            );
+        }
+    }
+
+    /// A fault at the canary: a watch in progress begins again at `t_s`.
+    fn restart_watch(&mut self, t_s: f64, why: String) {
+        if let Stage::Watching {
+            version,
+            since_s,
+            baseline,
+            ..
+        } = self.stage
+        {
+            self.stage = Stage::Watching {
+                version,
+                since_s,
+                watch_from_s: t_s,
+                baseline,
+            };
+            self.event(t_s, version, RolloutStepKind::WatchRestarted, why);
+        }
+        self.standing_since_s = None;
     }
 
     /// One of the canary's steps, joined with the operator's command: its
@@ -375,6 +423,10 @@ impl Rollout {
         watch_from_s: f64,
         baseline: Option<f64>,
     ) -> Option<Action> {
+        if let Some(reason) = self.left_candidate.take() {
+            self.rolled_back_spans.push((since_s, t_s));
+            return Some(self.roll_back(t_s, version, reason));
+        }
         if let Some(s) = self.standing_since_s {
             if t_s - s >= self.cfg.stall_s {
                 let reason = format!(

@@ -69,6 +69,7 @@ fn telemetry(t_s: f64, v_mps: f64, policy_version: Option<u64>) -> Telemetry {
         cmd_gaps: 0,
         rejected: 0,
         arbitration: None,
+        run_started_s: 0.0,
     }
 }
 

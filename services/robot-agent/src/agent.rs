@@ -79,6 +79,13 @@ struct Report {
     safe: SafeCommand,
 }
 
+/// Times of this agent run's first and newest body state, s.
+#[derive(Debug, Default)]
+struct BodyClock {
+    first_s: Option<f64>,
+    last_s: Option<f64>,
+}
+
 pub struct RobotAgent {
     id: TaskId,
     keys: Keys,
@@ -92,8 +99,8 @@ pub struct RobotAgent {
     operator: OperatorLink,
     surroundings: Surroundings,
     sight: Sight,
-    /// Time of the newest body state, s.
-    last_hw_s: Option<f64>,
+    /// When this run of the agent got its first and its newest body state.
+    body: BodyClock,
     /// Issue time of a speed command that arrived since the last tick, s: how
     /// late it was is measured at the next tick, as shared control does.
     arrived_issued_s: Option<f64>,
@@ -149,7 +156,7 @@ impl RobotAgent {
             )),
             surroundings: Surroundings::new(&mission),
             sight: Sight::new(&mission, &cfg),
-            last_hw_s: None,
+            body: BodyClock::default(),
             arrived_issued_s: None,
             metrics: ward_runtime::metrics::global().robot(cfg.robot.as_str()),
             fleet: cfg
@@ -202,7 +209,7 @@ impl RobotAgent {
     }
 
     fn on_depth(&mut self, key: &str, env: Envelope<DepthScan>) {
-        if let Err((reason, why)) = self.sight.on_depth(env.body, self.last_hw_s) {
+        if let Err((reason, why)) = self.sight.on_depth(env.body, self.body.last_s) {
             self.rejections.reject_reason(SERVICE, key, reason, why);
         }
     }
@@ -246,7 +253,7 @@ impl RobotAgent {
         } else if key == self.k.estop {
             match decode::<EStop>(key, payload) {
                 Ok(env) => {
-                    let now_s = self.last_hw_s.unwrap_or(0.0);
+                    let now_s = self.body.last_s.unwrap_or(0.0);
                     if let Err(r) = self.operator.on_estop(env, now_s) {
                         self.unauthorized(key, &r);
                     }
@@ -358,7 +365,8 @@ impl RobotAgent {
             self.progress.relocalise(&self.mission, hw.pose);
         }
         self.controller.on_tick_start(t, out);
-        self.last_hw_s = Some(t);
+        self.body.last_s = Some(t);
+        self.body.first_s.get_or_insert(t);
         if let Some(issued) = self.arrived_issued_s.take() {
             self.metrics.uplink_delay_seconds.set((t - issued).max(0.0));
         }
@@ -480,6 +488,7 @@ impl RobotAgent {
                 cmd_gaps: self.operator.gaps(),
                 rejected: self.rejections.total(),
                 arbitration: self.controller.arbitration(),
+                run_started_s: self.body.first_s.unwrap_or(t),
             },
         );
     }

@@ -378,6 +378,16 @@ function onSlow(f) {
       if (cls) td.className = cls;
       tr.appendChild(td);
     }
+    const td = document.createElement('td');
+    const stop = document.createElement('button');
+    stop.type = 'button';
+    stop.className = 'estop-one';
+    stop.dataset.robot = r.robot;
+    stop.textContent = 'Stop';
+    stop.disabled = !me || me.role === 'viewer';
+    stop.addEventListener('click', () => send('/api/v1/estop', { engaged: true, robot: r.robot, reason: `dashboard: stop ${r.robot}` }, `E-STOP ${r.robot}`));
+    td.appendChild(stop);
+    tr.appendChild(td);
     return tr;
   }));
   // Sensors.
@@ -483,6 +493,8 @@ function updateControls() {
   for (const id of ['speed', 'send-speed', 'stop']) $(id).disabled = !driving;
   for (const b of document.querySelectorAll('[data-mode],[data-goal]')) b.disabled = !driving;
   $('estop').disabled = !canOperate;
+  $('estop-all').disabled = !canOperate;
+  for (const b of document.querySelectorAll('.estop-one')) b.disabled = !canOperate;
   $('estop-release').disabled = !(driving || me.role === 'admin');
 }
 
@@ -537,6 +549,7 @@ $('stop').addEventListener('click', () => {
   send('/api/v1/cmd/stop', undefined, 'stop');
 });
 $('estop').addEventListener('click', () => send('/api/v1/estop', { engaged: true, reason: 'dashboard E-stop button' }, 'E-STOP'));
+$('estop-all').addEventListener('click', () => send('/api/v1/estop', { engaged: true, robot: 'all', reason: 'dashboard: stop all robots' }, 'E-STOP all robots'));
 $('estop-release').addEventListener('click', () => send('/api/v1/estop', { engaged: false, reason: 'released from the dashboard' }, 'E-stop release'));
 for (const b of document.querySelectorAll('[data-mode]')) {
   b.addEventListener('click', () => send('/api/v1/cmd/mode', { mode: b.dataset.mode }, `mode ${b.dataset.mode}`));

@@ -260,6 +260,29 @@ pub fn goal_action(goal: &str) -> Result<Action, Refusal> {
     Ok(Action::SetGoal { goal })
 }
 
+/// Which robots an E-stop is for.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum EStopScope {
+    /// The robot this gateway drives.
+    Own,
+    /// One robot of the fleet, by id.
+    Robot(ward_proto::Id),
+    /// This gateway's robot and every robot in its fleet view.
+    All,
+}
+
+/// The `robot` of an E-stop request: none (this gateway's robot), a robot
+/// id, or `all`.
+pub fn estop_scope(robot: Option<&str>) -> Result<EStopScope, Refusal> {
+    match robot {
+        None => Ok(EStopScope::Own),
+        Some("all") => Ok(EStopScope::All),
+        Some(r) => ward_proto::Id::new(r)
+            .map(EStopScope::Robot)
+            .map_err(|e| Refusal::Invalid(format!("robot {r:?}: {e}"))),
+    }
+}
+
 /// Free text the operator attaches to an E-stop; bounded like every wire text.
 pub fn estop_reason(reason: Option<&str>) -> Result<String, Refusal> {
     let r = reason.unwrap_or("").trim();

@@ -65,6 +65,11 @@ impl FleetView {
         }
     }
 
+    /// The robots in the view, by id.
+    pub fn robots(&self) -> impl Iterator<Item = &ward_proto::Id> {
+        self.robots.values().map(|e| &e.tel.robot)
+    }
+
     pub fn len(&self) -> usize {
         self.robots.len()
     }
@@ -122,6 +127,7 @@ mod tests {
             cmd_gaps: 0,
             rejected: 0,
             arbitration: None,
+            run_started_s: 0.0,
         }
     }
 

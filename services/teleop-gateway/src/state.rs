@@ -254,6 +254,9 @@ pub enum Input {
         user: String,
         role: Role,
         engaged: bool,
+        /// Which robots: an engage may go to any robot of the fleet or all of
+        /// them, a release only to this gateway's.
+        scope: crate::control::EStopScope,
         reason: String,
         reply: oneshot::Sender<Result<Sent, Refusal>>,
     },
@@ -570,6 +573,7 @@ pub(crate) mod test_support {
             cmd_gaps: 0,
             rejected: 0,
             arbitration: None,
+            run_started_s: 0.0,
         }
     }
 }

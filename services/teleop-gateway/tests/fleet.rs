@@ -163,6 +163,7 @@ fn telemetry(robot: &str, x_m: f64, policy_version: Option<u64>, estop: bool) ->
         cmd_gaps: 0,
         rejected: 0,
         arbitration: None,
+        run_started_s: 0.0,
     }
 }
 
@@ -181,7 +182,9 @@ async fn the_fleet_view_shows_every_robot_s_latest_report_and_marks_the_one_driv
             ("r2", telemetry("r2", 30.0, Some(5), false)),
             ("r3", telemetry("r3", 50.0, None, true)),
         ];
-        // A report whose robot is not its key's: refused, so r9 never shows.
+        // A report whose robot is not its key's: refused, so neither r9 nor
+        // r4 ever shows. (On a key of its own: telemetry keeps only the
+        // newest report per key, which on r2's key could be the real one.)
         let forged = telemetry("r9", 70.0, None, false);
         for (robot, tel) in &reports {
             seq += 1;
@@ -195,8 +198,8 @@ async fn the_fleet_view_shows_every_robot_s_latest_report_and_marks_the_one_driv
         }
         s.session()
             .put(
-                keys.robot_telemetry(&Id::new("r2").expect("id")),
-                encode("robot-agent/r2", seq, forged.t_s, &forged),
+                keys.robot_telemetry(&Id::new("r4").expect("id")),
+                encode("robot-agent/r4", seq, forged.t_s, &forged),
             )
             .await
             .expect("put");
@@ -234,5 +237,173 @@ async fn the_fleet_view_shows_every_robot_s_latest_report_and_marks_the_one_driv
             .is_some_and(|d| (-1.0..5.0).contains(&d))),
         "each report's lateness on the gateway's clock: {fleet}"
     );
+    s.stop().await;
+}
+
+/// Publishes reports of `robots` until the fleet view holds them all.
+async fn until_the_fleet_view_holds(
+    s: &Server,
+    http: &reqwest::Client,
+    cookie: &str,
+    robots: &[&str],
+) {
+    let keys = Keys::new(Id::new("gh1").expect("id"));
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut seq = 0;
+    loop {
+        for (i, robot) in robots.iter().enumerate() {
+            seq += 1;
+            let tel = telemetry(robot, 10.0 + 20.0 * i as f64, None, false);
+            s.session()
+                .put(
+                    keys.robot_telemetry(&Id::new(*robot).expect("id")),
+                    encode(&format!("robot-agent/{robot}"), seq, tel.t_s, &tel),
+                )
+                .await
+                .expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        let f = get(http, s, "/api/v1/fleet", cookie).await;
+        let held = f.as_array().map_or(0, |a| a.len());
+        if held >= robots.len() {
+            return;
+        }
+        assert!(Instant::now() < deadline, "the fleet view holds {f}");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_operator_stops_one_robot_of_the_fleet_or_all_of_them_and_releases_only_their_own() {
+    let s = Server::start("estop-fleet").await;
+    let http = reqwest::Client::new();
+    let op = login(&http, &s, "op", pw("op")).await;
+    let adm = login(&http, &s, "adm", pw("adm")).await;
+    let (tx, rx) = std::sync::mpsc::channel::<(String, ward_proto::EStop)>();
+    let _sub = s
+        .session()
+        .declare_subscriber("ward/gh1/robot/*/estop")
+        .callback(move |x| {
+            let key = x.key_expr().as_str().to_string();
+            if let Ok(env) = ward_proto::decode::<ward_proto::EStop>(&key, &x.payload().to_bytes())
+            {
+                let _ = tx.send((key, env.body));
+            }
+        })
+        .await
+        .expect("subscribe");
+    until_the_fleet_view_holds(&s, &http, &op, &["r1", "r2", "r3"]).await;
+    let estop = |cookie: &str, body: serde_json::Value| {
+        http.post(s.url("/api/v1/estop"))
+            .header("Cookie", cookie.to_string())
+            .json(&body)
+            .send()
+    };
+    let all = estop(
+        &op,
+        serde_json::json!({"engaged": true, "robot": "all", "reason": "fire door"}),
+    )
+    .await
+    .expect("estop all");
+    assert_eq!(all.status(), 202, "an operator stops the whole fleet");
+    let one = estop(&op, serde_json::json!({"engaged": true, "robot": "r2"}))
+        .await
+        .expect("estop r2");
+    assert_eq!(
+        one.status(),
+        202,
+        "an operator stops one robot of the fleet"
+    );
+    for (body, what) in [
+        (
+            serde_json::json!({"engaged": false, "robot": "r2"}),
+            "a release of another robot",
+        ),
+        (
+            serde_json::json!({"engaged": false, "robot": "all"}),
+            "a release of all",
+        ),
+        (
+            serde_json::json!({"engaged": true, "robot": "r9"}),
+            "a robot not in the fleet view",
+        ),
+        (
+            serde_json::json!({"engaged": true, "robot": "r 1"}),
+            "a malformed robot id",
+        ),
+    ] {
+        let r = estop(&adm, body).await.expect("estop");
+        assert_eq!(r.status(), 400, "{what} is refused");
+        let v: serde_json::Value = r.json().await.expect("json");
+        assert_eq!(v["code"], "invalid_command", "{what}: {v}");
+    }
+    let own = estop(&adm, serde_json::json!({"engaged": false, "robot": "r1"}))
+        .await
+        .expect("release r1");
+    assert_eq!(
+        own.status(),
+        202,
+        "the admin releases the robot driven here"
+    );
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let got: Vec<(String, ward_proto::EStop)> = rx.try_iter().collect();
+    let seen: Vec<(String, bool, bool)> = got
+        .iter()
+        .map(|(k, e)| {
+            (
+                e.robot.to_string(),
+                e.engaged,
+                k.ends_with(&format!("/{}/estop", e.robot)),
+            )
+        })
+        .collect();
+    assert_eq!(
+        seen,
+        [
+            ("r1".to_string(), true, true),
+            ("r2".to_string(), true, true),
+            ("r3".to_string(), true, true),
+            ("r2".to_string(), true, true),
+            ("r1".to_string(), false, true),
+        ],
+        "each robot's E-stop on its own key, the robot driven here first"
+    );
+    assert!(got[4].1.seal.is_some(), "the release is sealed");
+    assert!(
+        got[..4].iter().all(|(_, e)| e.seal.is_none()),
+        "an engage needs no seal"
+    );
+    let rows = get(&http, &s, "/api/v1/audit?limit=1000", &adm).await;
+    let sent: Vec<String> = rows
+        .as_array()
+        .expect("rows")
+        .iter()
+        .filter(|r| {
+            r["kind"] == "estop"
+                && r["outcome"]
+                    .as_str()
+                    .is_some_and(|o| !o.starts_with("refused"))
+        })
+        .filter_map(|r| r["key"].as_str().map(str::to_string))
+        .collect();
+    for (robot, n) in [("r1", 2), ("r2", 2), ("r3", 1)] {
+        let k = format!("ward/gh1/robot/{robot}/estop");
+        assert_eq!(
+            sent.iter().filter(|s| **s == k).count(),
+            n,
+            "one audit row per E-stop sent to {robot}: {sent:?}"
+        );
+    }
+    let refused = rows
+        .as_array()
+        .expect("rows")
+        .iter()
+        .filter(|r| {
+            r["kind"] == "estop"
+                && r["outcome"]
+                    .as_str()
+                    .is_some_and(|o| o.starts_with("refused"))
+        })
+        .count();
+    assert!(refused >= 4, "each refused E-stop is audited: {rows}");
     s.stop().await;
 }

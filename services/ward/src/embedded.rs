@@ -191,7 +191,7 @@ pub async fn run_observed(
     let agent_service = Id::new(ward_robot_agent::SERVICE)?;
     let mut awaited = vec![
         keys.alive(&Id::new(ward_sensor_gateway::SERVICE)?, &main),
-        keys.alive(&teleop_service, &main),
+        keys.alive(&teleop_service, &tasks.teleop.id().instance),
         keys.alive(&agent_service, &scenario.robot),
     ];
     for (teleop, agent) in &others {

@@ -131,8 +131,15 @@ impl TelView {
 #[derive(Debug, Clone, Serialize, Default)]
 struct TruthView {
     t_s: f64,
+    /// The watched robot's contacts and closest approach to a person so far.
     collisions: u32,
     min_clearance_m: f64,
+    /// Every robot's contacts so far, summed (a contact of two robots counts
+    /// once for each), and of those the contacts between robots.
+    fleet_collisions: u32,
+    fleet_robot_collisions: u32,
+    /// Every robot's position: (id, x_m, y_m).
+    fleet: Vec<(String, f64, f64)>,
 }
 
 /// What a watch has seen so far.
@@ -192,6 +199,7 @@ async fn subscribe_all(
         }
         let seen = seen.clone();
         let dkey = tel_key.clone();
+        let me = robot.clone();
         let sub = session
             .declare_subscriber(ke.clone())
             .callback(move |sample| {
@@ -201,11 +209,22 @@ async fn subscribe_all(
                 let ok = match what {
                     "truth" => decode::<Truth>(&key, &bytes)
                         .map(|e| {
-                            if let Some(r) = e.body.robots.first() {
+                            let all = &e.body.robots;
+                            let own = all.iter().find(|r| r.robot == me).or(all.first());
+                            if let Some(r) = own {
                                 s.truth = Some(TruthView {
                                     t_s: e.body.t_s,
                                     collisions: r.collisions,
                                     min_clearance_m: r.min_clearance_m,
+                                    fleet_collisions: all.iter().map(|r| r.collisions).sum(),
+                                    fleet_robot_collisions: all
+                                        .iter()
+                                        .map(|r| r.robot_collisions)
+                                        .sum(),
+                                    fleet: all
+                                        .iter()
+                                        .map(|r| (r.robot.to_string(), r.pose.x_m, r.pose.y_m))
+                                        .collect(),
                                 });
                             }
                         })

@@ -107,12 +107,19 @@ impl Trial {
             .max(1)
     }
 
-    /// The fleet's robot ids: `robot` first, then `r2`, `r3`, …
+    /// The fleet's robot ids: `r1`, `r2`, … `rN` when `robot` is one of
+    /// them (every service of a deployment then agrees on the order whichever
+    /// robot it is for), else `robot` first and then `r2`, `r3`, …
     pub fn fleet_ids(&self) -> anyhow::Result<Vec<Id>> {
-        let mut ids = vec![self.robot.clone()];
-        for i in 1..self.fleet_size() {
-            ids.push(Id::new(format!("r{}", i + 1))?);
+        let n = self.fleet_size();
+        let numbered = (1..=n)
+            .map(|k| Id::new(format!("r{k}")))
+            .collect::<Result<Vec<_>, _>>()?;
+        if n > 1 && numbered.contains(&self.robot) {
+            return Ok(numbered);
         }
+        let mut ids = vec![self.robot.clone()];
+        ids.extend(numbered.into_iter().skip(1));
         Ok(ids)
     }
 
@@ -151,7 +158,7 @@ impl Trial {
         let canary = match (&self.rollout_canary, self.fleet_size()) {
             (Some(c), _) => c.clone(),
             (None, 1) => return Ok(None),
-            (None, _) => self.robot.clone(),
+            (None, _) => self.fleet_ids()?.swap_remove(0),
         };
         Ok(Some(
             ward_learner::RolloutConfig::new(canary.as_str()).with_watch_s(self.rollout_watch_s),
@@ -162,7 +169,7 @@ impl Trial {
 pub struct Tasks {
     pub sim: SimTask,
     pub sensors: SensorGateway<SimSensorDriver>,
-    /// The first robot's teleop gateway and agent.
+    /// The trial's `robot`'s teleop gateway and agent (a service run alone runs these).
     pub teleop: TeleopGateway,
     pub agent: RobotAgent,
     /// The fleet's other robots, each with its own teleop gateway and agent.
@@ -250,15 +257,18 @@ impl Trial {
             .iter()
             .enumerate()
             .map(|(i, id)| self.robot_tasks(i, id, mission.clone()))
-            .collect::<anyhow::Result<Vec<_>>>()?
-            .into_iter();
-        let (teleop, agent) = pairs.next().ok_or_else(|| anyhow::anyhow!("no robot"))?;
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let own = ids
+            .iter()
+            .position(|id| *id == self.robot)
+            .ok_or_else(|| anyhow::anyhow!("robot {} is not in its fleet", self.robot))?;
+        let (teleop, agent) = pairs.remove(own);
         Ok(Tasks {
             sim,
             sensors,
             teleop,
             agent,
-            others: pairs.collect(),
+            others: pairs,
         })
     }
 

@@ -41,7 +41,7 @@ fn hospital_deployment_survives_chaos() {
             .unwrap_or_else(|| panic!("summary has no number `{k}`: {text}"))
     };
     assert_eq!(num("failures"), 0.0);
-    assert_eq!(num("collisions"), 0.0, "collisions");
+    assert_eq!(num("collisions"), 0.0, "collisions in the fleet");
     assert!(num("b_arrivals") >= 1.0, "the robot never reached B");
     assert!(
         num("driven_after_faults_m") >= 5.0,
@@ -88,7 +88,15 @@ fn hospital_deployment_survives_chaos() {
     );
     assert_eq!(s["learner_resumed"], true, "learner did not resume");
     // The deployment's Prometheus scrapes every service again after the faults.
-    assert_eq!(s["prom_targets_up"], 5, "Prometheus targets: {text}");
+    assert_eq!(s["prom_targets_up"], 9, "Prometheus targets: {text}");
+    // The fleet: r2 cut off stops, the others drive on and the learner keeps
+    // learning; no promotion rests on a watch a fault at the canary fell into.
+    assert!(num("robot_partition_r1_driven_m") >= 2.0, "{text}");
+    assert!(num("robot_partition_r3_driven_m") >= 2.0, "{text}");
+    assert!(num("robot_partition_r2_driven_m") < 1.5, "{text}");
+    assert!(num("robot_partition_transitions") > 0.0, "{text}");
+    assert_eq!(num("rollout_promoted_across_fault"), 0.0, "{text}");
+    assert!(num("rollout_canary_faults") >= 2.0, "{text}");
     assert!(num("prom_control_ticks") > 0.0, "{text}");
     assert!(num("experience_numbered") > 0.0);
     assert!(

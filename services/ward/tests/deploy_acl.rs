@@ -40,6 +40,8 @@ impl Fixture {
             ("sensor-gateway", "pw-sensor"),
             ("teleop-gateway", "pw-teleop"),
             ("robot-r1", "pw-agent"),
+            ("robot-r2", "pw-agent-r2"),
+            ("sim", "pw-sim"),
             ("monitor", "pw-monitor"),
             ("learner", "pw-learner"),
         ];
@@ -332,6 +334,71 @@ async fn only_the_learner_publishes_rollout_steps_and_the_dashboards_gateway_hea
         "a robot's identity published a rollout step"
     );
     for s in [r1, learner, teleop, router] {
+        s.close().await.expect("close");
+    }
+}
+
+/// A fleet: each robot's identity hears its own robot's commands and fleet
+/// view (the simulator's, of the other robots) and never another robot's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn each_robot_hears_its_own_commands_and_fleet_view_only() {
+    let f = Fixture::new("fleet");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    let (tx, rx) = std::sync::mpsc::channel::<(&'static str, String)>();
+    let keys = |r: &str| {
+        [
+            format!("ward/gh1/robot/{r}/cmd"),
+            format!("ward/gh1/robot/{r}/hw/fleet"),
+        ]
+    };
+    let mut sessions = Vec::new();
+    let mut subs = Vec::new();
+    for who in ["robot-r1", "robot-r2"] {
+        let s = open_session(&f.client(Some(who), Some(who)))
+            .await
+            .unwrap_or_else(|e| panic!("{who}: {e}"));
+        // Each declares both robots' keys: the other's must stay silent.
+        for k in keys("r1").into_iter().chain(keys("r2")) {
+            let tx = tx.clone();
+            subs.push(
+                s.declare_subscriber(k)
+                    .callback(move |x| {
+                        let _ = tx.send((who, x.key_expr().as_str().to_string()));
+                    })
+                    .await
+                    .expect("subscribe"),
+            );
+        }
+        sessions.push(s);
+    }
+    let teleop = open_session(&f.client(Some("teleop-gateway"), Some("teleop-gateway")))
+        .await
+        .expect("teleop gateway");
+    let sim = open_session(&f.client(Some("sim"), Some("sim")))
+        .await
+        .expect("sim");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for _ in 0..3 {
+        for r in ["r1", "r2"] {
+            let [cmd, fleet] = keys(r);
+            teleop.put(cmd, b"x".to_vec()).await.expect("put");
+            sim.put(fleet, b"x".to_vec()).await.expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let got: Vec<(&str, String)> = rx.try_iter().collect();
+    let n = |who: &str, k: &str| got.iter().filter(|(w, g)| *w == who && g == k).count();
+    for (who, own, other) in [("robot-r1", "r1", "r2"), ("robot-r2", "r2", "r1")] {
+        for k in keys(own) {
+            assert_eq!(n(who, &k), 3, "{who} did not hear its own {k}: {got:?}");
+        }
+        for k in keys(other) {
+            assert_eq!(n(who, &k), 0, "{who} heard {k}, another robot's");
+        }
+    }
+    drop(subs);
+    for s in sessions.into_iter().chain([teleop, sim, router]) {
         s.close().await.expect("close");
     }
 }

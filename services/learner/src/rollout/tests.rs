@@ -134,6 +134,36 @@ fn a_silent_canary_restarts_the_watch_so_nothing_is_promoted_across_a_fault() {
 }
 
 #[test]
+fn a_restart_of_the_canary_s_agent_restarts_the_watch_however_short_its_silence() {
+    let mut r = Rollout::new(cfg(), Some(3));
+    r.on_agent_run(0.0, 0.0);
+    drive(&mut r, 0.0, 100.0, Some(3), 4.0, 30.0);
+    r.on_version(4, 100.0);
+    assert!(drive(&mut r, 100.0, 150.0, Some(4), 4.0, 30.0).is_empty());
+    // Killed and back within a second (no silent gap), reporting a new run
+    // (here already on the version, from its own store): watched again from
+    // its first report.
+    r.on_agent_run(150.0, 149.5);
+    let acts = drive(&mut r, 150.0, 400.0, Some(4), 4.0, 30.0);
+    let (t, a) = &acts[0];
+    assert_eq!(*a, Action::Promote { version: 4 });
+    assert!(
+        *t >= 150.0 + 60.0 + 30.0,
+        "the watch began again at 150 s: promoted at {t}"
+    );
+    let events = r.drain_events();
+    let kinds: Vec<&str> = events.iter().map(|e| e.kind.as_str()).collect();
+    assert_eq!(
+        kinds,
+        ["offered", "in_use", "watch_restarted", "in_use", "promoted"]
+    );
+    assert!(events[2].detail.contains("restarted"), "{:?}", events[2]);
+    // The same run again changes nothing.
+    r.on_agent_run(400.0, 149.5);
+    assert!(r.drain_events().is_empty());
+}
+
+#[test]
 fn an_offer_waits_for_the_canary_and_only_the_newest_version_waits_behind_it() {
     let mut r = Rollout::new(cfg(), Some(3));
     drive(&mut r, 0.0, 100.0, Some(3), 4.0, 0.0);
@@ -181,4 +211,23 @@ fn a_version_that_comes_before_the_canary_has_a_baseline_waits_for_one() {
     let (t, a) = acts.first().expect("an offer once the baseline exists");
     assert_eq!(*a, Action::Offer { version: 4 });
     assert!((24.0..26.0).contains(t), "offered at {t}");
+}
+
+#[test]
+fn a_canary_that_stops_driving_the_version_it_is_watched_on_rolls_it_back() {
+    for (reported, why) in [(None, "benched"), (Some(3), "drives v3 instead")] {
+        let mut r = Rollout::new(cfg(), Some(3));
+        drive(&mut r, 0.0, 100.0, Some(3), 4.0, 30.0);
+        r.on_version(4, 100.0);
+        assert!(drive(&mut r, 100.0, 120.0, Some(4), 4.0, 30.0).is_empty());
+        r.on_telemetry(120.0, reported, 0.8, Some(0.8), false);
+        match r.poll(120.0) {
+            Some(Action::RollBack { version: 4, reason }) => {
+                assert!(reason.contains(why), "{reason}")
+            }
+            a => panic!("want a rollback ({why}), got {a:?}"),
+        }
+        assert!(r.rejected().contains(&4));
+        assert_eq!(r.fleet_version(), Some(3));
+    }
 }

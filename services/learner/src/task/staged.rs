@@ -156,6 +156,7 @@ impl LearnerTask {
             Ok(env) => {
                 let t = env.body;
                 let at_end = t.route_len_m - t.route_s_m < 0.5 && t.v_mps.abs() < 0.05;
+                st.rollout.on_agent_run(t.t_s, t.run_started_s);
                 st.rollout.on_telemetry(
                     t.t_s,
                     t.policy_version,

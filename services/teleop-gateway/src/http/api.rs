@@ -406,7 +406,8 @@ pub async fn estop(
     } else {
         "e-stop release"
     };
-    let detail = serde_json::json!({"engaged": r.engaged, "reason": r.reason}).to_string();
+    let detail =
+        serde_json::json!({"engaged": r.engaged, "reason": r.reason, "robot": r.robot}).to_string();
     if a.must_change && !r.engaged {
         note(
             &app,
@@ -437,12 +438,15 @@ pub async fn estop(
         ));
     }
     let reason = control::estop_reason(r.reason.as_deref())
+        .map_err(|e| refuse(&app, &a, "estop", what, detail.clone(), e))?;
+    let scope = control::estop_scope(r.robot.as_deref())
         .map_err(|e| refuse(&app, &a, "estop", what, detail, e))?;
     let (tx, rx) = oneshot::channel();
     let ok = app.shared.submit(Input::EStop {
         user: a.user.clone(),
         role: a.role,
         engaged: r.engaged,
+        scope,
         reason,
         reply: tx,
     });

@@ -47,6 +47,9 @@ pub struct GoalReq {
 pub struct EStopReq {
     pub engaged: bool,
     pub reason: Option<String>,
+    /// A robot of the fleet, or `all`; none: the robot this dashboard drives.
+    #[serde(default)]
+    pub robot: Option<String>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -5,12 +5,13 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use ward_proto::{Action, EStop};
+use ward_proto::{Action, EStop, Id};
 use ward_runtime::Outbox;
 
 use super::{speed_of, TeleopGateway};
 use crate::audit::AuditEvent;
-use crate::control::{action_label, Refusal, Role};
+use crate::control::{action_label, EStopScope, Refusal, Role};
+use crate::fleet::FleetView;
 use crate::state::{unix_now_s, HumanCmd, Input, Sent, VRef};
 
 impl TeleopGateway {
@@ -55,31 +56,47 @@ impl TeleopGateway {
             Input::Command { action, .. } => matches!(action, Action::SetMode { .. }),
             Input::EStop { engaged, .. } => !engaged,
         };
+        let targets = match &input {
+            Input::Command { .. } => Ok(Vec::new()),
+            Input::EStop { scope, engaged, .. } => {
+                self.estop_targets(scope, *engaged, &shared.view().fleet)
+            }
+        };
         let stamp = check
-            .and_then(|()| self.check_sealable(needs_seal))
-            .and_then(|()| {
-                shared.view().clock.issue(now).ok_or_else(|| {
+            .and_then(|()| targets)
+            .and_then(|t| self.check_sealable(needs_seal).map(|()| t))
+            .and_then(|t| {
+                let at = shared.view().clock.issue(now).ok_or_else(|| {
                     Refusal::NotReady(
                         "the gateway has not learnt the Ward clock yet (no simulator stamp seen)"
                             .into(),
                     )
-                })
+                })?;
+                Ok((at, t))
             });
-        let result = stamp.map(|issued_at_s| {
-            let (key, seq) = match &input {
-                Input::Command { action, .. } => {
-                    // This command takes the next number: the script's window ends before it.
-                    if let Some(e) = self.script_trail.close() {
-                        shared.audit.record(e);
-                    }
-                    let seq = self.submit(&user, issued_at_s, *action, out);
-                    (self.cmd_key.clone(), seq)
+        // One message per robot: a command or an E-stop for this gateway's
+        // robot, or an engage for each robot it is for (its own first).
+        let result = stamp.map(|(issued_at_s, targets)| match &input {
+            Input::Command { action, .. } => {
+                // This command takes the next number: the script's window ends before it.
+                if let Some(e) = self.script_trail.close() {
+                    shared.audit.record(e);
                 }
-                Input::EStop {
-                    engaged, reason, ..
-                } => {
+                let seq = self.submit(&user, issued_at_s, *action, out);
+                vec![Sent {
+                    seq,
+                    issued_at_s,
+                    key: self.cmd_key.clone(),
+                }]
+            }
+            Input::EStop {
+                engaged, reason, ..
+            } => targets
+                .into_iter()
+                .map(|robot| {
+                    let key = self.estop_key_of(&robot);
                     let mut e = EStop {
-                        robot: self.cfg.robot.clone(),
+                        robot,
                         engaged: *engaged,
                         operator: user.clone(),
                         issued_at_s,
@@ -89,49 +106,52 @@ impl TeleopGateway {
                     if !engaged {
                         self.seal(&mut e);
                     }
-                    let seq = out.publish_numbered(&self.estop_key, issued_at_s, &e);
+                    let seq = out.publish_numbered(&key, issued_at_s, &e);
                     self.sent.inc();
-                    (self.estop_key.clone(), seq)
-                }
-            };
-            Sent {
-                seq,
-                issued_at_s,
-                key,
-            }
+                    Sent {
+                        seq,
+                        issued_at_s,
+                        key,
+                    }
+                })
+                .collect(),
         });
         let wall = unix_now_s();
         match &result {
-            Ok(s) => {
-                shared.audit.record_durable(AuditEvent::Sent {
-                    user: user.clone(),
-                    role: Some(role.as_str().into()),
-                    kind,
-                    action: label.clone(),
-                    detail,
-                    key: s.key.clone(),
-                    seq: s.seq,
-                    sent_at_s: s.issued_at_s,
-                    wall_unix_s: wall,
-                });
+            Ok(sent) => {
+                for s in sent {
+                    shared.audit.record_durable(AuditEvent::Sent {
+                        user: user.clone(),
+                        role: Some(role.as_str().into()),
+                        kind,
+                        action: label.clone(),
+                        detail: detail.clone(),
+                        key: s.key.clone(),
+                        seq: s.seq,
+                        sent_at_s: s.issued_at_s,
+                        wall_unix_s: wall,
+                    });
+                }
                 let mut v = shared.view();
-                v.counts.human_sent += 1;
-                v.last_human = Some(HumanCmd {
-                    user: user.clone(),
-                    kind,
-                    action: label,
-                    seq: s.seq,
-                    issued_at_s: s.issued_at_s,
-                    applied_at_s: None,
-                    outcome: None,
-                });
-                if let Input::Command { action, .. } = &input {
-                    if let Some(r) = speed_of(action) {
-                        v.push_v_ref(VRef {
-                            v_mps: r,
-                            by: user.clone(),
-                            issued_at_s: s.issued_at_s,
-                        });
+                v.counts.human_sent += sent.len() as u64;
+                if let Some(s) = sent.first() {
+                    v.last_human = Some(HumanCmd {
+                        user: user.clone(),
+                        kind,
+                        action: label,
+                        seq: s.seq,
+                        issued_at_s: s.issued_at_s,
+                        applied_at_s: None,
+                        outcome: None,
+                    });
+                    if let Input::Command { action, .. } = &input {
+                        if let Some(r) = speed_of(action) {
+                            v.push_v_ref(VRef {
+                                v_mps: r,
+                                by: user.clone(),
+                                issued_at_s: s.issued_at_s,
+                            });
+                        }
                     }
                 }
             }
@@ -149,7 +169,43 @@ impl TeleopGateway {
             Input::Command { reply, .. } | Input::EStop { reply, .. } => reply,
         };
         // The requester may have gone (closed connection): nothing to tell.
-        let _ = reply.send(result);
+        // An E-stop for several robots answers with its own robot's message.
+        let _ = reply.send(result.and_then(|sent| {
+            sent.into_iter()
+                .next()
+                .ok_or_else(|| Refusal::Invalid("no robot to send to".into()))
+        }));
+    }
+
+    /// The robots an E-stop of `scope` goes to: any robot the fleet view
+    /// knows for an engage (stopping is always safe), only this gateway's
+    /// for a release (another robot is released from its own operator's
+    /// station, which holds its control and sees its state).
+    fn estop_targets(
+        &self,
+        scope: &EStopScope,
+        engaged: bool,
+        fleet: &FleetView,
+    ) -> Result<Vec<Id>, Refusal> {
+        let own = &self.cfg.robot;
+        let targets = match scope {
+            EStopScope::Own => vec![own.clone()],
+            EStopScope::Robot(r) if r == own || fleet.robots().any(|f| f == r) => vec![r.clone()],
+            EStopScope::Robot(r) => {
+                return Err(Refusal::Invalid(format!(
+                    "robot {r} is not in the fleet view: no report of it has reached this gateway"
+                )))
+            }
+            EStopScope::All => std::iter::once(own.clone())
+                .chain(fleet.robots().filter(|r| *r != own).cloned())
+                .collect(),
+        };
+        if !engaged && targets.iter().any(|t| t != own) {
+            return Err(Refusal::Invalid(format!(
+                "a release goes only to {own}, the robot this dashboard drives; another robot is released from its own operator's station"
+            )));
+        }
+        Ok(targets)
     }
 }
 

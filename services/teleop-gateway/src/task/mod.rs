@@ -171,6 +171,19 @@ impl TeleopGateway {
     }
 
     /// Seals `msg` with the operator key, if this gateway holds one.
+    /// Where an E-stop for `robot` goes (this gateway's own key for its robot).
+    fn estop_key_of(&self, robot: &Id) -> String {
+        if *robot == self.cfg.robot {
+            return self.estop_key.clone();
+        }
+        let k = self.keys.robot_estop(robot);
+        if self.cfg.via_netem {
+            self.keys.netem_up(&k).unwrap_or(k)
+        } else {
+            k
+        }
+    }
+
     fn seal<T: Sealable>(&self, msg: &mut T) {
         if let Some(k) = &self.cfg.operator_key {
             k.seal(msg, rand::random());

@@ -256,7 +256,6 @@ fn main() -> anyhow::Result<()> {
                         let metrics = ward::metrics_endpoint::parse_listen(&a.metrics_listen)?;
                         let mut sc = scenario(&a.common, false)?;
                         sc.dashboard = a.dash.config()?;
-                        sc.robots = a.robots.map(|n| n as usize);
                         tracing::info!(
                             "ward up: site {} robots {} controller {} delay {} (Ctrl-C to stop)",
                             sc.site,

@@ -143,9 +143,17 @@ pub(crate) struct Common {
     /// Site id (first key chunk after `ward/`).
     #[arg(long, env = "WARD_SITE", default_value = "gh1")]
     pub(crate) site: Id,
-    /// Robot id.
+    /// Robot id: the robot this service is for (`ward up`: the dashboard's;
+    /// in a fleet of r1…rN, any of them).
     #[arg(long, env = "WARD_ROBOT", default_value = "r1")]
     pub(crate) robot: Id,
+    /// Robots in the ward (default: the scenario's `[fleet] robots`, 1 unless
+    /// it says): `r1`, `r2`, … `ward up` runs a teleop gateway, a robot agent
+    /// and a Zenoh session for each; in a deployment the simulator drives them
+    /// all, the learner learns from all of them, and each robot's agent and
+    /// teleop gateway run apart (`--robot`).
+    #[arg(long, env = "WARD_ROBOTS", value_parser = clap::value_parser!(u32).range(1..=50))]
+    pub(crate) robots: Option<u32>,
     /// Seed of the simulated world.
     #[arg(long, env = "WARD_SEED", default_value_t = 1)]
     pub(crate) seed: u64,
@@ -235,12 +243,6 @@ pub(crate) struct UpArgs {
     /// (`GET /metrics`); `none`: nowhere.
     #[arg(long, env = "WARD_METRICS_LISTEN", default_value = ward::metrics_endpoint::DEFAULT_LISTEN)]
     pub(crate) metrics_listen: String,
-    /// Robots in the ward (default: the scenario's `[fleet] robots`, 1 unless it
-    /// says): `r1` (the dashboard's) and `r2`, `r3`, … each with its own
-    /// teleop gateway, robot agent and Zenoh session; the one learner learns
-    /// from all of them.
-    #[arg(long, env = "WARD_ROBOTS", value_parser = clap::value_parser!(u32).range(1..=50))]
-    pub(crate) robots: Option<u32>,
 }
 
 #[derive(Args)]
@@ -320,6 +322,7 @@ pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
     s.world = load_world(&c.scenario)?;
     s.site = c.site.clone();
     s.robot = c.robot.clone();
+    s.robots = c.robots.map(|n| n as usize);
     s.lockstep = lockstep;
     s.duration_s = c.duration_s;
     s.spid = spid_gains(&c.spid_gains, &s.world)?;
