@@ -185,6 +185,42 @@ fn zprio(p: Priority) -> ZPriority {
     }
 }
 
+/// [`run_task`] on an OS thread of its own, with a one-worker tokio runtime
+/// of its own, for a task whose handlers compute for long (the learner's
+/// training): the process's tokio workers stay free for the control loop,
+/// and the OS, not a worker's queue, shares the cores between them. The
+/// handle gives the task back.
+pub fn spawn_task_thread<T: Task + Send + 'static>(
+    name: &str,
+    session: Session,
+    task: T,
+    opts: RunOptions,
+    shutdown: watch::Receiver<bool>,
+) -> anyhow::Result<tokio::task::JoinHandle<anyhow::Result<T>>> {
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let worker = format!("{name}-rt");
+    std::thread::Builder::new()
+        .name(name.to_string())
+        .spawn(move || {
+            // Multi-threaded (of one worker): zenoh blocks in place at times,
+            // which a current-thread runtime forbids.
+            let ran = tokio::runtime::Builder::new_multi_thread()
+                .worker_threads(1)
+                .thread_name(worker)
+                .enable_all()
+                .build()
+                .map_err(anyhow::Error::from)
+                .and_then(|rt| rt.block_on(run_task(&session, task, opts, shutdown)));
+            let _ = tx.send(ran);
+        })
+        .map_err(|e| anyhow!("spawn thread {name}: {e}"))?;
+    let name = name.to_string();
+    Ok(tokio::spawn(async move {
+        rx.await
+            .map_err(|_| anyhow!("thread {name} ended without a result"))?
+    }))
+}
+
 /// Runs `task` on `session` until `shutdown` turns true or the task finishes;
 /// gives the task back.
 pub async fn run_task<T: Task + 'static>(

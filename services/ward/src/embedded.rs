@@ -216,11 +216,15 @@ pub async fn run_observed(
     let s3 = sessions[3].clone();
     let s4 = sessions[4].clone();
     let s5 = sessions[5].clone();
-    let learner = tokio::spawn({
-        let rx = stop_rx.clone();
-        let o = plain.clone();
-        async move { run_task(&s5, learner_task, o, rx).await.map(|_| ()) }
-    });
+    // The learner trains in its handlers: on a thread of its own, so that
+    // training never holds a worker the control tasks wait for.
+    let learner = ward_runtime::zenoh_rt::spawn_task_thread(
+        "ward-learner",
+        s5,
+        learner_task,
+        plain.clone(),
+        stop_rx.clone(),
+    )?;
     let sensors = tokio::spawn({
         let rx = stop_rx.clone();
         let o = plain.clone();
