@@ -530,3 +530,50 @@ impl Trial {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trial(robot: &str, robots: usize) -> Trial {
+        let mut t = Trial::new(1, ControllerKind::Spid, DelayProfile::constant(0.0));
+        t.robot = Id::new(robot).expect("id");
+        t.robots = Some(robots);
+        t
+    }
+
+    fn ids(t: &Trial) -> Vec<String> {
+        t.fleet_ids()
+            .expect("ids")
+            .iter()
+            .map(|r| r.to_string())
+            .collect()
+    }
+
+    /// Every service of a deployment, whichever robot it is for, sees the
+    /// fleet in one order; a service run alone runs its own robot's tasks.
+    #[test]
+    fn every_robot_s_services_agree_on_the_fleet_and_run_their_own_robot() {
+        for robot in ["r1", "r2", "r3"] {
+            assert_eq!(ids(&trial(robot, 3)), ["r1", "r2", "r3"], "{robot}");
+        }
+        assert_eq!(ids(&trial("alpha", 3)), ["alpha", "r2", "r3"]);
+        assert_eq!(ids(&trial("r7", 1)), ["r7"]);
+        let t = trial("r2", 3);
+        let tasks = t.build(t.world.mission()).expect("build");
+        assert_eq!(tasks.agent.id().instance.as_str(), "r2");
+        assert_eq!(tasks.teleop.id().instance.as_str(), "r2");
+        let others: Vec<&str> = tasks
+            .others
+            .iter()
+            .map(|(_, a)| a.id().instance.as_str())
+            .collect();
+        assert_eq!(others, ["r1", "r3"]);
+        assert_eq!(
+            tasks.others[0].0.id().instance.as_str(),
+            "main",
+            "r1's teleop gateway is the fleet's first, `main`"
+        );
+        assert_eq!(t.rollout().expect("rollout").expect("staged").canary, "r1");
+    }
+}

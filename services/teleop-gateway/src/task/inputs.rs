@@ -63,7 +63,7 @@ impl TeleopGateway {
             }
         };
         let stamp = check
-            .and_then(|()| targets)
+            .and(targets)
             .and_then(|t| self.check_sealable(needs_seal).map(|()| t))
             .and_then(|t| {
                 let at = shared.view().clock.issue(now).ok_or_else(|| {
