@@ -7,7 +7,7 @@ mod common;
 
 use std::time::{Duration, Instant};
 
-use common::{login, pw, Server};
+use common::{get_ok as get, login, pw, Server};
 use ward_proto::{
     encode, ControllerKind, Goal, Id, Keys, Mode, Pose2, RolloutStep, RolloutStepKind, SafetyLimit,
     Telemetry, MAX_ROLLOUT_DETAIL,
@@ -24,17 +24,6 @@ fn step(t_s: f64, version: u64, kind: RolloutStepKind, detail: &str) -> RolloutS
         fleet_version: Some(if promoted { version } else { version - 1 }),
         candidate: (!promoted).then_some(version),
     }
-}
-
-async fn get(http: &reqwest::Client, s: &Server, path: &str, cookie: &str) -> serde_json::Value {
-    let r = http
-        .get(s.url(path))
-        .header("Cookie", cookie)
-        .send()
-        .await
-        .expect("request");
-    assert_eq!(r.status(), 200, "{path}");
-    r.json().await.expect("json")
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -373,18 +362,17 @@ async fn an_operator_stops_one_robot_of_the_fleet_or_all_of_them_and_releases_on
         "an engage needs no seal"
     );
     let rows = get(&http, &s, "/api/v1/audit?limit=1000", &adm).await;
-    let sent: Vec<String> = rows
+    let (refused, sent): (Vec<&serde_json::Value>, Vec<&serde_json::Value>) = rows
         .as_array()
         .expect("rows")
         .iter()
-        .filter(|r| {
-            r["kind"] == "estop"
-                && r["outcome"]
-                    .as_str()
-                    .is_some_and(|o| !o.starts_with("refused"))
-        })
-        .filter_map(|r| r["key"].as_str().map(str::to_string))
-        .collect();
+        .filter(|r| r["kind"] == "estop")
+        .partition(|r| {
+            r["outcome"]
+                .as_str()
+                .is_some_and(|o| o.starts_with("refused"))
+        });
+    let sent: Vec<&str> = sent.iter().filter_map(|r| r["key"].as_str()).collect();
     for (robot, n) in [("r1", 2), ("r2", 2), ("r3", 1)] {
         let k = format!("ward/gh1/robot/{robot}/estop");
         assert_eq!(
@@ -393,17 +381,7 @@ async fn an_operator_stops_one_robot_of_the_fleet_or_all_of_them_and_releases_on
             "one audit row per E-stop sent to {robot}: {sent:?}"
         );
     }
-    let refused = rows
-        .as_array()
-        .expect("rows")
-        .iter()
-        .filter(|r| {
-            r["kind"] == "estop"
-                && r["outcome"]
-                    .as_str()
-                    .is_some_and(|o| o.starts_with("refused"))
-        })
-        .count();
+    let refused = refused.len();
     assert!(refused >= 4, "each refused E-stop is audited: {rows}");
     s.stop().await;
 }

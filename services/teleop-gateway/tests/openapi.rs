@@ -11,7 +11,7 @@ mod common;
 
 use std::collections::BTreeSet;
 
-use common::{login, pw, Server};
+use common::{get_json, login, pw, Server};
 use serde_yaml::Value as Y;
 
 fn spec() -> Y {
@@ -664,22 +664,6 @@ async fn openapi_matches_the_running_server() {
     );
     assert!(has("adm", "control", "ok"), "control changes audited");
     s.stop().await;
-}
-
-async fn get_json(
-    http: &reqwest::Client,
-    s: &Server,
-    path: &str,
-    cookie: &str,
-) -> (u16, serde_json::Value) {
-    let r = http
-        .get(s.url(path))
-        .header("Cookie", cookie)
-        .send()
-        .await
-        .expect("request");
-    let status = r.status().as_u16();
-    (status, r.json().await.unwrap_or(serde_json::Value::Null))
 }
 
 async fn post_json(

@@ -157,3 +157,32 @@ pub fn pw(user: &str) -> &'static str {
         .map(|u| u.2)
         .expect("known user")
 }
+
+/// `GET path` with the session `cookie`: the status and the JSON body (null if none).
+pub async fn get_json(
+    http: &reqwest::Client,
+    s: &Server,
+    path: &str,
+    cookie: &str,
+) -> (u16, serde_json::Value) {
+    let r = http
+        .get(s.url(path))
+        .header("Cookie", cookie)
+        .send()
+        .await
+        .expect("request");
+    let status = r.status().as_u16();
+    (status, r.json().await.unwrap_or(serde_json::Value::Null))
+}
+
+/// [`get_json`] that must answer 200.
+pub async fn get_ok(
+    http: &reqwest::Client,
+    s: &Server,
+    path: &str,
+    cookie: &str,
+) -> serde_json::Value {
+    let (status, v) = get_json(http, s, path, cookie).await;
+    assert_eq!(status, 200, "GET {path}: {v}");
+    v
+}
