@@ -91,8 +91,16 @@ fn hospital_deployment_survives_chaos() {
     assert_eq!(s["prom_targets_up"], 9, "Prometheus targets: {text}");
     // The fleet: r2 cut off stops, the others drive on and the learner keeps
     // learning; no promotion rests on a watch a fault at the canary fell into.
-    assert!(num("robot_partition_r1_driven_m") >= 2.0, "{text}");
-    assert!(num("robot_partition_r3_driven_m") >= 2.0, "{text}");
+    // Each of r1 and r3 drives on, or holds behind the stopped r2 (the
+    // traffic rule on a one-way stretch); at least one of them drives.
+    let (r1, r3) = (
+        num("robot_partition_r1_driven_m"),
+        num("robot_partition_r3_driven_m"),
+    );
+    let held = |r: &str| s[format!("robot_partition_{r}_held")] == true;
+    assert!(r1 >= 2.0 || held("r1"), "{text}");
+    assert!(r3 >= 2.0 || held("r3"), "{text}");
+    assert!(r1.max(r3) >= 2.0, "{text}");
     assert!(num("robot_partition_r2_driven_m") < 1.5, "{text}");
     assert!(num("robot_partition_transitions") > 0.0, "{text}");
     assert_eq!(num("rollout_promoted_across_fault"), 0.0, "{text}");
