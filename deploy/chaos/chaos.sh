@@ -32,8 +32,9 @@
 # credentials cannot connect, and only the dashboard port is published; the
 # deployment's Prometheus scrapes all nine services again after the faults
 # (the summary's prom_* figures are read from it); 0 collisions in the whole
-# fleet; while r2 is cut off it stops, r1 and r3 keep driving (or hold
-# behind the stopped r2), and the learner keeps taking experience; no version is promoted on a watch of the
+# fleet; while r2 is cut off it stops, r1's and r3's control loops run on
+# and at least one of them drives (the traffic rule may hold the other for
+# r2), and the learner keeps taking experience; no version is promoted on a watch of the
 # canary that a fault at the canary fell into.
 # Writes $ARTIFACTS/{timeline.txt,summary.json,logs/*.log,human-commands.jsonl,audit-*.json}.
 # Needs docker (with compose), curl-free python3 (deploy/chaos/dash.py is the dashboard client).
@@ -409,18 +410,18 @@ docker network connect --alias robot-agent-r2 "$wardnet" "$(cname robot-agent-r2
 say "heal: robot-agent-r2 back on the ward node's network"
 learned="$(awk -v a="${trans_before:-0}" -v b="${trans_after:-0}" 'BEGIN{printf "%d", b-a}')"
 say "during r2's partition: r1 drove ${fpath[r1]} m, r3 ${fpath[r3]} m, r2 (cut off) ${fpath[r2]} m; the learner took ${learned} transitions"
-# A robot that follows r2 on a one-way stretch may only close up to its
-# standoff and hold there (within 3 m of r2): it keeps the rule, it has not
-# stopped driving. Each of r1 and r3 drives 2 m or holds so; one drives.
-held() { # held <robot>: "true" if it ended within 3 m of the stopped r2
-    awk -v p="${fprev[$1]}" -v q="${fprev[r2]}" 'BEGIN{split(p,a," "); split(q,b," "); print (a[1]!="" && b[1]!="" && sqrt((a[1]-b[1])^2+(a[2]-b[2])^2) < 3.0) ? "true" : "false"}'
-}
-held_r1="$(held r1)" held_r3="$(held r3)"
-say "  held behind the stopped r2 at the end: r1 $held_r1, r3 $held_r3"
-awk -v a="${fpath[r1]}" -v b="${fpath[r3]}" -v ha="$held_r1" -v hb="$held_r3" \
-    'BEGIN{exit !((a >= 2.0 || ha == "true") && (b >= 2.0 || hb == "true") && (a >= 2.0 || b >= 2.0))}' \
-    || fail "r1 or r3 stopped while r2 was cut off, not held behind it (r1 ${fpath[r1]} m, r3 ${fpath[r3]} m)"
-kv robot_partition_r1_held "$held_r1"; kv robot_partition_r3_held "$held_r3"
+# The traffic rule may hold a robot for r2 (behind it on a one-way stretch,
+# or short of a stretch r2 holds): so at least one of r1 and r3 drives 2 m,
+# and both their control loops run on (their telemetry still flows).
+others_tel=true
+for r in r1 r3; do
+    probe monitor-ward --robot "$r" wait --telemetry direct --timeout-s 5 >/dev/null || others_tel=false
+done
+say "  r1's and r3's telemetry still flowing with r2 cut off: $others_tel"
+awk -v a="${fpath[r1]}" -v b="${fpath[r3]}" 'BEGIN{exit !(a >= 2.0 || b >= 2.0)}' \
+    || fail "neither r1 nor r3 drove while r2 was cut off (r1 ${fpath[r1]} m, r3 ${fpath[r3]} m)"
+[[ $others_tel == true ]] || fail "r1's or r3's telemetry stopped while r2 was cut off"
+kv robot_partition_others_telemetry "$others_tel"
 awk "BEGIN{exit !(${fpath[r2]} < 1.5)}" || fail "r2 drove ${fpath[r2]} m cut off from its agent"
 (( learned > 0 )) || fail "the learner took no experience while r2 was cut off"
 kv robot_partition_r1_driven_m "${fpath[r1]}"; kv robot_partition_r3_driven_m "${fpath[r3]}"

@@ -91,16 +91,14 @@ fn hospital_deployment_survives_chaos() {
     assert_eq!(s["prom_targets_up"], 9, "Prometheus targets: {text}");
     // The fleet: r2 cut off stops, the others drive on and the learner keeps
     // learning; no promotion rests on a watch a fault at the canary fell into.
-    // Each of r1 and r3 drives on, or holds behind the stopped r2 (the
-    // traffic rule on a one-way stretch); at least one of them drives.
+    // r1 and r3 run on; the traffic rule may hold one of them for the
+    // stopped r2 (behind it, or short of a stretch it holds), not both.
     let (r1, r3) = (
         num("robot_partition_r1_driven_m"),
         num("robot_partition_r3_driven_m"),
     );
-    let held = |r: &str| s[format!("robot_partition_{r}_held")] == true;
-    assert!(r1 >= 2.0 || held("r1"), "{text}");
-    assert!(r3 >= 2.0 || held("r3"), "{text}");
     assert!(r1.max(r3) >= 2.0, "{text}");
+    assert_eq!(s["robot_partition_others_telemetry"], true, "{text}");
     assert!(num("robot_partition_r2_driven_m") < 1.5, "{text}");
     assert!(num("robot_partition_transitions") > 0.0, "{text}");
     assert_eq!(num("rollout_promoted_across_fault"), 0.0, "{text}");
