@@ -11,6 +11,7 @@ pub mod audit;
 pub mod auth;
 pub mod banner;
 pub mod control;
+pub mod dto;
 pub mod fleet;
 pub mod http;
 pub mod predict;

@@ -18,6 +18,7 @@ use super::bodies::{EStopReq, GoalReq, ModeReq, SpeedReq};
 use super::{ApiError, App, Authed, Body};
 use crate::audit::AuditEvent;
 use crate::control::{self, Refusal, Role};
+use crate::dto;
 use crate::state::{self, unix_now_s, Input, Sent};
 
 /// How long a handler waits for the task to take its command.
@@ -51,8 +52,8 @@ pub(super) fn note(
     });
 }
 
-pub async fn state(State(app): State<App>, _a: Authed) -> Json<state::StateDto> {
-    Json(state::state_dto(&app.shared, Instant::now()))
+pub async fn state(State(app): State<App>, _a: Authed) -> Json<dto::StateDto> {
+    Json(dto::state_dto(&app.shared, Instant::now()))
 }
 
 #[derive(Debug, Serialize)]
@@ -90,9 +91,9 @@ pub async fn map(State(app): State<App>, _a: Authed) -> Response {
 }
 
 /// The sensor table; a role that sees vitals gets their values, and the read is audited.
-pub async fn sensors(State(app): State<App>, a: Authed) -> Json<Vec<state::SensorDto>> {
+pub async fn sensors(State(app): State<App>, a: Authed) -> Json<Vec<dto::SensorDto>> {
     let vitals = control::sees_vitals(a.role);
-    let rows = state::sensors_dto(&app.shared.view(), Instant::now(), vitals);
+    let rows = dto::sensors_dto(&app.shared.view(), Instant::now(), vitals);
     if vitals {
         let n = rows.iter().filter(|r| r.kind == "vitals").count();
         if n > 0 {

@@ -18,7 +18,7 @@ use serde::Serialize;
 use tokio::sync::{broadcast, watch};
 
 use super::{api, ApiError, App, Authed};
-use crate::{control, state};
+use crate::{control, dto, state};
 
 pub async fn upgrade(
     State(app): State<App>,
@@ -152,8 +152,8 @@ async fn client(app: App, a: Authed, mut socket: WebSocket) {
 struct SlowFrame {
     #[serde(rename = "type")]
     kind: &'static str,
-    state: state::StateDto,
-    sensors: Vec<state::SensorDto>,
+    state: dto::StateDto,
+    sensors: Vec<dto::SensorDto>,
     presence: Vec<state::Presence>,
     policy: Option<state::PolicyPoint>,
     policy_points: usize,
@@ -164,12 +164,12 @@ struct SlowFrame {
 
 fn slow_frame(app: &App, with_vitals: bool) -> Option<String> {
     let now = Instant::now();
-    let st = state::state_dto(&app.shared, now);
+    let st = dto::state_dto(&app.shared, now);
     let v = app.shared.view();
     let f = SlowFrame {
         kind: "slow",
         state: st,
-        sensors: state::sensors_dto(&v, now, with_vitals),
+        sensors: dto::sensors_dto(&v, now, with_vitals),
         presence: v.presence.values().cloned().collect(),
         policy: v.policy.back().cloned(),
         policy_points: v.policy.len(),

@@ -22,9 +22,10 @@ use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::audit::AuditEvent;
 use crate::control::Refusal;
+use crate::dto::tick_frame;
 use crate::predict::{PredictionLog, PredictiveDisplay};
 use crate::script_trail::ScriptTrail;
-use crate::state::{tick_frame, unix_now_s, TaskLink, TelView, VRef};
+use crate::state::{unix_now_s, TaskLink, TelView, VRef};
 
 mod inputs;
 mod views;
