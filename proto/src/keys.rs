@@ -13,6 +13,8 @@
 //! | `ward/<site>/robot/<robot>/hw/depth` | [`crate::DepthScan`] |
 //! | `ward/<site>/robot/<robot>/hw/fleet` | [`crate::FleetView`] |
 //! | `ward/<site>/robot/<robot>/experience` | [`crate::ExperienceBatch`] |
+//! | `ward/<site>/robot/<robot>/station/request` | [`crate::StationRequest`] to the robot's own teleop gateway |
+//! | `ward/<site>/robot/<robot>/station/reply` | [`crate::StationReply`] to the gateway of that robot that asked |
 //! | `ward/<site>/learner/policy` | [`crate::PolicyUpdate`] |
 //! | `ward/<site>/learner/ack/<robot>` | [`crate::ExperienceAck`] |
 //! | `ward/<site>/learner/rollout` | [`crate::RolloutStep`] |
@@ -164,6 +166,8 @@ pub enum KeyKind {
     HwDepth { robot: Id },
     HwFleet { robot: Id },
     RobotExperience { robot: Id },
+    StationRequest { robot: Id },
+    StationReply { robot: Id },
     LearnerPolicy,
     LearnerAck { robot: Id },
     LearnerRollout,
@@ -189,6 +193,8 @@ impl KeyKind {
             KeyKind::HwDepth { .. } => "hw_depth",
             KeyKind::HwFleet { .. } => "hw_fleet",
             KeyKind::RobotExperience { .. } => "robot_experience",
+            KeyKind::StationRequest { .. } => "station_request",
+            KeyKind::StationReply { .. } => "station_reply",
             KeyKind::LearnerPolicy => "learner_policy",
             KeyKind::LearnerAck { .. } => "learner_ack",
             KeyKind::LearnerRollout => "learner_rollout",
@@ -214,6 +220,8 @@ impl KeyKind {
             | KeyKind::HwDepth { robot }
             | KeyKind::HwFleet { robot }
             | KeyKind::RobotExperience { robot }
+            | KeyKind::StationRequest { robot }
+            | KeyKind::StationReply { robot }
             | KeyKind::LearnerAck { robot }
             | KeyKind::SimOperator { robot } => Some(robot),
             _ => None,
@@ -284,6 +292,17 @@ impl Keys {
     }
     pub fn robot_experience(&self, robot: &Id) -> String {
         self.robot(robot, "experience")
+    }
+    /// `ward/<site>/robot/<robot>/station/request`: what another operator
+    /// station asks of this robot's own teleop gateway (its control lease, a
+    /// command through it).
+    pub fn station_request(&self, robot: &Id) -> String {
+        self.robot(robot, "station/request")
+    }
+    /// `ward/<site>/robot/<station>/station/reply`: the answers to the
+    /// requests of the gateway that drives robot `station`.
+    pub fn station_reply(&self, station: &Id) -> String {
+        self.robot(station, "station/reply")
     }
     /// `ward/<site>/robot/*/experience`: every robot's experience stream.
     pub fn all_experience(&self) -> String {
@@ -398,6 +417,8 @@ impl Keys {
             ["robot", r, "hw", "depth"] => KeyKind::HwDepth { robot: id(r)? },
             ["robot", r, "hw", "fleet"] => KeyKind::HwFleet { robot: id(r)? },
             ["robot", r, "experience"] => KeyKind::RobotExperience { robot: id(r)? },
+            ["robot", r, "station", "request"] => KeyKind::StationRequest { robot: id(r)? },
+            ["robot", r, "station", "reply"] => KeyKind::StationReply { robot: id(r)? },
             ["learner", "policy"] => KeyKind::LearnerPolicy,
             ["learner", "ack", r] => KeyKind::LearnerAck { robot: id(r)? },
             ["learner", "rollout"] => KeyKind::LearnerRollout,
@@ -486,6 +507,14 @@ mod tests {
             (
                 k.robot_experience(&r),
                 KeyKind::RobotExperience { robot: r.clone() },
+            ),
+            (
+                k.station_request(&r),
+                KeyKind::StationRequest { robot: r.clone() },
+            ),
+            (
+                k.station_reply(&r),
+                KeyKind::StationReply { robot: r.clone() },
             ),
             (k.learner_policy(), KeyKind::LearnerPolicy),
             (k.learner_ack(&r), KeyKind::LearnerAck { robot: r.clone() }),

@@ -44,6 +44,8 @@ pub fn lane_for(key: &str) -> Lane {
             KeyKind::RobotEstop { .. }
             | KeyKind::RobotCmd { .. }
             | KeyKind::RobotAck { .. }
+            | KeyKind::StationRequest { .. }
+            | KeyKind::StationReply { .. }
             | KeyKind::HwState { .. }
             | KeyKind::HwDepth { .. }
             | KeyKind::HwFleet { .. }

@@ -41,7 +41,13 @@ impl Qos {
                 express: true,
                 block: true,
             },
-            Ok(KeyKind::RobotCmd { .. }) | Ok(KeyKind::RobotAck { .. }) => Qos {
+            // A command relayed through the robot's home station ranks as the command.
+            Ok(
+                KeyKind::RobotCmd { .. }
+                | KeyKind::RobotAck { .. }
+                | KeyKind::StationRequest { .. }
+                | KeyKind::StationReply { .. },
+            ) => Qos {
                 priority: Priority::InteractiveHigh,
                 express: true,
                 block: true,

@@ -59,8 +59,9 @@ components:
         since_unix_s: { type: number }
     Control:
       type: object
-      required: [driver]
+      required: [robot, driver]
       properties:
+        robot: { type: string, description: the robot whose lease this is }
         driver: { $ref: "#/components/schemas/Driver" }
     State:
       type: object
@@ -182,7 +183,7 @@ components:
         since_unix_s: { type: number }
     FleetRobot:
       type: object
-      required: [robot, t_s, pose, v_mps, controller, mode, goal, estop, safety, policy_version, downlink_delay_s, received_ago_s, this_gateway]
+      required: [robot, t_s, pose, v_mps, controller, mode, goal, estop, safety, policy_version, downlink_delay_s, received_ago_s, this_gateway, held_here_by]
       properties:
         robot: { type: string }
         t_s: { type: number, description: the robot's stamp on its latest telemetry (Ward clock) }
@@ -197,6 +198,7 @@ components:
         downlink_delay_s: { type: number, nullable: true, description: arrival (Ward clock) minus the robot's stamp }
         received_ago_s: { type: number }
         this_gateway: { type: boolean, description: the robot this gateway drives (the others have gateways of their own) }
+        held_here_by: { type: string, nullable: true, description: "the user of this dashboard who holds the robot's lease through its own gateway (renewed every 3 s; it lapses 10 s after the renewals stop)" }
     Policy:
       type: object
       required: [version, history, rollout]
@@ -434,27 +436,37 @@ paths:
   /api/v1/control/take:
     post:
       summary: Take control of the robot (one driver at a time; the scripted operator yields)
+      description: "With `robot`, the lease of another robot of the fleet, held by that robot's own gateway: the user there is `<user>@<this gateway's robot>`, this gateway renews the lease while the user has a session, and it lapses 10 s after the renewals stop. 503 if that gateway does not answer within 4 s."
       x-min-role: operator
       parameters:
         - { name: force, in: query, description: "admin only, take it from another driver", schema: { type: boolean, default: false } }
+        - { name: robot, in: query, description: "another robot of the fleet, driven through its own gateway (which holds its lease and sends the command); none: this gateway's robot", schema: { type: string } }
       responses:
         "200": { description: you drive, content: { application/json: { schema: { $ref: "#/components/schemas/Control" } } } }
+        "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthenticated" }
         "403": { $ref: "#/components/responses/Forbidden" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/control/release:
     post:
       summary: Give control back (the holder, or an admin)
       x-min-role: viewer
+      parameters:
+        - { name: robot, in: query, description: "another robot of the fleet, driven through its own gateway (which holds its lease and sends the command); none: this gateway's robot", schema: { type: string } }
       responses:
         "200": { description: released, content: { application/json: { schema: { $ref: "#/components/schemas/Control" } } } }
+        "400": { $ref: "#/components/responses/BadRequest" }
         "401": { $ref: "#/components/responses/Unauthenticated" }
         "409": { $ref: "#/components/responses/Conflict" }
+        "503": { $ref: "#/components/responses/Unavailable" }
   /api/v1/cmd/speed:
     post:
       summary: Speed setpoint, m/s (0 … 1.5; the robot's zone limits still apply)
       x-min-role: operator
       x-needs-control: true
+      parameters:
+        - { name: robot, in: query, description: "another robot of the fleet, driven through its own gateway (which holds its lease and sends the command); none: this gateway's robot", schema: { type: string } }
       requestBody:
         required: true
         content:
@@ -473,6 +485,8 @@ paths:
       summary: Controlled stop (speed 0; not an E-stop)
       x-min-role: operator
       x-needs-control: true
+      parameters:
+        - { name: robot, in: query, description: "another robot of the fleet, driven through its own gateway (which holds its lease and sends the command); none: this gateway's robot", schema: { type: string } }
       responses:
         "202": { $ref: "#/components/responses/Accepted" }
         "401": { $ref: "#/components/responses/Unauthenticated" }
@@ -484,6 +498,8 @@ paths:
       summary: Driving mode
       x-min-role: operator
       x-needs-control: true
+      parameters:
+        - { name: robot, in: query, description: "another robot of the fleet, driven through its own gateway (which holds its lease and sends the command); none: this gateway's robot", schema: { type: string } }
       requestBody:
         required: true
         content:
@@ -502,6 +518,8 @@ paths:
       summary: Destination, A (reception) or B (cardiology)
       x-min-role: operator
       x-needs-control: true
+      parameters:
+        - { name: robot, in: query, description: "another robot of the fleet, driven through its own gateway (which holds its lease and sends the command); none: this gateway's robot", schema: { type: string } }
       requestBody:
         required: true
         content:
@@ -518,7 +536,7 @@ paths:
   /api/v1/estop:
     post:
       summary: Engage (any operator) or release (the driver or an admin) the E-stop; Zenoh express, real-time priority
-      description: "`robot` names who it is for: none, the robot this dashboard drives; a robot id of the fleet view; or `all`, this dashboard's robot and every robot of the fleet view, one message (and one audit row) each, the answer being this robot's. An engage may go to any of them; a release only to this dashboard's robot (400 otherwise), since another robot is released from its own operator's station. A robot the fleet view does not know is refused (400)."
+      description: "`robot` names who it is for: none, the robot this dashboard drives; a robot id of the fleet view; or `all`, this dashboard's robot and every robot of the fleet view, one message (and one audit row) each, the answer being this robot's. An engage may go to any of them; a release goes to one robot (400 for `all`): another robot's release is relayed to that robot's own gateway, which seals and sends it if the user holds its lease there. A robot the fleet view does not know is refused (400)."
       x-min-role: operator
       requestBody:
         required: true

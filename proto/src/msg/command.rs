@@ -29,7 +29,7 @@ pub enum Action {
 }
 
 impl Action {
-    fn validate(&self) -> Result<(), Invalid> {
+    pub(crate) fn validate(&self) -> Result<(), Invalid> {
         match self {
             Action::Speed { v_mps } => check::range("v_mps", *v_mps, 0.0, MAX_SPEED_MPS),
             _ => Ok(()),

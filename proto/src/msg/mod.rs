@@ -17,12 +17,14 @@ mod iot;
 mod learning;
 mod robot;
 mod sim;
+mod station;
 
 pub use command::*;
 pub use iot::*;
 pub use learning::*;
 pub use robot::*;
 pub use sim::*;
+pub use station::*;
 
 /// Largest |coordinate| accepted, m (a hospital campus fits easily).
 pub const MAX_COORD_M: f64 = 10_000.0;

@@ -10,6 +10,10 @@ let me = null;                // {user, role, driver, robot, site}
 let mapInfo = null, mapImg = null;
 let ws = null, wsRetry = null;
 let lastTick = null, lastSlow = null;
+// The robot the Drive card drives: null is this gateway's own; another is
+// driven through its own gateway (`?robot=`), which holds its lease.
+let target = null;
+let targetDriver = null;
 let speedPlot = null, delayPlot = null, trainPlot = null;
 let policySeen; // undefined until the first slow frame, so the first one fetches the curve
 let rolloutSeen; // the newest rollout step shown, as `step@t_s`
@@ -359,8 +363,19 @@ function onSlow(f) {
   b.textContent = st.lateness.message;
   b.classList.toggle('late', st.lateness.late);
   const d = st.driver;
-  $('driver').textContent = d.kind === 'human' ? d.user : (d.kind === 'script' ? 'scripted operator' : 'nobody');
-  if (me) me.driver = d.kind === 'human' && d.user === me.user;
+  if (target === null) {
+    $('driver').textContent = driverText(d);
+    if (me) me.driver = d.kind === 'human' && d.user === me.user;
+  } else {
+    // Another robot: its own gateway holds its lease; this one knows only
+    // whether a user of this dashboard holds it.
+    const row = f.fleet.find((r) => r.robot === target);
+    const mine = !!(me && row && row.held_here_by === me.user);
+    if (me) me.driver = mine;
+    if (!mine && targetDriver && targetDriver.kind === 'human' && targetDriver.user.startsWith(`${me && me.user}@`)) targetDriver = null;
+    $('driver').textContent = mine ? `${me.user} (through ${target}'s gateway)` : (targetDriver ? driverText(targetDriver) : 'not you (ask its gateway: take control)');
+  }
+  $('drive-robot').textContent = target === null ? `${st.robot} (this gateway's)` : target;
   updateControls();
   // The fleet.
   const ft = $('fleet').querySelector('tbody');
@@ -379,6 +394,15 @@ function onSlow(f) {
       tr.appendChild(td);
     }
     const td = document.createElement('td');
+    const pick = document.createElement('button');
+    pick.type = 'button';
+    pick.className = 'pick';
+    pick.dataset.robot = r.robot;
+    const picked = r.this_gateway ? target === null : target === r.robot;
+    pick.textContent = picked ? 'Driving' : 'Drive';
+    pick.disabled = picked;
+    pick.addEventListener('click', () => pickRobot(r.this_gateway ? null : r.robot));
+    td.appendChild(pick);
     const stop = document.createElement('button');
     stop.type = 'button';
     stop.className = 'estop-one';
@@ -498,6 +522,17 @@ function updateControls() {
   $('estop-release').disabled = !(driving || me.role === 'admin');
 }
 
+function robotQuery() { return target === null ? '' : `?robot=${encodeURIComponent(target)}`; }
+function driverText(d) { return d.kind === 'human' ? d.user : (d.kind === 'script' ? 'scripted operator' : 'nobody'); }
+function pickRobot(robot) {
+  target = robot;
+  targetDriver = null;
+  if (me) me.driver = false;
+  $('drive-robot').textContent = robot === null ? 'this gateway\'s' : robot;
+  result(robot === null ? 'Driving this gateway\'s robot.' : `Driving ${robot} through its own gateway: take control first.`);
+  if (lastSlow) onSlow(lastSlow); else updateControls();
+}
+
 function result(msg, bad) {
   const r = $('cmd-result');
   r.textContent = msg;
@@ -519,9 +554,11 @@ async function send(path, body, what) {
 
 $('take').addEventListener('click', async () => {
   try {
-    const r = await api('POST', '/api/v1/control/take');
-    me.driver = r.driver.kind === 'human' && r.driver.user === me.user;
-    $('driver').textContent = me.driver ? me.user : $('driver').textContent;
+    const r = await api('POST', `/api/v1/control/take${robotQuery()}`);
+    const you = target === null ? me.user : `${me.user}@`;
+    me.driver = r.driver.kind === 'human' && (target === null ? r.driver.user === you : r.driver.user.startsWith(you));
+    if (target !== null) targetDriver = r.driver;
+    $('driver').textContent = me.driver ? driverText(r.driver) : $('driver').textContent;
     result('You have control. The scripted operator yields.');
   } catch (e) { result(`take control: ${e.message}`, true); }
   updateControls();
@@ -529,7 +566,8 @@ $('take').addEventListener('click', async () => {
 
 $('release').addEventListener('click', async () => {
   try {
-    await api('POST', '/api/v1/control/release');
+    const r = await api('POST', `/api/v1/control/release${robotQuery()}`);
+    if (target !== null) targetDriver = r.driver;
     me.driver = false;
     result('Control released.');
   } catch (e) { result(`release: ${e.message}`, true); }
@@ -542,20 +580,20 @@ speedInput.addEventListener('change', () => sendSpeed());
 $('send-speed').addEventListener('click', () => sendSpeed());
 function sendSpeed() {
   const v = Number(speedInput.value);
-  return send('/api/v1/cmd/speed', { v_mps: v }, `speed ${fmt(v)} m/s`);
+  return send(`/api/v1/cmd/speed${robotQuery()}`, { v_mps: v }, `speed ${fmt(v)} m/s`);
 }
 $('stop').addEventListener('click', () => {
   speedInput.value = 0; $('speed-val').textContent = fmt(0);
-  send('/api/v1/cmd/stop', undefined, 'stop');
+  send(`/api/v1/cmd/stop${robotQuery()}`, undefined, 'stop');
 });
-$('estop').addEventListener('click', () => send('/api/v1/estop', { engaged: true, reason: 'dashboard E-stop button' }, 'E-STOP'));
+$('estop').addEventListener('click', () => send('/api/v1/estop', target === null ? { engaged: true, reason: 'dashboard E-stop button' } : { engaged: true, robot: target, reason: 'dashboard E-stop button' }, 'E-STOP'));
 $('estop-all').addEventListener('click', () => send('/api/v1/estop', { engaged: true, robot: 'all', reason: 'dashboard: stop all robots' }, 'E-STOP all robots'));
-$('estop-release').addEventListener('click', () => send('/api/v1/estop', { engaged: false, reason: 'released from the dashboard' }, 'E-stop release'));
+$('estop-release').addEventListener('click', () => send('/api/v1/estop', target === null ? { engaged: false, reason: 'released from the dashboard' } : { engaged: false, robot: target, reason: 'released from the dashboard' }, 'E-stop release'));
 for (const b of document.querySelectorAll('[data-mode]')) {
-  b.addEventListener('click', () => send('/api/v1/cmd/mode', { mode: b.dataset.mode }, `mode ${b.dataset.mode}`));
+  b.addEventListener('click', () => send(`/api/v1/cmd/mode${robotQuery()}`, { mode: b.dataset.mode }, `mode ${b.dataset.mode}`));
 }
 for (const b of document.querySelectorAll('[data-goal]')) {
-  b.addEventListener('click', () => send('/api/v1/cmd/goal', { goal: b.dataset.goal }, `goal ${b.dataset.goal.toUpperCase()}`));
+  b.addEventListener('click', () => send(`/api/v1/cmd/goal${robotQuery()}`, { goal: b.dataset.goal }, `goal ${b.dataset.goal.toUpperCase()}`));
 }
 
 let keyTimer = null;

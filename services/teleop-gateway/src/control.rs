@@ -96,7 +96,20 @@ pub struct Holder {
     pub user: String,
     /// Unix time control was taken, s.
     pub since_unix_s: f64,
+    /// For a user at another station: when that station last renewed the
+    /// lease, Unix s. Such a lease lapses [`REMOTE_LEASE_S`] after.
+    #[serde(skip)]
+    pub renewed_unix_s: Option<f64>,
 }
+
+/// A lease held from another operator station lapses this long after its
+/// station's last renewal, s: a station that crashed or was cut off gives
+/// the robot back to its own station (and, in simulation, its scripted
+/// operator) instead of holding it for a driver who can no longer drive.
+pub const REMOTE_LEASE_S: f64 = 10.0;
+/// How often a station renews the leases its users hold elsewhere, s (three
+/// renewals fit in one lease, so one lost message costs nothing).
+pub const RENEW_EVERY_S: f64 = 3.0;
 
 /// The control lease: at most one human driver per robot; while nobody holds
 /// it, the scripted operator (simulation) or nobody (deployment) drives.
@@ -145,8 +158,47 @@ impl Control {
         self.holder = Some(Holder {
             user: user.to_string(),
             since_unix_s: now_unix_s,
+            renewed_unix_s: None,
         });
         Ok(())
+    }
+
+    /// Takes control for a user at another station (as [`Control::take`]);
+    /// the lease then lapses unless that station renews it.
+    pub fn take_remote(
+        &mut self,
+        user: &str,
+        role: Role,
+        force: bool,
+        now_unix_s: f64,
+    ) -> Result<(), Refusal> {
+        self.take(user, role, force, now_unix_s)?;
+        self.renew(user, now_unix_s)
+    }
+
+    /// Keeps a remote holder's lease: refused if `user` no longer holds it.
+    pub fn renew(&mut self, user: &str, now_unix_s: f64) -> Result<(), Refusal> {
+        match self.holder.as_mut() {
+            Some(h) if h.user == user => {
+                h.renewed_unix_s = Some(now_unix_s);
+                Ok(())
+            }
+            Some(h) => Err(Refusal::HeldBy {
+                holder: h.user.clone(),
+            }),
+            None => Err(Refusal::NotDriver),
+        }
+    }
+
+    /// Drops a remote holder whose station has not renewed for
+    /// [`REMOTE_LEASE_S`]; returns who lost the lease.
+    pub fn lapse(&mut self, now_unix_s: f64) -> Option<String> {
+        let h = self.holder.as_ref()?;
+        let renewed = h.renewed_unix_s?;
+        if now_unix_s - renewed <= REMOTE_LEASE_S {
+            return None;
+        }
+        self.holder.take().map(|h| h.user)
     }
 
     /// Gives control back. The holder may, and an admin may release anyone.
@@ -410,5 +462,34 @@ mod tests {
         assert_eq!(Refusal::NotDriver.code(), "not_driver");
         assert_eq!("admin".parse::<Role>(), Ok(Role::Admin));
         assert!("root".parse::<Role>().is_err());
+    }
+
+    #[test]
+    fn a_lease_held_from_another_station_lapses_unless_renewed_and_a_local_one_never() {
+        let mut c = Control::default();
+        c.take_remote("op@r1", Role::Operator, false, 100.0)
+            .expect("free");
+        assert_eq!(
+            c.take("doc", Role::Clinician, false, 101.0),
+            Err(Refusal::HeldBy {
+                holder: "op@r1".into()
+            }),
+            "the remote holder holds the one lease"
+        );
+        assert_eq!(c.lapse(100.0 + REMOTE_LEASE_S), None);
+        c.renew("op@r1", 108.0).expect("holder renews");
+        assert_eq!(c.lapse(108.0 + REMOTE_LEASE_S), None);
+        assert_eq!(c.lapse(108.1 + REMOTE_LEASE_S), Some("op@r1".into()));
+        assert!(!c.human_driving());
+        assert_eq!(c.renew("op@r1", 120.0), Err(Refusal::NotDriver));
+        c.take("doc", Role::Clinician, false, 121.0)
+            .expect("free again");
+        assert_eq!(
+            c.renew("op@r1", 122.0),
+            Err(Refusal::HeldBy {
+                holder: "doc".into()
+            })
+        );
+        assert_eq!(c.lapse(1e9), None, "a local driver's lease never lapses");
     }
 }

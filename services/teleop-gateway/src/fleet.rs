@@ -21,6 +21,9 @@ pub struct FleetView {
     robots: BTreeMap<String, Entry>,
     /// Telemetry from robots past the first [`MAX_FLEET`], not shown.
     pub ignored: u64,
+    /// Robots another station holds the lease of for a user of this
+    /// dashboard: robot → user.
+    pub held_here: BTreeMap<String, String>,
 }
 
 /// One robot's line in the fleet view.
@@ -43,6 +46,9 @@ pub struct FleetRobotDto {
     pub received_ago_s: f64,
     /// The robot this gateway drives (the others have gateways of their own).
     pub this_gateway: bool,
+    /// The user of this dashboard who holds the robot's lease, taken through
+    /// its own gateway; none for this gateway's robot (see `/api/v1/state`).
+    pub held_here_by: Option<String>,
 }
 
 impl FleetView {
@@ -96,6 +102,7 @@ impl FleetView {
                 downlink_delay_s: e.downlink_delay_s,
                 received_ago_s: now.saturating_duration_since(e.received).as_secs_f64(),
                 this_gateway: id == own,
+                held_here_by: self.held_here.get(id).cloned(),
             })
             .collect()
     }

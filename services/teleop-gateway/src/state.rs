@@ -12,7 +12,9 @@ use std::time::{Instant, SystemTime, UNIX_EPOCH};
 use axum::extract::ws::Utf8Bytes;
 use serde::Serialize;
 use tokio::sync::{broadcast, oneshot, Notify};
-use ward_proto::{Action, Id, IotReading, PersonTruth, RobotTruth, Telemetry, TrainingStats};
+use ward_proto::{
+    Action, Id, IotReading, PersonTruth, RobotTruth, StationOp, Telemetry, TrainingStats,
+};
 
 use crate::audit::Audit;
 pub use crate::banner::{driver, lateness, Driver, Lateness, LATE_S};
@@ -258,6 +260,26 @@ pub enum Input {
         reason: String,
         reply: oneshot::Sender<Result<Sent, Refusal>>,
     },
+    /// A request about another robot, relayed to that robot's home station
+    /// (its own gateway), which holds its lease and sends to it.
+    Station {
+        robot: Id,
+        user: String,
+        role: Role,
+        op: StationOp,
+        reply: oneshot::Sender<Result<StationDone, Refusal>>,
+    },
+    /// A user has no session left: the leases they hold on other robots go back.
+    UserGone { user: String },
+}
+
+/// What a robot's home station did for a relayed request.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StationDone {
+    /// Who drives that robot now.
+    pub driver: Driver,
+    /// What the home station sent to its robot, for a command or a release.
+    pub sent: Option<Sent>,
 }
 
 /// A message the task published for a dashboard user.
@@ -273,7 +295,9 @@ pub struct Shared {
     pub site: Id,
     pub robot: Id,
     pub view: Mutex<View>,
-    pub control: Mutex<Control>,
+    /// The robot's control lease; the task holds it too (requests from
+    /// other stations take and renew it there).
+    pub control: Arc<Mutex<Control>>,
     /// Live frames (JSON text) for every connected dashboard.
     pub frames: broadcast::Sender<Utf8Bytes>,
     inbox: mpsc::Sender<Input>,
@@ -298,7 +322,7 @@ impl Shared {
                 site,
                 robot,
                 view: Mutex::new(view),
-                control: Mutex::new(Control::default()),
+                control: Arc::new(Mutex::new(Control::default())),
                 frames,
                 inbox: tx,
                 wake: Arc::new(Notify::new()),
@@ -321,6 +345,17 @@ impl Shared {
 
     pub fn control(&self) -> std::sync::MutexGuard<'_, Control> {
         self.control.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// `user` has no session left (logout, expiry, removal): drops their
+    /// control of this robot, and tells the task to give back the leases
+    /// they hold on other robots. True if they held this robot's.
+    pub fn user_gone(&self, user: &str) -> bool {
+        let held = self.control().drop_user(user);
+        self.submit(Input::UserGone {
+            user: user.to_string(),
+        });
+        held
     }
 }
 

@@ -304,10 +304,6 @@ async fn an_operator_stops_one_robot_of_the_fleet_or_all_of_them_and_releases_on
     );
     for (body, what) in [
         (
-            serde_json::json!({"engaged": false, "robot": "r2"}),
-            "a release of another robot",
-        ),
-        (
             serde_json::json!({"engaged": false, "robot": "all"}),
             "a release of all",
         ),
@@ -325,6 +321,14 @@ async fn an_operator_stops_one_robot_of_the_fleet_or_all_of_them_and_releases_on
         let v: serde_json::Value = r.json().await.expect("json");
         assert_eq!(v["code"], "invalid_command", "{what}: {v}");
     }
+    let r = estop(&adm, serde_json::json!({"engaged": false, "robot": "r2"}))
+        .await
+        .expect("release r2");
+    assert_eq!(
+        r.status(),
+        503,
+        "a release of another robot is relayed to that robot's own gateway, which does not run here"
+    );
     let own = estop(&adm, serde_json::json!({"engaged": false, "robot": "r1"}))
         .await
         .expect("release r1");

@@ -159,7 +159,7 @@ pub async fn login(
 pub async fn logout(State(app): State<App>, a: Authed) -> Response {
     app.sessions().remove(&a.token);
     let still = app.sessions().user_has_session(&a.user);
-    if !still && app.shared.control().drop_user(&a.user) {
+    if !still && app.shared.user_gone(&a.user) {
         note(
             &app,
             &a.user,

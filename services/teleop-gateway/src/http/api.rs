@@ -12,9 +12,10 @@ use axum::response::{IntoResponse, Response};
 use axum::Json;
 use serde::{Deserialize, Serialize};
 use tokio::sync::oneshot;
-use ward_proto::Action;
+use ward_proto::{Action, StationOp};
 
 use super::bodies::{EStopReq, GoalReq, ModeReq, SpeedReq};
+use super::relay::{self, other_robot, RobotQuery};
 use super::{ApiError, App, Authed, Body};
 use crate::audit::AuditEvent;
 use crate::control::{self, Refusal, Role};
@@ -22,7 +23,7 @@ use crate::dto;
 use crate::state::{self, unix_now_s, Input, Sent};
 
 /// How long a handler waits for the task to take its command.
-const SUBMIT_TIMEOUT: Duration = Duration::from_secs(5);
+pub(super) const SUBMIT_TIMEOUT: Duration = Duration::from_secs(5);
 
 pub async fn healthz() -> &'static str {
     "ok"
@@ -180,18 +181,33 @@ pub async fn audit(
 pub struct TakeQuery {
     #[serde(default)]
     pub force: bool,
+    /// Another robot of the fleet, taken through its own gateway.
+    #[serde(default)]
+    pub robot: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
 pub struct ControlDto {
+    pub robot: String,
     pub driver: state::Driver,
 }
 
 fn control_dto(app: &App) -> ControlDto {
     let scripted = app.shared.view().scripted;
     ControlDto {
+        robot: app.shared.robot.to_string(),
         driver: state::driver(&app.shared.control(), scripted),
     }
+}
+
+/// The `?robot=` of a request, if it names another robot than this gateway's.
+fn robot_of(
+    app: &App,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Option<ward_proto::Id>, ApiError> {
+    let Query(q) =
+        q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    Ok(other_robot(app, q.robot.as_deref())?)
 }
 
 pub async fn take_control(
@@ -201,6 +217,10 @@ pub async fn take_control(
 ) -> Result<Json<ControlDto>, ApiError> {
     let Query(q) =
         q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    if let Some(robot) = other_robot(&app, q.robot.as_deref())? {
+        let op = StationOp::Take { force: q.force };
+        return relay::control(&app, &a, robot, op, "take").await;
+    }
     let before = app.shared.control().holder().cloned();
     let r = app
         .shared
@@ -242,7 +262,11 @@ pub async fn take_control(
 pub async fn release_control(
     State(app): State<App>,
     a: Authed,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<ControlDto>, ApiError> {
+    if let Some(robot) = robot_of(&app, q)? {
+        return relay::control(&app, &a, robot, StationOp::Release, "release").await;
+    }
     let r = app.shared.control().release(&a.user, a.role);
     match r {
         Ok(()) => {
@@ -303,6 +327,7 @@ fn refuse(
 async fn send(
     app: &App,
     a: &Authed,
+    robot: Option<ward_proto::Id>,
     action: Result<Action, Refusal>,
     what: &str,
     detail: String,
@@ -320,7 +345,11 @@ async fn send(
             },
         ));
     }
-    let action = action.map_err(|r| refuse(app, a, "command", what, detail, r))?;
+    let action = action.map_err(|r| refuse(app, a, "command", what, detail.clone(), r))?;
+    if let Some(robot) = robot {
+        let op = StationOp::Command { action };
+        return relay::send(app, a, robot, op, "command", what, detail).await;
+    }
     let (tx, rx) = oneshot::channel();
     let ok = app.shared.submit(Input::Command {
         user: a.user.clone(),
@@ -360,11 +389,13 @@ async fn wait_sent(
 pub async fn cmd_speed(
     State(app): State<App>,
     a: Authed,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
     Body(r): Body<SpeedReq>,
 ) -> Result<(StatusCode, Json<Accepted>), ApiError> {
     send(
         &app,
         &a,
+        robot_of(&app, q)?,
         control::speed_action(r.v_mps),
         "speed",
         format!("{{\"v_mps\":{}}}", r.v_mps),
@@ -375,26 +406,32 @@ pub async fn cmd_speed(
 pub async fn cmd_stop(
     State(app): State<App>,
     a: Authed,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<(StatusCode, Json<Accepted>), ApiError> {
-    send(&app, &a, Ok(Action::Stop), "stop", String::new()).await
+    let robot = robot_of(&app, q)?;
+    send(&app, &a, robot, Ok(Action::Stop), "stop", String::new()).await
 }
 
 pub async fn cmd_mode(
     State(app): State<App>,
     a: Authed,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
     Body(r): Body<ModeReq>,
 ) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    let robot = robot_of(&app, q)?;
     let d = serde_json::json!({"mode": r.mode}).to_string();
-    send(&app, &a, control::mode_action(&r.mode), "mode", d).await
+    send(&app, &a, robot, control::mode_action(&r.mode), "mode", d).await
 }
 
 pub async fn cmd_goal(
     State(app): State<App>,
     a: Authed,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
     Body(r): Body<GoalReq>,
 ) -> Result<(StatusCode, Json<Accepted>), ApiError> {
+    let robot = robot_of(&app, q)?;
     let d = serde_json::json!({"goal": r.goal}).to_string();
-    send(&app, &a, control::goal_action(&r.goal), "goal", d).await
+    send(&app, &a, robot, control::goal_action(&r.goal), "goal", d).await
 }
 
 pub async fn estop(
@@ -441,7 +478,14 @@ pub async fn estop(
     let reason = control::estop_reason(r.reason.as_deref())
         .map_err(|e| refuse(&app, &a, "estop", what, detail.clone(), e))?;
     let scope = control::estop_scope(r.robot.as_deref())
-        .map_err(|e| refuse(&app, &a, "estop", what, detail, e))?;
+        .map_err(|e| refuse(&app, &a, "estop", what, detail.clone(), e))?;
+    // A release of another robot is that robot's gateway's to seal and send.
+    if let (false, control::EStopScope::Robot(robot)) = (r.engaged, &scope) {
+        if *robot != app.shared.robot {
+            let op = StationOp::EStopRelease { reason };
+            return relay::send(&app, &a, robot.clone(), op, "estop", what, detail).await;
+        }
+    }
     let (tx, rx) = oneshot::channel();
     let ok = app.shared.submit(Input::EStop {
         user: a.user.clone(),

@@ -11,6 +11,7 @@ pub mod bodies;
 pub mod error;
 pub mod host;
 pub mod observe;
+pub mod relay;
 pub mod tls;
 pub mod ws;
 
@@ -150,7 +151,7 @@ impl App {
                         .sessions()
                         .revoke_changed(|name| users.get(name).map(|u| (u.role, u.hash.clone())));
                     for user in gone {
-                        if self.shared.control().drop_user(&user) {
+                        if self.shared.user_gone(&user) {
                             tracing::info!(user, "control released: user removed or role changed");
                         }
                     }

@@ -194,7 +194,7 @@ pub async fn slow_ticker(app: App, mut shutdown: watch::Receiver<bool>) {
         }
         let gone = app.sessions().sweep(Instant::now());
         for user in gone {
-            if !app.sessions().user_has_session(&user) && app.shared.control().drop_user(&user) {
+            if !app.sessions().user_has_session(&user) && app.shared.user_gone(&user) {
                 tracing::info!(user, "control released: session expired");
             }
         }

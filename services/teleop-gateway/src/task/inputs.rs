@@ -17,9 +17,10 @@ use crate::state::{unix_now_s, HumanCmd, Input, Sent, VRef};
 impl TeleopGateway {
     /// A dashboard command or E-stop: checked against the control lease under
     /// its lock, stamped, published, audited.
+    /// Without a dashboard (a home station serving another station's user)
+    /// there is nothing to audit or show here: the asking station audits.
     pub(super) fn on_input(&mut self, input: Input, out: &mut Outbox) {
-        let Some(l) = &self.link else { return };
-        let shared = Arc::clone(&l.shared);
+        let shared = self.link.as_ref().map(|l| Arc::clone(&l.shared));
         let now = Instant::now();
         let (user, role, kind, label, detail, check) = match &input {
             Input::Command {
@@ -30,7 +31,7 @@ impl TeleopGateway {
                 "command",
                 action_label(action),
                 serde_json::to_string(action).unwrap_or_default(),
-                shared.control().check_drive(user, *role),
+                self.control().check_drive(user, *role),
             ),
             Input::EStop {
                 user,
@@ -49,24 +50,30 @@ impl TeleopGateway {
                 }
                 .to_string(),
                 serde_json::json!({"engaged": engaged, "reason": reason}).to_string(),
-                shared.control().check_estop(user, *role, *engaged),
+                self.control().check_estop(user, *role, *engaged),
             ),
+            // Relayed and lifecycle inputs are the bus task's (see `on_wake`).
+            Input::Station { .. } | Input::UserGone { .. } => return,
         };
         let needs_seal = match &input {
             Input::Command { action, .. } => matches!(action, Action::SetMode { .. }),
             Input::EStop { engaged, .. } => !engaged,
+            Input::Station { .. } | Input::UserGone { .. } => false,
         };
-        let targets = match &input {
-            Input::Command { .. } => Ok(Vec::new()),
-            Input::EStop { scope, engaged, .. } => {
-                self.estop_targets(scope, *engaged, &shared.view().fleet)
+        let targets = match (&input, &shared) {
+            (Input::EStop { scope, engaged, .. }, Some(sh)) => {
+                self.estop_targets(scope, *engaged, &sh.view().fleet)
             }
+            (Input::EStop { scope, engaged, .. }, None) => {
+                self.estop_targets(scope, *engaged, &FleetView::default())
+            }
+            _ => Ok(Vec::new()),
         };
         let stamp = check
             .and(targets)
             .and_then(|t| self.check_sealable(needs_seal).map(|()| t))
             .and_then(|t| {
-                let at = shared.view().clock.issue(now).ok_or_else(|| {
+                let at = self.issue_stamp(now).ok_or_else(|| {
                     Refusal::NotReady(
                         "the gateway has not learnt the Ward clock yet (no simulator stamp seen)"
                             .into(),
@@ -79,8 +86,8 @@ impl TeleopGateway {
         let result = stamp.map(|(issued_at_s, targets)| match &input {
             Input::Command { action, .. } => {
                 // This command takes the next number: the script's window ends before it.
-                if let Some(e) = self.script_trail.close() {
-                    shared.audit.record(e);
+                if let (Some(sh), Some(e)) = (&shared, self.script_trail.close()) {
+                    sh.audit.record(e);
                 }
                 let seq = self.submit(&user, issued_at_s, *action, out);
                 vec![Sent {
@@ -115,10 +122,12 @@ impl TeleopGateway {
                     }
                 })
                 .collect(),
+            Input::Station { .. } | Input::UserGone { .. } => Vec::new(),
         });
         let wall = unix_now_s();
-        match &result {
-            Ok(sent) => {
+        match (&result, &shared) {
+            (_, None) => {}
+            (Ok(sent), Some(shared)) => {
                 for s in sent {
                     shared.audit.record_durable(AuditEvent::Sent {
                         user: user.clone(),
@@ -155,7 +164,7 @@ impl TeleopGateway {
                     }
                 }
             }
-            Err(r) => shared.audit.record(AuditEvent::Note {
+            (Err(r), Some(shared)) => shared.audit.record(AuditEvent::Note {
                 user: user.clone(),
                 role: Some(role_str(role)),
                 kind,
@@ -167,6 +176,7 @@ impl TeleopGateway {
         }
         let reply = match input {
             Input::Command { reply, .. } | Input::EStop { reply, .. } => reply,
+            Input::Station { .. } | Input::UserGone { .. } => return,
         };
         // The requester may have gone (closed connection): nothing to tell.
         // An E-stop for several robots answers with its own robot's message.
@@ -179,8 +189,8 @@ impl TeleopGateway {
 
     /// The robots an E-stop of `scope` goes to: any robot the fleet view
     /// knows for an engage (stopping is always safe), only this gateway's
-    /// for a release (another robot is released from its own operator's
-    /// station, which holds its control and sees its state).
+    /// for a release (another robot's release is relayed to its own gateway,
+    /// which holds its lease and its operator key).
     fn estop_targets(
         &self,
         scope: &EStopScope,
@@ -202,7 +212,7 @@ impl TeleopGateway {
         };
         if !engaged && targets.iter().any(|t| t != own) {
             return Err(Refusal::Invalid(format!(
-                "a release goes only to {own}, the robot this dashboard drives; another robot is released from its own operator's station"
+                "a release goes to one robot at a time: name it ({own} is this gateway's own)"
             )));
         }
         Ok(targets)

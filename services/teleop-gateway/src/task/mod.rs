@@ -11,23 +11,24 @@
 //! robot's acks to the audit rows, and broadcasts a live frame per telemetry
 //! frame. Without one (evaluation runs) it only forwards the scripted operator.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Instant;
 
 use ward_proto::{
     decode, AckOutcome, Action, CommandAck, Id, Keys, OperatorCommand, RejectReason, SealKey,
-    Sealable, Telemetry, Watermark,
+    Sealable, StationReply, StationRequest, Telemetry, Watermark,
 };
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::audit::AuditEvent;
-use crate::control::Refusal;
+use crate::control::{Control, Refusal};
 use crate::dto::tick_frame;
 use crate::predict::{PredictionLog, PredictiveDisplay};
 use crate::script_trail::ScriptTrail;
-use crate::state::{unix_now_s, TaskLink, TelView, VRef};
+use crate::state::{unix_now_s, Input, TaskLink, TelView, VRef, WardClock};
 
 mod inputs;
+mod station;
 mod views;
 
 pub const SERVICE: &str = "teleop-gateway";
@@ -64,6 +65,14 @@ pub struct TeleopGateway {
     /// Every robot's telemetry (the dashboard's fleet view).
     fleet_telemetry_key: String,
     ack_key: String,
+    /// Other stations' requests about this robot, and the answers to ours.
+    station_request_key: String,
+    station_reply_key: String,
+    /// This robot's one control lease (the dashboard's, once attached).
+    control: Arc<Mutex<Control>>,
+    /// The Ward clock when no dashboard is attached (its view keeps it otherwise).
+    clock: WardClock,
+    relay: station::Relay,
     pub last_telemetry: Option<Telemetry>,
     pub rejections: Rejections,
     pub sent: Counter,
@@ -106,6 +115,15 @@ impl TeleopGateway {
             telemetry_key: down(keys.robot_telemetry(&cfg.robot)),
             fleet_telemetry_key: down(keys.all_telemetry()),
             ack_key: down(keys.robot_ack(&cfg.robot)),
+            station_request_key: keys.station_request(&cfg.robot),
+            station_reply_key: keys.station_reply(&cfg.robot),
+            control: Arc::default(),
+            clock: if cfg.via_netem {
+                WardClock::simulated()
+            } else {
+                WardClock::unix()
+            },
+            relay: Default::default(),
             keys,
             cfg,
             last_telemetry: None,
@@ -123,7 +141,21 @@ impl TeleopGateway {
 
     /// Attaches a dashboard: from now on the task serves it (see the module doc).
     pub fn attach(&mut self, link: TaskLink) {
+        self.control = Arc::clone(&link.shared.control);
         self.link = Some(link);
+    }
+
+    /// This robot's control lease.
+    pub fn control(&self) -> MutexGuard<'_, Control> {
+        self.control.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// A stamp for a message this gateway issues (see [`WardClock::issue`]).
+    fn issue_stamp(&mut self, now: Instant) -> Option<f64> {
+        match &self.link {
+            Some(l) => l.shared.view().clock.issue(now),
+            None => self.clock.issue(now),
+        }
     }
 
     /// Predicts where the robot is now on `mission`, for the dashboard
@@ -213,13 +245,11 @@ impl TeleopGateway {
         if let (Some(l), Some(p)) = (&self.link, predicted) {
             l.shared.view().predicted = Some(p);
         }
-        let muted = match &self.link {
-            Some(l) => {
-                l.shared.view().clock.observe(c.issued_at_s, now);
-                l.shared.control().human_driving()
-            }
-            None => false,
-        };
+        if let Some(l) = &self.link {
+            l.shared.view().clock.observe(c.issued_at_s, now);
+        }
+        self.clock.observe(c.issued_at_s, now);
+        let muted = self.control().human_driving();
         if muted {
             self.close_script_window();
             if let Some(l) = &self.link {
@@ -375,7 +405,9 @@ impl Task for TeleopGateway {
         if self.cfg.scripted {
             s.push(self.intent_key.clone());
         }
+        s.push(self.station_request_key.clone());
         if self.link.is_some() {
+            s.push(self.station_reply_key.clone());
             s.push(self.ack_key.clone());
             s.push(self.keys.all_iot());
             s.push(self.keys.learner_policy());
@@ -398,12 +430,47 @@ impl Task for TeleopGateway {
                 None => None,
             };
             let Some(input) = next else { break };
-            self.on_input(input, out);
+            match input {
+                Input::Station {
+                    robot,
+                    user,
+                    role,
+                    op,
+                    reply,
+                } if robot != self.cfg.robot => self.relay(robot, user, role, op, Some(reply), out),
+                Input::Station { reply, .. } => {
+                    let _ = reply.send(Err(Refusal::Invalid(
+                        "this gateway is that robot's own station: ask it directly".into(),
+                    )));
+                }
+                Input::UserGone { user } => self.user_gone(&user, out),
+                input => self.on_input(input, out),
+            }
         }
+        self.station_upkeep(out);
+    }
+
+    /// The leases' clock: renewals out, lapses and unanswered relays here.
+    fn timer_period_s(&self) -> Option<f64> {
+        (!self.cfg.lockstep).then_some(station::UPKEEP_S)
+    }
+
+    fn on_timer(&mut self, _now_s: f64, out: &mut Outbox) {
+        self.station_upkeep(out);
     }
 
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
-        if key == self.intent_key {
+        if key == self.station_request_key {
+            match decode::<StationRequest>(key, payload) {
+                Ok(env) => self.on_station_request(env, out),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if key == self.station_reply_key && self.link.is_some() {
+            match decode::<StationReply>(key, payload) {
+                Ok(env) => self.on_station_reply(env.body),
+                Err(e) => self.rejections.reject(SERVICE, key, &e),
+            }
+        } else if key == self.intent_key {
             match decode::<OperatorCommand>(key, payload) {
                 Ok(env) => self.on_intent(env, out),
                 Err(e) => self.rejections.reject(SERVICE, key, &e),

@@ -42,6 +42,16 @@ impl Server {
         name: &str,
         tune: impl FnOnce(&mut DashboardConfig, &std::path::Path),
     ) -> Server {
+        Server::start_on(name, &ZenohConfig::default(), tune).await
+    }
+
+    /// [`Server::start_with`] on a Zenoh session of the given configuration
+    /// (to reach other sessions).
+    pub async fn start_on(
+        name: &str,
+        zenoh: &ZenohConfig,
+        tune: impl FnOnce(&mut DashboardConfig, &std::path::Path),
+    ) -> Server {
         let dir = std::env::temp_dir().join(format!(
             "ward-{name}-{}-{}",
             std::process::id(),
@@ -58,9 +68,7 @@ impl Server {
         }
         u.save(&users_file).expect("save users");
         let audit_db = dir.join("audit.db");
-        let session = open_session(&ZenohConfig::default())
-            .await
-            .expect("zenoh session");
+        let session = open_session(zenoh).await.expect("zenoh session");
         let task = TeleopGateway::new(TeleopConfig {
             site: Id::new("gh1").expect("id"),
             instance: Id::new("main").expect("id"),
