@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use ward_runtime::{open_session, ZenohConfig};
+use zenoh::Wait;
 
 fn deploy(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -399,6 +400,63 @@ async fn each_robot_hears_its_own_commands_and_fleet_view_only() {
     }
     drop(subs);
     for s in sessions.into_iter().chain([teleop, sim, router]) {
+        s.close().await.expect("close");
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn only_teleop_gateways_relay_station_requests_between_them() {
+    let f = Fixture::new("station");
+    let router = zenoh::open(f.router_config()).await.expect("router opens");
+    let home = open_session(&f.client(Some("teleop-gateway"), Some("teleop-gateway")))
+        .await
+        .expect("r2's gateway");
+    let asking = open_session(&f.client(Some("teleop-gateway"), Some("teleop-gateway")))
+        .await
+        .expect("r1's gateway");
+    let robot = open_session(&f.client(Some("robot-r1"), Some("robot-r1")))
+        .await
+        .expect("agent");
+    let heard = |s: &zenoh::Session, key: &'static str| {
+        let (tx, rx) = std::sync::mpsc::channel::<Vec<u8>>();
+        let sub = s
+            .declare_subscriber(key)
+            .callback(move |x| {
+                let _ = tx.send(x.payload().to_bytes().into_owned());
+            })
+            .wait()
+            .expect("subscribe");
+        (sub, rx)
+    };
+    let (_h, at_home) = heard(&home, "ward/gh1/robot/r2/station/request");
+    let (_a, at_asker) = heard(&asking, "ward/gh1/robot/r1/station/reply");
+    let (_r, at_robot) = heard(&robot, "ward/gh1/robot/*/station/*");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    for _ in 0..3 {
+        for (s, key, what) in [
+            (&asking, "ward/gh1/robot/r2/station/request", &b"ask"[..]),
+            (&home, "ward/gh1/robot/r1/station/reply", b"answer"),
+            (&robot, "ward/gh1/robot/r2/station/request", b"forged"),
+        ] {
+            s.put(key, what.to_vec()).await.expect("put");
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(700)).await;
+    let home_got: Vec<Vec<u8>> = at_home.try_iter().collect();
+    assert_eq!(
+        home_got,
+        vec![b"ask".to_vec(); 3],
+        "r2's gateway hears the other gateway's requests, never a robot's"
+    );
+    assert_eq!(at_asker.try_iter().count(), 3, "the asker hears its answers");
+    // Its own forged puts reach its own subscriber inside its session.
+    assert_eq!(
+        at_robot.try_iter().filter(|m| m != b"forged").count(),
+        0,
+        "a robot hears no station traffic"
+    );
+    for s in [home, asking, robot, router] {
         s.close().await.expect("close");
     }
 }
