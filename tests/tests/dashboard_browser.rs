@@ -324,7 +324,11 @@ async fn dashboard_in_a_real_browser() {
     // button, and the button that stops the whole fleet.
     let fleet = until("the fleet table", Duration::from_secs(10), || async {
         let t = text(&c, "#fleet tbody").await;
-        (t.contains("r1 (driven here)") && t.contains("spid") && t.contains("Stop")).then_some(t)
+        (t.contains("r1 (driven here)")
+            && t.contains("spid")
+            && t.contains("Driving")
+            && t.contains("Stop"))
+        .then_some(t)
     })
     .await;
     assert_eq!(text(&c, "#estop-all").await, "E-STOP ALL ROBOTS");

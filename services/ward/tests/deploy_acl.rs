@@ -449,7 +449,11 @@ async fn only_teleop_gateways_relay_station_requests_between_them() {
         vec![b"ask".to_vec(); 3],
         "r2's gateway hears the other gateway's requests, never a robot's"
     );
-    assert_eq!(at_asker.try_iter().count(), 3, "the asker hears its answers");
+    assert_eq!(
+        at_asker.try_iter().count(),
+        3,
+        "the asker hears its answers"
+    );
     // Its own forged puts reach its own subscriber inside its session.
     assert_eq!(
         at_robot.try_iter().filter(|m| m != b"forged").count(),
