@@ -3,7 +3,8 @@
 //! The learner's throughput on one thread (SPEC §8), each figure beside a
 //! reference measured in the same run:
 //! * DDPG updates/s at the given minibatch (default 256) with the paper's
-//!   40/60 networks and the robot's observation size (default 17);
+//!   40/60 networks and the robot's observation size (default 17), and the
+//!   same on the portable path (without the AVX-512 kernels);
 //! * the floating-point work of one update, counted from the layer sizes, so
 //!   updates/s × FLOP/update is the rate our update reaches;
 //! * the machine's GEMM rate with the same library (nalgebra/matrixmultiply,
@@ -45,6 +46,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let cfg = DdpgConfig::paper(state_dim, 1);
     let n = 4000;
     let ups = bench_updates(&cfg, batch, n)?;
+    // The same updates on the portable path (matrixmultiply and baseline
+    // loops), for what the AVX-512 kernels bring on this machine.
+    ward_rl::simd::force_portable(true);
+    let ups_portable = bench_updates(&cfg, batch, n / 2)?;
+    ward_rl::simd::force_portable(false);
 
     // FLOPs of one DDPG update (eq. 4–7), counted as 2 per multiply-add:
     // critic: target actor + target critic forward, critic forward, backward
@@ -84,6 +90,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     println!("ward-rl learner, one thread, batch {batch}, actor {a_sizes:?}, critic {c_sizes:?}");
     println!("ddpg_updates_per_s {ups:.0}");
+    println!(
+        "portable_updates_per_s {ups_portable:.0} (avx512 kernels {}: {:.2}x)",
+        if ward_rl::simd::enabled() {
+            "on"
+        } else {
+            "not available"
+        },
+        ups / ups_portable
+    );
     println!("flop_per_update {:.2} MFLOP", flop / 1e6);
     println!("update_gflops {achieved:.2}");
     println!("gemm_gflops_512 {big:.2}");

@@ -4,6 +4,7 @@
 //! Updates are applied per contiguous segment ([`Adam::update_segment`]) so a network can
 //! step its layers in place without first gathering them into one vector.
 
+use crate::simd::wide;
 use serde::{Deserialize, Serialize};
 
 /// Adam hyperparameters (paper defaults from Kingma & Ba §2).
@@ -84,11 +85,7 @@ impl Adam {
         let n = p.len().min(g.len());
         let m = &mut self.m[offset..offset + n];
         let v = &mut self.v[offset..offset + n];
-        for i in 0..n {
-            m[i] = b1 * m[i] + (1.0 - b1) * g[i];
-            v[i] = b2 * v[i] + (1.0 - b2) * g[i] * g[i];
-            p[i] -= a * m[i] / (v[i].sqrt() + e);
-        }
+        adam_kernel(m, v, p, g, [b1, b2, a, e]);
     }
 
     /// Whole-vector step: `begin_step` + one segment.
@@ -97,6 +94,18 @@ impl Adam {
         self.update_segment(0, p, g);
     }
 }
+
+wide!(
+    /// m ← β₁m + (1−β₁)g, v ← β₂v + (1−β₂)g², p ← p − α_t m / (√v + ε_t).
+    fn adam_kernel(m: &mut [f32], v: &mut [f32], p: &mut [f32], g: &[f32], k: [f32; 4]) {
+        let [b1, b2, a, e] = k;
+        for (((mi, vi), pi), &gi) in m.iter_mut().zip(v.iter_mut()).zip(p.iter_mut()).zip(g) {
+            *mi = b1 * *mi + (1.0 - b1) * gi;
+            *vi = b2 * *vi + (1.0 - b2) * gi * gi;
+            *pi -= a * *mi / (vi.sqrt() + e);
+        }
+    }
+);
 
 #[cfg(test)]
 mod tests {

@@ -22,6 +22,7 @@ pub mod pendulum;
 pub mod policy;
 pub mod priority;
 pub mod replay;
+pub mod simd;
 pub mod wire;
 
 pub use adam::{Adam, AdamConfig};

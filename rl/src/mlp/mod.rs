@@ -11,11 +11,16 @@
 //! Parameter order (flat vector, checkpoints, [`crate::PolicyWeights`]): for each layer,
 //! `W` column-major, then `b`.
 
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 mod kernels;
 
 use crate::adam::Adam;
 use crate::{check_dim, RlError};
-use kernels::{act_grad, bias_act, ensure_shape, mul_views, transposed, view};
+use kernels::{
+    act_grad, col_sums, ensure_shape, layer_forward, lerp, mul_views, transpose_into, transposed,
+    view,
+};
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -99,6 +104,8 @@ pub struct Grads {
     pub d_input: DMatrix<f32>,
     /// δ of each layer (pre-activation gradient), scratch kept to stay allocation-free.
     delta: Vec<DMatrix<f32>>,
+    /// Each layer's `Wᵀ`, copied so that `Wᵀ δ` reads contiguous columns.
+    wt: Vec<DMatrix<f32>>,
 }
 
 impl Grads {
@@ -212,8 +219,7 @@ impl Mlp {
             ensure_shape(out, l.w.nrows(), bsz);
             // Through `mul_views`: nalgebra's own loop for an output layer of
             // width 1 is scalar (20 % of an update's time before this).
-            mul_views(out, &view(&l.w), &view(&prev[i]));
-            bias_act(out.as_mut_slice(), l.b.as_slice(), l.act);
+            layer_forward(out, &l.w, &prev[i], l.b.as_slice(), l.act);
         }
         Ok(())
     }
@@ -242,6 +248,7 @@ impl Mlp {
         g.dw.resize_with(n, Default::default);
         g.db.resize_with(n, Default::default);
         g.delta.resize_with(n, Default::default);
+        g.wt.resize_with(n, Default::default);
         for i in (0..n).rev() {
             let l = &self.layers[i];
             let (n_out, n_in) = l.w.shape();
@@ -253,7 +260,9 @@ impl Mlp {
             if i + 1 == n {
                 delta.copy_from(d_out);
             } else {
-                mul_views(delta, &transposed(&self.layers[i + 1].w), &view(&hi[0]));
+                let wt = &mut g.wt[i + 1];
+                transpose_into(&self.layers[i + 1].w, wt);
+                mul_views(delta, &view(wt), &view(&hi[0]));
             }
             act_grad(delta.as_mut_slice(), y.as_slice(), l.act);
             if param_grads {
@@ -265,21 +274,12 @@ impl Mlp {
                 if g.db[i].len() != n_out {
                     g.db[i] = DVector::zeros(n_out);
                 }
-                let db = g.db[i].as_mut_slice();
-                db.fill(0.0);
-                for col in delta.as_slice().chunks_exact(n_out) {
-                    for (s, &d) in db.iter_mut().zip(col) {
-                        *s += d;
-                    }
-                }
+                col_sums(delta.as_slice(), g.db[i].as_mut_slice());
             }
         }
         ensure_shape(&mut g.d_input, self.input_dim(), bsz);
-        mul_views(
-            &mut g.d_input,
-            &transposed(&self.layers[0].w),
-            &view(&g.delta[0]),
-        );
+        transpose_into(&self.layers[0].w, &mut g.wt[0]);
+        mul_views(&mut g.d_input, &view(&g.wt[0]), &view(&g.delta[0]));
         Ok(())
     }
 
@@ -392,13 +392,8 @@ impl Mlp {
     pub fn soft_update_from(&mut self, other: &Mlp, eps: f32) -> Result<(), RlError> {
         self.same_shape(other)?;
         for (t, e) in self.layers.iter_mut().zip(&other.layers) {
-            for (tp, &ep) in
-                t.w.iter_mut()
-                    .zip(e.w.iter())
-                    .chain(t.b.iter_mut().zip(e.b.iter()))
-            {
-                *tp = (1.0 - eps) * *tp + eps * ep;
-            }
+            lerp(t.w.as_mut_slice(), e.w.as_slice(), eps);
+            lerp(t.b.as_mut_slice(), e.b.as_slice(), eps);
         }
         Ok(())
     }

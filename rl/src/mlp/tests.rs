@@ -135,3 +135,44 @@ fn params_flat_roundtrip_and_rejects_bad_input() {
     assert!(Mlp::zeros(&[3], &[]).is_err());
     assert!(Mlp::zeros(&[3, 2], &[Relu, Relu]).is_err());
 }
+
+/// The AVX-512 kernels and the portable path compute the same passes: wide
+/// and narrow layers (a row tail, more than one 64-row block, a width-1
+/// output), a batch that leaves a column tail, and the soft update.
+#[test]
+fn the_avx512_passes_agree_with_the_portable_ones() {
+    if !crate::simd::enabled() {
+        eprintln!("no avx512f here: both runs take the portable path");
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for sizes in [[13usize, 60, 40, 1], [7, 70, 9, 3]] {
+        let acts = [Activation::Relu, Activation::Tanh, Activation::Identity];
+        let m = Mlp::new(&sizes, &acts, &mut rng).unwrap();
+        let other = Mlp::new(&sizes, &acts, &mut rng).unwrap();
+        let bsz = 37;
+        let x = DMatrix::from_fn(sizes[0], bsz, |_, _| rng.random_range(-1.0..1.0f32));
+        let d = DMatrix::from_fn(sizes[3], bsz, |_, _| rng.random_range(-1.0..1.0f32));
+        let run = |portable: bool| {
+            crate::simd::force_portable(portable);
+            let mut cache = ForwardCache::default();
+            m.forward(&x, &mut cache).unwrap();
+            let g = m.backward(&cache, &d).unwrap();
+            let mut t = other.clone();
+            t.soft_update_from(&m, 0.01).unwrap();
+            crate::simd::force_portable(false);
+            let mut all = cache.output().as_slice().to_vec();
+            all.extend(g.params_flat());
+            all.extend(g.d_input.iter());
+            all.extend(t.params_flat());
+            all
+        };
+        let (wide, portable) = (run(false), run(true));
+        assert_eq!(wide.len(), portable.len());
+        let worst = wide
+            .iter()
+            .zip(&portable)
+            .map(|(a, b)| (a - b).abs() / (1.0 + b.abs()))
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{sizes:?}: largest difference {worst}");
+    }
+}
