@@ -54,12 +54,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 
     // FLOPs of one DDPG update (eq. 4–7), counted as 2 per multiply-add:
     // critic: target actor + target critic forward, critic forward, backward
-    // (weight and input gradients ≈ 2 forwards); actor: actor forward, critic
-    // forward, critic backward to the action (≈ 1 forward), actor backward (≈ 2).
+    // (weight and input gradients ≈ 2 forwards, less the first layer's input
+    // gradient, which nobody needs); actor: actor forward, critic forward,
+    // critic backward to the action (≈ 1 forward), actor backward (≈ 2, less
+    // the first layer's input gradient).
     let a_sizes = [state_dim, 40, 40, 1];
     let c_sizes = [state_dim + 1, 60, 60, 1];
     let (fa, fc) = (macs(&a_sizes), macs(&c_sizes));
-    let per_sample = fa + fc + fc + 2.0 * fc + fa + fc + fc + 2.0 * fa;
+    let (a0, c0) = (macs(&a_sizes[..2]), macs(&c_sizes[..2]));
+    let per_sample = fa + fc + fc + (2.0 * fc - c0) + fa + fc + fc + (2.0 * fa - a0);
     let flop = 2.0 * per_sample * batch as f64;
     let achieved = ups * flop / 1e9;
 

@@ -27,7 +27,7 @@
 use crate::adam::Adam;
 pub use crate::config::{DdpgConfig, PAPER_NOISE_DECAY, PAPER_SIGMA2_0, UPDATES_PER_TRANSITION};
 use crate::exploration::Exploration;
-use crate::mlp::{Activation, ForwardCache, Grads, Mlp};
+use crate::mlp::{Activation, ForwardCache, Grads, Mlp, Wants};
 use crate::policy::PolicyWeights;
 use crate::replay::{Batch, ReplayBuffer};
 use crate::{check_dim, RlError};
@@ -269,7 +269,12 @@ impl Ddpg {
                 stats.critic_loss = loss / bsz as f32;
                 stats.mean_q = sum_q / bsz as f32;
             }
-            self.critic[k].backward_into(&ws.c_critic[k], &ws.dq, &mut ws.g_critic[k], true)?;
+            self.critic[k].backward_into(
+                &ws.c_critic[k],
+                &ws.dq,
+                &mut ws.g_critic[k],
+                Wants::Params,
+            )?;
             self.critic[k].adam_step(&mut self.critic_opt[k], &ws.g_critic[k])?;
         }
         if !stats.critic_loss.is_finite() {
@@ -289,10 +294,10 @@ impl Ddpg {
             self.critic[0].forward(&ws.sa, &mut ws.c_pi)?;
             let mean_q_pi = ws.c_pi.output().mean();
             ws.dq.fill(-1.0 / bsz as f32);
-            self.critic[0].backward_into(&ws.c_pi, &ws.dq, &mut ws.g_pi, false)?;
+            self.critic[0].backward_into(&ws.c_pi, &ws.dq, &mut ws.g_pi, Wants::Input)?;
             ws.d_act.copy_from(&ws.g_pi.d_input.rows(sd, ad));
             self.actor
-                .backward_into(&ws.c_actor, &ws.d_act, &mut ws.g_actor, true)?;
+                .backward_into(&ws.c_actor, &ws.d_act, &mut ws.g_actor, Wants::Params)?;
             self.actor.adam_step(&mut self.actor_opt, &ws.g_actor)?;
             stats.actor_loss = Some(-mean_q_pi);
 

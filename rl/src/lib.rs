@@ -28,7 +28,7 @@ pub mod wire;
 pub use adam::{Adam, AdamConfig};
 pub use ddpg::{Ddpg, DdpgConfig, UpdateStats};
 pub use exploration::{Exploration, NoiseSchedule};
-pub use mlp::{Activation, ForwardCache, Grads, Mlp};
+pub use mlp::{Activation, ForwardCache, Grads, Mlp, Wants};
 pub use pendulum::Pendulum;
 pub use policy::{PolicyError, PolicyWeights};
 pub use replay::{Batch, ReplayBuffer, Transition, Weighting};

@@ -39,7 +39,7 @@ wide!(
             Activation::Tanh => {
                 for col in z.chunks_exact_mut(rows) {
                     for (v, &bi) in col.iter_mut().zip(b) {
-                        *v = (*v + bi).tanh();
+                        *v = tanh_approx(*v + bi);
                     }
                 }
             }
@@ -146,12 +146,52 @@ pub(super) fn layer_forward(
 }
 
 wide!(
+    /// `z ← tanh z` in a form the compiler vectorises (libm's `tanhf` is a
+    /// call per element); see [`tanh_approx`].
     fn tanh_all(z: &mut [f32]) {
         for v in z.iter_mut() {
-            *v = v.tanh();
+            *v = tanh_approx(*v);
         }
     }
 );
+
+/// tanh as Cephes' `tanhf` computes it, branch-free: an odd polynomial below
+/// |x| = 0.625, `1 − 2/(e^{2|x|} + 1)` above, within 1e-6 of libm's (tested).
+/// Training uses it; the robot's single-sample forward keeps libm's.
+#[inline(always)]
+pub(super) fn tanh_approx(x: f32) -> f32 {
+    let a = x.abs();
+    let z = x * x;
+    let small =
+        ((((-5.704_988_7e-3 * z + 2.063_908_9e-2) * z - 5.373_971_6e-2) * z + 1.333_144_2e-1) * z
+            - 3.333_328_2e-1)
+            * z
+            * x
+            + x;
+    let large = (1.0 - 2.0 / (exp_approx(2.0 * a) + 1.0)).copysign(x);
+    let t = if a < 0.625 { small } else { large };
+    if x.is_nan() {
+        x
+    } else {
+        t
+    }
+}
+
+/// e^x as Cephes' `expf`: x = n ln 2 + r, |r| ≤ ln 2 / 2, a degree-6
+/// polynomial in r, times 2ⁿ built in the exponent bits. x is clamped to
+/// [−87.3, 88.3], where 2ⁿ stays a normal float.
+#[inline(always)]
+fn exp_approx(x: f32) -> f32 {
+    let x = x.clamp(-87.3, 88.3);
+    let n = (x * std::f32::consts::LOG2_E + 0.5).floor();
+    let r = x - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let p = ((((1.987_569_2e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 5.000_000_1e-1;
+    let y = p * r * r + r + 1.0;
+    y * f32::from_bits(((n as i32 + 127) as u32) << 23)
+}
 
 /// The AVX-512 product, where it applies: a left operand of at least half a
 /// register's rows, read down its columns (see `avx512`). With `bias_act`,

@@ -120,6 +120,16 @@ impl Grads {
     }
 }
 
+/// Which gradients [`Mlp::backward_into`] computes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Wants {
+    /// The parameters' (`dw`, `db`); `d_input` is left as it was.
+    Params,
+    /// `d_input` only.
+    Input,
+    Both,
+}
+
 /// Widest layer [`Mlp::forward_one`] handles on the stack; wider nets use [`OneScratch`].
 pub const STACK_WIDTH: usize = 256;
 
@@ -227,19 +237,21 @@ impl Mlp {
     /// Backprop of `d_out = dL/dy` (`n_out × B`) through the pass recorded in `cache`.
     pub fn backward(&self, cache: &ForwardCache, d_out: &DMatrix<f32>) -> Result<Grads, RlError> {
         let mut g = Grads::default();
-        self.backward_into(cache, d_out, &mut g, true)?;
+        self.backward_into(cache, d_out, &mut g, Wants::Both)?;
         Ok(g)
     }
 
-    /// Allocation-free backward (after the first call). With `param_grads = false` only
-    /// `d_input` is computed — what the actor step needs from the critic (eq. 6).
+    /// Allocation-free backward (after the first call), of the gradients `wants` asks
+    /// for: the critic's step and the actor's need the parameters' only (the input is
+    /// the minibatch), the actor step needs only `d_input` from the critic (eq. 6).
     pub fn backward_into(
         &self,
         cache: &ForwardCache,
         d_out: &DMatrix<f32>,
         g: &mut Grads,
-        param_grads: bool,
+        wants: Wants,
     ) -> Result<(), RlError> {
+        let param_grads = wants != Wants::Input;
         let n = self.layers.len();
         check_dim("forward cache layers", n + 1, cache.acts.len())?;
         let bsz = cache.acts[0].ncols();
@@ -277,9 +289,11 @@ impl Mlp {
                 col_sums(delta.as_slice(), g.db[i].as_mut_slice());
             }
         }
-        ensure_shape(&mut g.d_input, self.input_dim(), bsz);
-        transpose_into(&self.layers[0].w, &mut g.wt[0]);
-        mul_views(&mut g.d_input, &view(&g.wt[0]), &view(&g.delta[0]));
+        if wants != Wants::Params {
+            ensure_shape(&mut g.d_input, self.input_dim(), bsz);
+            transpose_into(&self.layers[0].w, &mut g.wt[0]);
+            mul_views(&mut g.d_input, &view(&g.wt[0]), &view(&g.delta[0]));
+        }
         Ok(())
     }
 

@@ -176,3 +176,29 @@ fn the_avx512_passes_agree_with_the_portable_ones() {
         assert!(worst < 1e-5, "{sizes:?}: largest difference {worst}");
     }
 }
+
+#[test]
+fn the_vectorised_tanh_is_within_1e_6_of_libm_s() {
+    let mut worst = (0.0f32, 0.0f32);
+    for i in -200_000..=200_000 {
+        let x = i as f32 * 1e-4;
+        let e = (super::kernels::tanh_approx(x) - x.tanh()).abs();
+        if e > worst.0 {
+            worst = (e, x);
+        }
+    }
+    assert!(
+        worst.0 < 1e-6,
+        "largest error {} at x = {}",
+        worst.0,
+        worst.1
+    );
+    for x in [50.0f32, -100.0, f32::MAX, f32::INFINITY, f32::NEG_INFINITY] {
+        assert_eq!(super::kernels::tanh_approx(x), x.tanh(), "at {x}");
+    }
+    for x in [1e-30f32, -1e-8, 1e-4] {
+        let rel = (super::kernels::tanh_approx(x) - x.tanh()).abs() / x.abs();
+        assert!(rel < 1e-6, "relative error {rel} at {x}");
+    }
+    assert!(super::kernels::tanh_approx(f32::NAN).is_nan());
+}
