@@ -587,6 +587,30 @@ say "experience: robot numbered ${agent_next:-?} batches (dropped ${agent_droppe
 # experience_numbered: as of the robot's last report (every 30 s).
 kv experience_numbered "${agent_next:-null}"; kv experience_received "${received:-null}"; kv experience_durable "${durable:-null}"
 kv experience_dropped "${agent_dropped:-null}"; kv experience_resent "${agent_resent:-0}"
+# The other robots' streams, the same accounting: each robot's numbering
+# against the learner's own per-stream counts (its log line, every 20 s:
+# `streams={..}` accepted in order, then `durable={..}`).
+for r in r2 r3; do
+    line="$(docker logs "$(cname "robot-agent-$r")" 2>&1 | g 'robot experience out' | tail -1)"
+    next="$(g -o ' next_seq=[0-9]*' <<<"$line" | cut -d= -f2)"
+    dropped="$(g -o 'dropped=[0-9]*' <<<"$line" | cut -d= -f2)"
+    got=""; dur=""
+    deadline=$((SECONDS + 60))
+    while true; do
+        ll="$(docker logs "$(cname learner)" 2>&1 | g 'learner experience in' | tail -1)"
+        counts=($(g -o "\"robot-agent/$r\": [0-9]*" <<<"$ll" | g -o '[0-9]*$'))
+        got="${counts[0]:-}"; dur="${counts[1]:-}"
+        [[ -n "$next" && -n "$dur" && "$got" -ge "$next" && "$dur" -ge "$next" ]] && break
+        (( SECONDS < deadline )) || break
+        sleep 5
+    done
+    say "experience of $r: robot numbered ${next:-?} batches (dropped ${dropped:-?}); learner accepted in order up to ${got:-?}, durable up to ${dur:-?}"
+    [[ -n "$next" && "$next" -gt 0 ]] || fail "robot $r streamed no experience"
+    [[ "${dropped:-1}" == 0 ]] || fail "robot $r dropped ${dropped} experience batches"
+    [[ -n "$dur" && "$got" -ge "${next:-0}" && "$dur" -ge "${next:-0}" ]] || fail "experience of $r lost: numbered ${next}, learner holds ${got:-none} (durable ${dur:-none})"
+    kv "experience_${r}_numbered" "${next:-null}"; kv "experience_${r}_received" "${got:-null}"
+    kv "experience_${r}_durable" "${dur:-null}"; kv "experience_${r}_dropped" "${dropped:-null}"
+done
 # No audit record lost: `ward audit check` on the gateway's database between two
 # reads of its counters, then the operators' commands one by one (dash.py).
 audit_ok=0

@@ -111,6 +111,16 @@ fn hospital_deployment_survives_chaos() {
         "experience lost: {text}"
     );
     assert_eq!(num("experience_dropped"), 0.0);
+    for r in ["r2", "r3"] {
+        let n = num(&format!("experience_{r}_numbered"));
+        assert!(n > 0.0, "{r} streamed no experience: {text}");
+        assert!(
+            num(&format!("experience_{r}_received")) >= n
+                && num(&format!("experience_{r}_durable")) >= n,
+            "experience of {r} lost: {text}"
+        );
+        assert_eq!(num(&format!("experience_{r}_dropped")), 0.0, "{text}");
+    }
     assert_eq!(num("unexpected_restarts"), 0.0, "a service died on its own");
     assert_eq!(s["audit_complete"], true, "audit records lost: {text}");
     assert!(num("audit_rows") > 0.0 && num("audit_acks_matched") > 0.0);
