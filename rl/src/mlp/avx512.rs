@@ -174,22 +174,18 @@ unsafe fn tile<const RV: usize, const C: usize>(
             };
         }
         let bp = b.ptr.add(p * b.rs);
-        for j in 0..C {
+        for (j, col) in acc.iter_mut().enumerate() {
             let bv = _mm512_set1_ps(*bp.add(j * b.cs));
-            for r in 0..RV {
-                acc[j][r] = _mm512_fmadd_ps(av[r], bv, acc[j][r]);
+            for (s, &x) in col.iter_mut().zip(&av) {
+                *s = _mm512_fmadd_ps(x, bv, *s);
             }
         }
     }
     let zero = _mm512_setzero_ps();
-    for j in 0..C {
+    for (j, col) in acc.iter().enumerate() {
         let cp = c.add(j * ldc);
-        for r in 0..RV {
-            let v = if epi.relu {
-                _mm512_max_ps(acc[j][r], zero)
-            } else {
-                acc[j][r]
-            };
+        for (r, &s) in col.iter().enumerate() {
+            let v = if epi.relu { _mm512_max_ps(s, zero) } else { s };
             if r + 1 == RV {
                 _mm512_mask_storeu_ps(cp.add(r * L), mask, v);
             } else {

@@ -10,6 +10,7 @@ pub mod assets;
 pub mod bodies;
 pub mod error;
 pub mod host;
+pub mod lease;
 pub mod observe;
 pub mod relay;
 pub mod tls;
@@ -288,12 +289,12 @@ fn table() -> Vec<(Method, &'static str, MethodRouter<App>)> {
         (
             Method::POST,
             "/api/v1/control/take",
-            post(api::take_control),
+            post(lease::take_control),
         ),
         (
             Method::POST,
             "/api/v1/control/release",
-            post(api::release_control),
+            post(lease::release_control),
         ),
         (Method::POST, "/api/v1/cmd/speed", post(api::cmd_speed)),
         (Method::POST, "/api/v1/cmd/stop", post(api::cmd_stop)),

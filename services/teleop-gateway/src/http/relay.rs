@@ -3,13 +3,15 @@
 //! robot's own gateway (see [`crate::task`]'s station module), and answered
 //! with what that gateway did. Audited here too, as the user's own action.
 
+use axum::extract::Query;
 use axum::http::StatusCode;
 use axum::Json;
 use serde::Deserialize;
 use tokio::sync::oneshot;
 use ward_proto::{Id, StationOp};
 
-use super::api::{note, Accepted, ControlDto, SUBMIT_TIMEOUT};
+use super::api::{note, Accepted, SUBMIT_TIMEOUT};
+use super::lease::ControlDto;
 use super::{ApiError, App, Authed};
 use crate::control::Refusal;
 use crate::state::{Input, StationDone};
@@ -27,6 +29,16 @@ pub fn other_robot(app: &App, robot: Option<&str>) -> Result<Option<Id>, Refusal
     let Some(r) = robot else { return Ok(None) };
     let id = Id::new(r).map_err(|e| Refusal::Invalid(format!("robot `{r}`: {e}")))?;
     Ok((id != app.shared.robot).then_some(id))
+}
+
+/// The `?robot=` of a request, if it names another robot than this gateway's.
+pub fn robot_of(
+    app: &App,
+    q: Result<Query<RobotQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Option<ward_proto::Id>, ApiError> {
+    let Query(q) =
+        q.map_err(|e| ApiError::new(StatusCode::BAD_REQUEST, "invalid_query", e.body_text()))?;
+    Ok(other_robot(app, q.robot.as_deref())?)
 }
 
 /// Relays `op` on `robot` and waits for its gateway's answer; audits it.
