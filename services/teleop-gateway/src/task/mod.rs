@@ -437,12 +437,7 @@ impl Task for TeleopGateway {
                     role,
                     op,
                     reply,
-                } if robot != self.cfg.robot => self.relay(robot, user, role, op, Some(reply), out),
-                Input::Station { reply, .. } => {
-                    let _ = reply.send(Err(Refusal::Invalid(
-                        "this gateway is that robot's own station: ask it directly".into(),
-                    )));
-                }
+                } => self.relay(robot, user, role, op, Some(reply), out),
                 Input::UserGone { user } => self.user_gone(&user, out),
                 input => self.on_input(input, out),
             }

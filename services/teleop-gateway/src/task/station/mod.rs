@@ -176,6 +176,14 @@ impl TeleopGateway {
         reply: Option<Reply>,
         out: &mut Outbox,
     ) {
+        if robot == self.cfg.robot {
+            if let Some(tx) = reply {
+                let _ = tx.send(Err(Refusal::Invalid(
+                    "this gateway is that robot's own station: ask it directly".into(),
+                )));
+            }
+            return;
+        }
         let r = &mut self.relay;
         r.next_id += 1;
         let id = r.next_id;
