@@ -80,6 +80,19 @@ struct RawEnvelope {
     body: ciborium::Value,
 }
 
+/// The envelope's stamp alone, its body skipped and unchecked (none: not an
+/// envelope): for a runner that only needs to know when a message was sent,
+/// the receiving task still decodes and judges the message itself.
+pub fn peek_stamp(bytes: &[u8]) -> Option<f64> {
+    #[derive(Deserialize)]
+    struct Stamp {
+        stamp_s: f64,
+    }
+    ciborium::from_reader::<Stamp, _>(bytes)
+        .ok()
+        .map(|s| s.stamp_s)
+}
+
 /// Decodes and validates bytes that arrived on `key`.
 pub fn decode<T: Message>(key: &str, bytes: &[u8]) -> Result<Envelope<T>, DecodeError> {
     if bytes.len() > T::MAX_BYTES {

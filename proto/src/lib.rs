@@ -14,7 +14,7 @@ pub mod msg;
 pub mod seal;
 
 pub use depth::*;
-pub use envelope::{decode, encode, Envelope, Message, SCHEMA_VERSION};
+pub use envelope::{decode, encode, peek_stamp, Envelope, Message, SCHEMA_VERSION};
 pub use error::{DecodeError, Invalid, RejectReason};
 pub use keys::{Id, IdError, KeyError, KeyKind, Keys, ParsedKey, SensorKind};
 pub use msg::*;

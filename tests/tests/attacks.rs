@@ -576,6 +576,10 @@ fn subscribed_keys(sc: &ward::trial::Trial) -> Vec<(&'static str, Vec<String>)> 
         ("teleop", concrete(tasks.teleop.subscriptions())),
         ("agent", concrete(tasks.agent.subscriptions())),
         ("learner", concrete(learner.subscriptions())),
+        (
+            "netem",
+            concrete(tasks.netem.map(|n| n.subscriptions()).unwrap_or_default()),
+        ),
     ]
 }
 
@@ -635,8 +639,8 @@ async fn garbage_oversize_and_nested_cbor_on_every_subscribed_key_is_refused_and
     .await;
     let out = platform.stop().await;
     let h = &out.handles;
-    // The simulator is also the network: it decodes only the robot's
-    // actuation and forwards the rest as bytes, as a network does.
+    // The simulator decodes only the robot's actuation; its network
+    // emulator forwards what it carries as bytes, as a network does.
     let sim_decodes = vec![keys_of[0].1[0].clone()];
     for (name, rej, ks) in [
         ("sim", &h.sim, &sim_decodes),

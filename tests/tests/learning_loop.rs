@@ -62,7 +62,7 @@ fn learner_streams_weights_the_robot_validates_and_uses() {
     })
     .expect("learner");
     let published = learner.published.clone();
-    let lost = learner.lost_batches.clone();
+    let lost = learner.streams().missing.clone();
     let seen = Arc::new(Mutex::new(Vec::new()));
     let keys = Keys::new(id("gh1"));
     let mut bus = tasks.into_bus();

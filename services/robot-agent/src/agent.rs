@@ -5,19 +5,14 @@
 //! acks. The agent only wires: what each part decides lives in its module.
 //!
 //! Commands, E-stops, IoT readings and depth frames are taken as they
-//! arrive; a frame is made into bodies at the next tick, from that tick's pose. In lockstep
-//! runs a gate holds tick k's inputs until the sim's and the sensor gateway's
-//! watermarks for k are in, then applies them in a fixed order, so a run over
-//! Zenoh and a run in-process see exactly the same inputs.
+//! arrive; a frame is made into bodies at the next tick, from that tick's pose.
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use ward_nav::Mission;
 use ward_proto::{
     decode, Actuation, DecodeError, DepthScan, EStop, Envelope, FleetView, HwState, Id, IotReading,
     KeyKind, Keys, Mode, OperatorCommand, Pose2, RejectReason, SafetyLimit, SensorKind, Telemetry,
-    Watermark,
 };
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
 
@@ -59,17 +54,6 @@ struct AgentKeys {
     ack: String,
 }
 
-/// Lockstep inputs waiting for their tick.
-#[derive(Default)]
-struct Gate {
-    /// IoT (sensor gateway): applied first.
-    iot: Vec<(String, Vec<u8>)>,
-    /// Everything else (sim: commands, E-stops, intents; learner): applied after.
-    rest: Vec<(String, Vec<u8>)>,
-    hw: Option<Envelope<HwState>>,
-    marks: HashMap<(Id, Id), u64>,
-}
-
 /// What a tick reports besides the actuation.
 struct Report {
     v_mps: f64,
@@ -108,7 +92,6 @@ pub struct RobotAgent {
     /// A fleet: the other robots, and the traffic rule they are kept by.
     fleet: Option<crate::fleet::FleetAwareness>,
     pub rejections: Rejections,
-    gate: Gate,
     pub ticks: u64,
     /// The tracker has the gains for the operator's steps (else SPID's).
     tracks_operator: bool,
@@ -164,7 +147,6 @@ impl RobotAgent {
                 .then(|| crate::fleet::FleetAwareness::new(&mission)),
             mission,
             rejections,
-            gate: Gate::default(),
             ticks: 0,
             tracks_operator,
             cfg,
@@ -492,29 +474,6 @@ impl RobotAgent {
             },
         );
     }
-
-    /// Lockstep: run every tick whose inputs are complete.
-    fn try_flush(&mut self, out: &mut Outbox) {
-        let Some(ups) = self.cfg.lockstep_upstreams.clone() else {
-            return;
-        };
-        while let Some(hw) = self.gate.hw.take() {
-            let k = hw.body.tick;
-            let ready = ups
-                .iter()
-                .all(|u| self.gate.marks.get(u).is_some_and(|&m| m >= k));
-            if !ready {
-                self.gate.hw = Some(hw);
-                return;
-            }
-            let iot = std::mem::take(&mut self.gate.iot);
-            let rest = std::mem::take(&mut self.gate.rest);
-            for (key, payload) in iot.into_iter().chain(rest) {
-                self.handle_input(&key, &payload);
-            }
-            self.control_step(hw, out);
-        }
-    }
 }
 
 impl Task for RobotAgent {
@@ -540,45 +499,16 @@ impl Task for RobotAgent {
                 .map(|k| self.keys.iot_of(k)),
         );
         s.extend(self.controller.subscriptions());
-        if let Some(ups) = &self.cfg.lockstep_upstreams {
-            for (svc, inst) in ups {
-                s.push(self.keys.sync(svc, inst));
-            }
-        }
         s
     }
 
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
-        let lockstep = self.cfg.lockstep_upstreams.is_some();
-        if key == self.k.hw {
-            match decode::<HwState>(key, payload) {
-                Ok(env) if lockstep => {
-                    self.gate.hw = Some(env);
-                    self.try_flush(out);
-                }
-                Ok(env) => self.control_step(env, out),
-                Err(e) => self.reject(key, &e),
-            }
-            return;
-        }
-        if !lockstep {
+        if key != self.k.hw {
             return self.handle_input(key, payload);
         }
-        match Keys::parse(key).map(|p| p.kind) {
-            Ok(KeyKind::Sync { .. }) => match decode::<Watermark>(key, payload) {
-                Ok(env) => {
-                    let m = self
-                        .gate
-                        .marks
-                        .entry((env.body.service, env.body.instance))
-                        .or_insert(0);
-                    *m = (*m).max(env.body.tick);
-                    self.try_flush(out);
-                }
-                Err(e) => self.reject(key, &e),
-            },
-            Ok(KeyKind::Iot { .. }) => self.gate.iot.push((key.to_string(), payload.to_vec())),
-            _ => self.gate.rest.push((key.to_string(), payload.to_vec())),
+        match decode::<HwState>(key, payload) {
+            Ok(env) => self.control_step(env, out),
+            Err(e) => self.reject(key, &e),
         }
     }
 }

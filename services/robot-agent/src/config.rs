@@ -32,8 +32,6 @@ pub struct AgentConfig {
     pub fleet: bool,
     pub pursuit: PurePursuit,
     pub model: DriveModel,
-    /// Lockstep: wait for these `(service, instance)` watermarks each tick.
-    pub lockstep_upstreams: Option<Vec<(Id, Id)>>,
     /// Yaw-rate loop gain (duty per rad/s of error) on top of the feed-forward.
     pub yaw_kp: f64,
     /// Turn-in-place yaw rate at the ends of the route, rad/s.
@@ -116,7 +114,6 @@ impl AgentConfig {
             fleet: false,
             pursuit: PurePursuit::default(),
             model: DriveModel::default(),
-            lockstep_upstreams: None,
             yaw_kp: 0.05,
             turn_rate_radps: 0.8,
             policy_store: None,

@@ -1,11 +1,10 @@
 //! The sensor gateway: reads the ward's IoT sensors through a
 //! [`SensorDriver`], validates every reading, enforces a per-sensor rate
 //! limit, stamps and publishes each on `iot/<kind>/<sensor>` (SPEC §1, §7).
-//! In lockstep runs it also publishes a watermark per driver tick.
 
 use std::collections::HashMap;
 
-use ward_proto::{DecodeError, Id, IotReading, Keys, Message, RejectReason, Watermark};
+use ward_proto::{DecodeError, Id, IotReading, Keys, Message, RejectReason};
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 pub const SERVICE: &str = "sensor-gateway";
@@ -14,13 +13,13 @@ pub const SERVICE: &str = "sensor-gateway";
 pub trait SensorDriver: Send {
     /// Bus keys the driver reads (the simulator's truth frames, say).
     fn subscriptions(&self) -> Vec<String>;
-    /// Turns one bus message into readings; returns the driver tick it covers.
+    /// Turns one bus message into readings.
     fn on_message(
         &mut self,
         key: &str,
         payload: &[u8],
         out: &mut Vec<IotReading>,
-    ) -> Result<Option<u64>, DecodeError>;
+    ) -> Result<(), DecodeError>;
 }
 
 #[derive(Debug, Clone)]
@@ -29,7 +28,6 @@ pub struct GatewayConfig {
     pub instance: Id,
     /// Shortest interval between two readings of one sensor, s; faster ones are dropped and counted.
     pub min_interval_s: f64,
-    pub lockstep: bool,
 }
 
 pub struct SensorGateway<D: SensorDriver> {
@@ -74,13 +72,10 @@ impl<D: SensorDriver> Task for SensorGateway<D> {
 
     fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
         self.buf.clear();
-        let tick = match self.driver.on_message(key, payload, &mut self.buf) {
-            Ok(t) => t,
-            Err(e) => {
-                self.rejections.reject(SERVICE, key, &e);
-                return;
-            }
-        };
+        if let Err(e) = self.driver.on_message(key, payload, &mut self.buf) {
+            self.rejections.reject(SERVICE, key, &e);
+            return;
+        }
         for r in self.buf.drain(..) {
             let sensor_key = self.keys.iot(r.kind(), &r.sensor);
             // A driver is hardware-facing: its readings are checked like any input.
@@ -111,17 +106,6 @@ impl<D: SensorDriver> Task for SensorGateway<D> {
             self.last_sent.insert(r.sensor.clone(), t);
             out.publish(&sensor_key, t, &r);
             self.published.inc();
-        }
-        if let (true, Some(tick)) = (self.cfg.lockstep, tick) {
-            out.publish(
-                &self.keys.sync(&self.id.service, &self.id.instance),
-                0.0,
-                &Watermark {
-                    service: self.id.service.clone(),
-                    instance: self.id.instance.clone(),
-                    tick,
-                },
-            );
         }
     }
 }

@@ -33,9 +33,9 @@ impl SensorDriver for SimSensorDriver {
         key: &str,
         payload: &[u8],
         out: &mut Vec<IotReading>,
-    ) -> Result<Option<u64>, DecodeError> {
+    ) -> Result<(), DecodeError> {
         let env = decode::<Truth>(key, payload)?;
         out.extend(self.sensors.sample(&env.body));
-        Ok(Some(env.body.tick))
+        Ok(())
     }
 }

@@ -1,20 +1,23 @@
-//! The sim service: the simulated ward, the scripted operator and the network
-//! delay injector, as one [`Task`](ward_runtime::Task).
+//! The sim service: the simulated ward and its scripted operators
+//! ([`SimTask`]), and the network delay injector ([`NetemTask`]), two tasks.
 //!
 //! To the robot agent the sim is the robot's body (it answers
 //! `hw/actuation` with `hw/state`); to the teleop gateway it is the doctor's
-//! hand (`sim/operator/<robot>`); between them it is the network: anything
-//! published under `netem/up/<key>` is delivered to `<key>` after the uplink
-//! delay, and robot telemetry and acks are copied to `netem/down/<key>`
-//! after the downlink delay. A real deployment has no sim, so no sim hop.
+//! hand (`sim/operator/<robot>`); between them the network emulator is the
+//! network: anything published under `netem/up/<key>` is delivered to
+//! `<key>` after the uplink delay, and robot telemetry and acks are copied to
+//! `netem/down/<key>` after the downlink delay. A real deployment has no sim,
+//! so no sim hop.
 //!
-//! Two clocks: in real time a timer steps the world; in lockstep the world
-//! steps as soon as the robot has answered the tick, and the teleop gateway
-//! has said (by watermark) that the tick's commands are in the network.
+//! Both step on their timers in real time; in lockstep they are wrapped in
+//! [`ward_runtime::Lockstep`]: the world steps once every robot has answered
+//! the tick, the network once every teleop gateway has sent the tick's commands.
 
 pub mod driver;
+pub mod netem;
 mod robot;
 pub mod task;
 
 pub use driver::SimSensorDriver;
+pub use netem::{NetemConfig, NetemLink, NetemTask};
 pub use task::{SimConfig, SimRobot, SimTask, TickRecord, Trace};

@@ -1,22 +1,19 @@
 //! [`RobotSlot`]: what the sim keeps for one robot of the ward: its scripted
-//! operator, the two delay lines between the robot and its operator, the
-//! motor driver's last input and watchdog, its ground-truth trace and its
-//! part of the lockstep handshake.
+//! operator, the motor driver's last input and watchdog, and its
+//! ground-truth trace.
 
 use std::sync::{Arc, Mutex};
 
 use ward_nav::Mission;
-use ward_proto::{Actuation, Id, Keys, Truth};
+use ward_proto::{Actuation, Keys, Truth};
 use ward_sim::dynamics::DriveInput;
-use ward_sim::{DelayLine, Phase, ScriptedOperator};
+use ward_sim::{Phase, ScriptedOperator};
 
 use crate::task::{SimConfig, SimRobot, TickRecord, Trace, BODY_WATCHDOG_TICKS};
 
 pub(crate) struct RobotSlot {
-    pub id: Id,
+    pub id: ward_proto::Id,
     operator: ScriptedOperator,
-    pub up: DelayLine<(String, Vec<u8>)>,
-    pub down: DelayLine<(String, Vec<u8>)>,
     pub input: DriveInput,
     /// Ticks since the last actuation arrived (real-time runs).
     ticks_since_actuation: u32,
@@ -24,11 +21,6 @@ pub(crate) struct RobotSlot {
     last_phase_dwell: bool,
     pub trace: Trace,
     pub key_actuation: String,
-    pub teleop_sync: String,
-    /// Lockstep: this robot's teleop gateway has released the awaited tick.
-    pub synced: bool,
-    /// Lockstep: this robot has answered the awaited tick.
-    pub acted: bool,
 }
 
 impl RobotSlot {
@@ -36,16 +28,11 @@ impl RobotSlot {
     /// one-robot sim's.
     pub fn new(
         keys: &Keys,
-        teleop: &Id,
         r: &SimRobot,
         index: usize,
         cfg: &SimConfig,
         mission: Arc<Mission>,
-    ) -> anyhow::Result<Self> {
-        let name = |dir: &str| match index {
-            0 => format!("netem/{dir}"),
-            i => format!("netem/{dir}/{i}"),
-        };
+    ) -> Self {
         let operator = ScriptedOperator::for_robot(
             r.operator.clone().unwrap_or_else(|| cfg.operator.clone()),
             mission,
@@ -54,27 +41,16 @@ impl RobotSlot {
             index,
             r.start_s_m,
         );
-        Ok(RobotSlot {
+        RobotSlot {
             id: r.id.clone(),
             operator,
-            up: DelayLine::with_rng(
-                r.uplink.clone(),
-                ward_sim::rng::stream(cfg.seed, &name("up")),
-            )?,
-            down: DelayLine::with_rng(
-                r.downlink.clone(),
-                ward_sim::rng::stream(cfg.seed, &name("down")),
-            )?,
             input: DriveInput::default(),
             ticks_since_actuation: 0,
             goals: 0,
             last_phase_dwell: false,
             trace: Arc::new(Mutex::new(Vec::new())),
             key_actuation: keys.hw_actuation(&r.id),
-            teleop_sync: keys.sync(teleop, &r.teleop_instance),
-            synced: false,
-            acted: false,
-        })
+        }
     }
 
     /// The operator looks at `truth`; the tick is recorded. Returns the

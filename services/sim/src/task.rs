@@ -1,39 +1,32 @@
-//! [`SimTask`]: world stepping, the scripted operators, the delay lines and
-//! the lockstep protocol, for every robot of the ward.
+//! [`SimTask`]: world stepping and the scripted operators, for every robot
+//! of the ward. It steps on its timer; in lockstep, once every robot agent
+//! has answered the tick ([`ward_runtime::Lockstep`]).
 
 use std::sync::{Arc, Mutex};
 
 use ward_nav::Mission;
-use ward_proto::{
-    decode, Action, Actuation, FleetMember, FleetView, Id, KeyKind, Keys, OperatorCommand,
-    Watermark,
-};
+use ward_proto::{decode, Action, Actuation, FleetMember, FleetView, Id, Keys, OperatorCommand};
 use ward_runtime::{Outbox, Rejections, Task, TaskId};
 use ward_sim::camera::CameraParams;
 use ward_sim::crowd::CrowdParams;
 use ward_sim::doors::DoorParams;
 use ward_sim::world::RobotStart;
-use ward_sim::{DelayProfile, OperatorParams, World, WorldConfig};
+use ward_sim::{OperatorParams, World, WorldConfig};
 
 use crate::robot::RobotSlot;
 
 /// Ticks without an actuation after which the simulated motor driver brakes.
 pub const BODY_WATCHDOG_TICKS: u32 = 5;
 
-/// Service name used for liveliness and watermarks.
+/// Service name used for liveliness.
 pub const SERVICE: &str = "sim";
 
-/// One robot of the simulated ward: where it starts, the network between it
-/// and its operator, and the teleop gateway instance that drives it.
+/// One robot of the simulated ward: where it starts and who drives it.
 #[derive(Debug, Clone)]
 pub struct SimRobot {
     pub id: Id,
     /// Along the route's first leg from A, m.
     pub start_s_m: f64,
-    pub uplink: DelayProfile,
-    pub downlink: DelayProfile,
-    /// The teleop gateway instance whose watermarks gate lockstep ticks.
-    pub teleop_instance: Id,
     /// Its scripted operator (none: [`SimConfig::operator`]).
     pub operator: Option<OperatorParams>,
 }
@@ -49,8 +42,6 @@ pub struct SimConfig {
     pub crowd: CrowdParams,
     pub doors: DoorParams,
     pub camera: CameraParams,
-    /// Step as soon as everyone has answered, not on a timer.
-    pub lockstep: bool,
     /// Stop after this much simulated time.
     pub duration_s: Option<f64>,
     /// Stop once the operators have reached this many goals between them
@@ -84,22 +75,14 @@ pub struct TickRecord {
 /// The recorded run of one robot, shared with whoever started the task.
 pub type Trace = Arc<Mutex<Vec<TickRecord>>>;
 
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Lock {
-    AwaitTeleop(u64),
-    AwaitActuation(u64),
-}
-
 pub struct SimTask {
     id: TaskId,
     keys: Keys,
     cfg: SimConfig,
     world: World,
     robots: Vec<RobotSlot>,
-    lock: Lock,
     pub rejections: Rejections,
     done: bool,
-    released: Vec<(String, Vec<u8>)>,
 }
 
 impl SimTask {
@@ -119,13 +102,12 @@ impl SimTask {
         wc.doors = cfg.doors.clone();
         wc.camera = cfg.camera.clone();
         let world = World::new(wc, mission.clone())?;
-        let teleop = Id::new(ward_teleop_service_name())?;
         let robots = cfg
             .robots
             .iter()
             .enumerate()
-            .map(|(i, r)| RobotSlot::new(&keys, &teleop, r, i, &cfg, mission.clone()))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+            .map(|(i, r)| RobotSlot::new(&keys, r, i, &cfg, mission.clone()))
+            .collect();
         let id = TaskId {
             service: Id::new(SERVICE)?,
             instance: cfg.instance.clone(),
@@ -135,10 +117,8 @@ impl SimTask {
             keys,
             world,
             robots,
-            lock: Lock::AwaitTeleop(0),
             rejections: Rejections::default(),
             done: false,
-            released: Vec::new(),
             cfg,
         })
     }
@@ -155,11 +135,6 @@ impl SimTask {
 
     pub fn world(&self) -> &World {
         &self.world
-    }
-
-    /// The first robot's uplink counters.
-    pub fn uplink_counters(&self) -> ward_sim::netem::DelayCounters {
-        self.robots[0].up.counters()
     }
 
     /// Publishes this tick: truth, each operator's intent, each body's state.
@@ -209,19 +184,6 @@ impl SimTask {
         }
     }
 
-    /// Delivers whatever the network has due by now.
-    fn release(&mut self, out: &mut Outbox) {
-        let t = self.world.t_s();
-        self.released.clear();
-        for slot in &mut self.robots {
-            slot.up.pop_due(t, &mut self.released);
-            slot.down.pop_due(t, &mut self.released);
-        }
-        for (k, p) in self.released.drain(..) {
-            out.forward(k, p);
-        }
-    }
-
     fn advance(&mut self) {
         let inputs: Vec<_> = self.robots.iter().map(|r| r.input).collect();
         self.world.step(&inputs);
@@ -236,72 +198,12 @@ impl SimTask {
         }
     }
 
-    fn on_actuation(&mut self, i: usize, key: &str, payload: &[u8], out: &mut Outbox) {
+    fn on_actuation(&mut self, i: usize, key: &str, payload: &[u8]) {
         match decode::<Actuation>(key, payload) {
-            Ok(env) => {
-                let slot = &mut self.robots[i];
-                slot.actuate(&env.body);
-                if let Lock::AwaitActuation(k) = self.lock {
-                    if self.cfg.lockstep && env.body.tick == k {
-                        slot.acted = true;
-                        if self.robots.iter().all(|r| r.acted) {
-                            self.advance();
-                            if !self.done {
-                                self.robots.iter_mut().for_each(|r| r.synced = false);
-                                self.lock = Lock::AwaitTeleop(k + 1);
-                                self.emit_tick(out);
-                            }
-                        }
-                    }
-                }
-            }
+            Ok(env) => self.robots[i].actuate(&env.body),
             Err(e) => self.rejections.reject("sim", key, &e),
         }
     }
-
-    /// A teleop gateway's watermark; one gateway may drive several robots,
-    /// and its watermark speaks for all of them.
-    fn on_teleop_sync(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
-        match decode::<Watermark>(key, payload) {
-            Ok(env) => {
-                let Lock::AwaitTeleop(k) = self.lock else {
-                    return;
-                };
-                if !(self.cfg.lockstep && env.body.tick >= k) {
-                    return;
-                }
-                for r in self.robots.iter_mut().filter(|r| r.teleop_sync == key) {
-                    r.synced = true;
-                }
-                if !self.robots.iter().all(|r| r.synced) {
-                    return;
-                }
-                self.release(out);
-                out.publish(
-                    &self.keys.sync(&self.id.service, &self.id.instance),
-                    self.world.t_s(),
-                    &Watermark {
-                        service: self.id.service.clone(),
-                        instance: self.id.instance.clone(),
-                        tick: k,
-                    },
-                );
-                self.robots.iter_mut().for_each(|r| r.acted = false);
-                self.lock = Lock::AwaitActuation(k);
-            }
-            Err(e) => self.rejections.reject("sim", key, &e),
-        }
-    }
-
-    /// The robot slot a robot-addressed key belongs to (none: no robot of ours).
-    fn slot_of(&self, robot: Option<&Id>) -> Option<usize> {
-        robot.and_then(|id| self.robots.iter().position(|r| &r.id == id))
-    }
-}
-
-/// The teleop gateway's service name (kept here to avoid a dependency on it).
-fn ward_teleop_service_name() -> &'static str {
-    "teleop-gateway"
 }
 
 impl Task for SimTask {
@@ -310,75 +212,34 @@ impl Task for SimTask {
     }
 
     fn subscriptions(&self) -> Vec<String> {
-        let mut s = vec![self.keys.all_netem_up()];
-        for r in &self.robots {
-            s.push(r.key_actuation.clone());
-            s.push(self.keys.robot_telemetry(&r.id));
-            s.push(self.keys.robot_ack(&r.id));
-        }
-        if self.cfg.lockstep {
-            for r in &self.robots {
-                if !s.contains(&r.teleop_sync) {
-                    s.push(r.teleop_sync.clone());
-                }
-            }
-        }
-        s
+        self.robots
+            .iter()
+            .map(|r| r.key_actuation.clone())
+            .collect()
     }
 
     fn on_start(&mut self, out: &mut Outbox) {
         self.emit_tick(out);
     }
 
-    fn on_message(&mut self, key: &str, payload: &[u8], out: &mut Outbox) {
+    fn on_message(&mut self, key: &str, payload: &[u8], _out: &mut Outbox) {
         if let Some(i) = self.robots.iter().position(|r| r.key_actuation == key) {
-            return self.on_actuation(i, key, payload, out);
-        }
-        if self.robots.iter().any(|r| r.teleop_sync == key) {
-            return self.on_teleop_sync(key, payload, out);
-        }
-        let t = self.world.t_s();
-        match Keys::parse(key).map(|p| p.kind) {
-            Ok(KeyKind::NetemUp { rest }) => {
-                // A network forwards bytes; it neither decodes nor judges them.
-                let inner = self.keys.unwrap_netem(&rest);
-                let robot = Keys::parse(&inner)
-                    .ok()
-                    .and_then(|p| p.kind.robot().cloned());
-                let i = self.slot_of(robot.as_ref()).unwrap_or(0);
-                let _ = self.robots[i].up.push(t, (inner, payload.to_vec()));
-            }
-            Ok(kind @ (KeyKind::RobotTelemetry { .. } | KeyKind::RobotAck { .. })) => {
-                if let (Some(i), Ok(down)) = (self.slot_of(kind.robot()), self.keys.netem_down(key))
-                {
-                    let _ = self.robots[i].down.push(t, (down, payload.to_vec()));
-                }
-            }
-            _ => {}
-        }
-        if !self.cfg.lockstep {
-            // In real time a zero-delay link should not wait for the next tick.
-            self.release(out);
+            self.on_actuation(i, key, payload);
         }
     }
 
     fn timer_period_s(&self) -> Option<f64> {
-        if self.cfg.lockstep {
-            None
-        } else {
-            Some(ward_sim::TICK_S)
-        }
+        Some(ward_sim::TICK_S)
     }
 
     fn on_timer(&mut self, _now_s: f64, out: &mut Outbox) {
-        if self.cfg.lockstep || self.done {
+        if self.done {
             return;
         }
         for r in &mut self.robots {
             r.watchdog();
         }
         self.advance();
-        self.release(out);
         if !self.done {
             self.emit_tick(out);
         }

@@ -22,8 +22,6 @@ fn home_station() -> TeleopGateway {
         robot: Id::new("r2").expect("id"),
         via_netem: false,
         scripted: false,
-        lockstep: false,
-        tick_s: 0.1,
         operator_key: Some(ward_proto::SealKey::from_secret([11; 32])),
     })
     .expect("gateway")

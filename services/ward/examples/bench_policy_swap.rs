@@ -121,7 +121,7 @@ async fn main() -> anyhow::Result<()> {
     let agent = Timed {
         id: tasks.agent.id().clone(),
         hw_key: keys.hw_state(&sc.robot),
-        inner: tasks.agent,
+        inner: tasks.agent.into_inner(),
         log: log.clone(),
     };
 
@@ -137,6 +137,12 @@ async fn main() -> anyhow::Result<()> {
         let (s, rx, o) = (sessions[0].clone(), stop_rx.clone(), o.clone());
         handles.push(tokio::spawn(async move {
             run_task(&s, tasks.sim, o, rx).await.map(|_| ())
+        }));
+    }
+    if let Some(n) = tasks.netem {
+        let (s, rx, o) = (sessions[0].clone(), stop_rx.clone(), o.clone());
+        handles.push(tokio::spawn(async move {
+            run_task(&s, n, o, rx).await.map(|_| ())
         }));
     }
     {

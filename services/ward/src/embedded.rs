@@ -167,6 +167,7 @@ pub async fn run_observed(
         _ => scenario.world.mission().fleet_lanes(),
     };
     let others = std::mem::take(&mut tasks.others);
+    let netem = tasks.netem.take();
     let learner_task = scenario.learner()?;
     let handles = Handles {
         sim: tasks.sim.rejections.clone(),
@@ -194,6 +195,9 @@ pub async fn run_observed(
         keys.alive(&teleop_service, &tasks.teleop.id().instance),
         keys.alive(&agent_service, &scenario.robot),
     ];
+    if let Some(n) = &netem {
+        awaited.push(keys.alive(&n.id().service, &n.id().instance));
+    }
     for (teleop, agent) in &others {
         awaited.push(keys.alive(&teleop_service, &teleop.id().instance));
         awaited.push(keys.alive(&agent_service, &agent.id().instance));
@@ -236,9 +240,11 @@ pub async fn run_observed(
         let o = plain.clone();
         async move {
             match dashboard {
-                Some(d) if !lock => ward_teleop_gateway::run(&s2, tasks.teleop, mission, d, o, rx)
-                    .await
-                    .map(|_| ()),
+                Some(d) if !lock => {
+                    ward_teleop_gateway::run(&s2, tasks.teleop.into_inner(), mission, d, o, rx)
+                        .await
+                        .map(|_| ())
+                }
                 _ => run_task(&s2, tasks.teleop, o, rx).await.map(|_| ()),
             }
         }
@@ -280,6 +286,11 @@ pub async fn run_observed(
                 .map(|_| ())
         }
     });
+    // The network emulator beside the world, on its session.
+    let netem = netem.map(|n| {
+        let (rx, o, s) = (stop_rx.clone(), plain.clone(), s0.clone());
+        tokio::spawn(async move { run_task(&s, n, o, rx).await.map(|_| ()) })
+    });
     let mut sim = tokio::spawn({
         let rx = stop_rx.clone();
         async move { run_task(&s0, tasks.sim, sim_opts, rx).await.map(|_| ()) }
@@ -304,6 +315,9 @@ pub async fn run_observed(
     };
     sim_result??;
     sensors.await??;
+    if let Some(n) = netem {
+        n.await??;
+    }
     let agent = agent.await??;
     for t in fleet_tasks {
         t.await??;

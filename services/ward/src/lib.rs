@@ -20,6 +20,7 @@
 pub mod bench_dash;
 pub mod bench_fleet;
 pub mod config_file;
+pub mod deployment;
 pub mod display_error;
 pub mod drivers;
 pub mod embedded;

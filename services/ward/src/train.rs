@@ -243,7 +243,7 @@ fn run(
         updates: trained.learner.trainer.total_updates(),
         transitions: trained.learner.trainer.ingest_stats().transitions,
         policies_published: trained.learner.published.get(),
-        lost_batches: trained.learner.lost_batches.get(),
+        lost_batches: trained.learner.streams().missing.get(),
         policy_version: trained.policy.as_ref().map(|p| p.version),
         simulated_s: trained.trace.last().map_or(0.0, |r| r.t_s),
         wall_s: started.elapsed().as_secs_f64(),

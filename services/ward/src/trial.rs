@@ -1,6 +1,7 @@
 //! One trial's configuration (its world scenario, seed, controller, delay)
-//! and the four tasks that make it: sim (world, scripted operator, network),
-//! sensor gateway, teleop gateway, robot agent.
+//! and the tasks that make it: the sim's world and network emulator, the
+//! sensor gateway, and a teleop gateway and a robot agent per robot, each
+//! wired by the trial's [`Deployment`].
 //! The same tasks run over Zenoh (`ward up`, tests) or in-process (`ward eval`).
 
 use std::sync::Arc;
@@ -8,14 +9,15 @@ use std::sync::Arc;
 use ward_nav::Mission;
 use ward_proto::{ControllerKind, Id};
 use ward_robot_agent::{AgentConfig, RobotAgent};
-use ward_runtime::Task as _;
+use ward_runtime::{Lockstep, Task as _};
 use ward_sensor_gateway::{GatewayConfig, SensorGateway};
 use ward_sim::scenario::Scenario as WorldScenario;
 use ward_sim::DelayProfile;
-use ward_sim_service::{SimConfig, SimSensorDriver, SimTask};
+use ward_sim_service::{NetemConfig, NetemLink, NetemTask, SimConfig, SimSensorDriver, SimTask};
 use ward_teleop_gateway::predict::Prediction;
-use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
+use ward_teleop_gateway::TeleopGateway;
 
+use crate::deployment::{main_id, Deployment, Network, Operators};
 use crate::drivers::{DriverTap, Drivers};
 
 #[derive(Debug, Clone)]
@@ -28,6 +30,11 @@ pub struct Trial {
     pub controller: ControllerKind,
     pub uplink: DelayProfile,
     pub downlink: DelayProfile,
+    /// The sim's network emulator between operators and robots, or none.
+    pub network: Network,
+    /// Who drives a robot no one at a dashboard holds.
+    pub operators: Operators,
+    /// Every service steps with the world's ticks ([`Deployment::lockstep`]).
     pub lockstep: bool,
     pub duration_s: Option<f64>,
     /// Stop once this many goals are reached (training episodes).
@@ -78,6 +85,8 @@ impl Trial {
             controller,
             downlink: delay.clone(),
             uplink: delay,
+            network: Network::Emulated,
+            operators: Operators::Scripted,
             lockstep: true,
             duration_s: Some(1800.0),
             stop_after_goals: None,
@@ -121,6 +130,16 @@ impl Trial {
         let mut ids = vec![self.robot.clone()];
         ids.extend(numbered.into_iter().skip(1));
         Ok(ids)
+    }
+
+    /// How this trial's services are wired.
+    pub fn deployment(&self) -> Deployment {
+        Deployment {
+            site: self.site.clone(),
+            network: self.network,
+            operators: self.operators,
+            lockstep: self.lockstep,
+        }
     }
 
     /// The teleop gateway instance that drives robot `i`: `main` for the
@@ -167,13 +186,15 @@ impl Trial {
 }
 
 pub struct Tasks {
-    pub sim: SimTask,
-    pub sensors: SensorGateway<SimSensorDriver>,
+    pub sim: Lockstep<SimTask>,
+    /// The emulated network (none over a direct one).
+    pub netem: Option<Lockstep<NetemTask>>,
+    pub sensors: Lockstep<SensorGateway<SimSensorDriver>>,
     /// The trial's `robot`'s teleop gateway and agent (a service run alone runs these).
-    pub teleop: TeleopGateway,
-    pub agent: RobotAgent,
+    pub teleop: Lockstep<TeleopGateway>,
+    pub agent: Lockstep<RobotAgent>,
     /// The fleet's other robots, each with its own teleop gateway and agent.
-    pub others: Vec<(TeleopGateway, RobotAgent)>,
+    pub others: Vec<(Lockstep<TeleopGateway>, Lockstep<RobotAgent>)>,
 }
 
 impl Tasks {
@@ -181,6 +202,9 @@ impl Tasks {
     pub fn into_bus(self) -> ward_runtime::InProc {
         let mut bus = ward_runtime::InProc::new();
         bus.add(Box::new(self.sim));
+        if let Some(n) = self.netem {
+            bus.add(Box::new(n));
+        }
         bus.add(Box::new(self.sensors));
         bus.add(Box::new(self.teleop));
         bus.add(Box::new(self.agent));
@@ -192,34 +216,47 @@ impl Tasks {
     }
 }
 
-fn main_id() -> Id {
-    Id::new("main").expect("literal id")
-}
-
 impl Trial {
+    /// Every task of the trial.
     pub fn build(&self, mission: Arc<Mission>) -> anyhow::Result<Tasks> {
-        // A fleet keeps right: every robot, its operator and its dashboard
-        // work on the lanes, so that robots meeting in a corridor pass.
-        let mission = match self.fleet_size() {
+        let mission = self.driven(mission);
+        let ids = self.fleet_ids()?;
+        let mut pairs = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| self.robot_tasks(i, id, mission.clone()))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let (teleop, agent) = pairs.remove(self.own_index()?);
+        Ok(Tasks {
+            sim: self.world_task(mission.clone())?,
+            netem: self.netem_task()?,
+            sensors: self.sensor_task(mission)?,
+            teleop,
+            agent,
+            others: pairs,
+        })
+    }
+
+    /// The route the fleet drives: a fleet keeps right (every robot, its
+    /// operator and its dashboard work on the lanes), so that robots meeting
+    /// in a corridor pass.
+    pub fn driven(&self, mission: Arc<Mission>) -> Arc<Mission> {
+        match self.fleet_size() {
             1 => mission,
             _ => mission.fleet_lanes(),
-        };
-        // The oracle is the zero-delay operator: it reads the undelayed intent,
-        // so the uplink it would have used does not matter.
+        }
+    }
+
+    /// The simulated world and its scripted operators.
+    pub fn world_task(&self, mission: Arc<Mission>) -> anyhow::Result<Lockstep<SimTask>> {
         let ids = self.fleet_ids()?;
         let robots = ids
             .iter()
             .enumerate()
-            .map(|(i, id)| {
-                let own = self.world.fleet.delay(i);
-                ward_sim_service::SimRobot {
-                    id: id.clone(),
-                    start_s_m: self.world.fleet.start_s_m(i),
-                    uplink: own.clone().unwrap_or_else(|| self.uplink.clone()),
-                    downlink: own.unwrap_or_else(|| self.downlink.clone()),
-                    teleop_instance: Self::teleop_instance(i, id),
-                    operator: self.world.fleet_operators.get(i).cloned(),
-                }
+            .map(|(i, id)| ward_sim_service::SimRobot {
+                id: id.clone(),
+                start_s_m: self.world.fleet.start_s_m(i),
+                operator: self.world.fleet_operators.get(i).cloned(),
             })
             .collect();
         let sim = SimTask::new(
@@ -232,19 +269,56 @@ impl Trial {
                 crowd: self.world.people.crowd(),
                 doors: self.world.doors.params(),
                 camera: self.world.camera.clone(),
-                lockstep: self.lockstep,
                 duration_s: self.duration_s,
                 stop_after_goals: self.stop_after_goals,
             },
-            mission.clone(),
+            mission,
         )?;
+        self.deployment().world(sim, &ids)
+    }
+
+    /// The network emulator between each robot and its operator (none over a direct network).
+    pub fn netem_task(&self) -> anyhow::Result<Option<Lockstep<NetemTask>>> {
+        let ids = self.fleet_ids()?;
+        let links = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| {
+                let own = self.world.fleet.delay(i);
+                NetemLink {
+                    robot: id.clone(),
+                    uplink: own.clone().unwrap_or_else(|| self.uplink.clone()),
+                    downlink: own.unwrap_or_else(|| self.downlink.clone()),
+                }
+            })
+            .collect();
+        let teleops: Vec<Id> = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| Self::teleop_instance(i, id))
+            .collect();
+        self.deployment().netem(
+            NetemConfig {
+                site: self.site.clone(),
+                instance: main_id(),
+                links,
+                seed: self.seed,
+            },
+            &teleops,
+        )
+    }
+
+    /// The sensor gateway over the simulated ward's sensors.
+    pub fn sensor_task(
+        &self,
+        mission: Arc<Mission>,
+    ) -> anyhow::Result<Lockstep<SensorGateway<SimSensorDriver>>> {
         let keys = ward_proto::Keys::new(self.site.clone());
-        let sensors = SensorGateway::new(
+        let gw = SensorGateway::new(
             GatewayConfig {
                 site: self.site.clone(),
                 instance: main_id(),
                 min_interval_s: 0.1,
-                lockstep: self.lockstep,
             },
             SimSensorDriver::new(
                 &keys,
@@ -253,42 +327,48 @@ impl Trial {
                 self.world.sensors.periods(),
             ),
         )?;
-        let mut pairs = ids
-            .iter()
-            .enumerate()
-            .map(|(i, id)| self.robot_tasks(i, id, mission.clone()))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        let own = ids
-            .iter()
-            .position(|id| *id == self.robot)
-            .ok_or_else(|| anyhow::anyhow!("robot {} is not in its fleet", self.robot))?;
-        let (teleop, agent) = pairs.remove(own);
-        Ok(Tasks {
-            sim,
-            sensors,
-            teleop,
-            agent,
-            others: pairs,
-        })
+        Ok(self.deployment().sensors(gw))
     }
 
     /// Robot `i`'s teleop gateway and agent.
-    fn robot_tasks(
+    pub fn robot_tasks(
         &self,
         i: usize,
         robot: &Id,
         mission: Arc<Mission>,
-    ) -> anyhow::Result<(TeleopGateway, RobotAgent)> {
-        let teleop = TeleopGateway::new(TeleopConfig {
-            site: self.site.clone(),
-            instance: Self::teleop_instance(i, robot),
-            robot: robot.clone(),
-            via_netem: true,
-            scripted: true,
-            lockstep: self.lockstep,
-            tick_s: ward_sim::TICK_S,
-            operator_key: Some(self.trust.operator_key()),
-        })?;
+    ) -> anyhow::Result<(Lockstep<TeleopGateway>, Lockstep<RobotAgent>)> {
+        Ok((
+            self.teleop_task(i, robot)?,
+            self.agent_task(i, robot, mission)?,
+        ))
+    }
+
+    /// Where the trial's own `robot` is in its fleet.
+    pub fn own_index(&self) -> anyhow::Result<usize> {
+        self.fleet_ids()?
+            .iter()
+            .position(|id| *id == self.robot)
+            .ok_or_else(|| anyhow::anyhow!("robot {} is not in its fleet", self.robot))
+    }
+
+    /// Robot `i`'s teleop gateway.
+    pub fn teleop_task(&self, i: usize, robot: &Id) -> anyhow::Result<Lockstep<TeleopGateway>> {
+        let d = self.deployment();
+        d.check()?;
+        d.teleop(
+            Self::teleop_instance(i, robot),
+            robot.clone(),
+            Some(self.trust.operator_key()),
+        )
+    }
+
+    /// Robot `i`'s agent.
+    pub fn agent_task(
+        &self,
+        i: usize,
+        robot: &Id,
+        mission: Arc<Mission>,
+    ) -> anyhow::Result<Lockstep<RobotAgent>> {
         let mut acfg = AgentConfig::new(self.site.clone(), robot.clone(), self.controller);
         acfg.spid = self.spid.clone();
         acfg.initial_policy = self.policy.clone();
@@ -315,14 +395,10 @@ impl Trial {
             seed: (self.seed ^ 0x5eed).wrapping_add(i as u64),
             ..x
         });
-        if self.lockstep {
-            acfg.lockstep_upstreams = Some(vec![
-                (Id::new(ward_sim_service::task::SERVICE)?, main_id()),
-                (Id::new(ward_sensor_gateway::SERVICE)?, main_id()),
-            ]);
-        }
-        let agent = RobotAgent::new(acfg, mission)?;
-        Ok((teleop, agent))
+        self.deployment().agent(
+            RobotAgent::new(acfg, mission)?,
+            &Self::teleop_instance(i, robot),
+        )
     }
 
     /// Runs the trial in-process (lockstep) and returns the ground-truth trace.

@@ -4,7 +4,8 @@
 //! `learner/policy`, and checkpoints atomically so a restart resumes.
 //!
 //! Experience is taken only under the seal of its own robot's pinned key (tied
-//! to the batch's stream and number), strictly in `seq` order per stream, and acknowledged on
+//! to the batch's stream and number), strictly in `seq` order per stream (a
+//! [`ward_runtime::reliable::Receiver`]), and acknowledged on
 //! `learner/ack/<robot>` (received, and durable = in the last checkpoint), so
 //! a robot keeps and resends what a partition or a restart lost: no batch is
 //! lost and none is trained on twice. Over a fleet with a staged rollout each
@@ -18,6 +19,7 @@ use ward_proto::{
     decode, experience_bound, ExperienceAck, ExperienceBatch, Id, Keys, PublicKey, RejectReason,
     SealKey, TrainingStats,
 };
+use ward_runtime::reliable::{Arrival, Receiver};
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
 use crate::checkpoint;
@@ -67,29 +69,20 @@ pub struct LearnerTask {
     pub trainer: Trainer,
     joiner: RewardJoiner,
     ready: Vec<Ready>,
-    /// Per stream: the next `seq` in the last checkpoint (what robots may forget).
-    durable: BTreeMap<String, u64>,
+    /// The experience streams: what each holds, and what of it is durable
+    /// (in the last checkpoint: what robots may forget).
+    streams: Receiver,
     /// Per stream: the robot it belongs to (to address its ack).
     stream_robot: BTreeMap<String, Id>,
     batches_since_checkpoint: u64,
-    /// Per stream: the `expected` at which a gap was last reported (report each once).
-    gap_seen: BTreeMap<String, u64>,
     timer_calls: u64,
     last_checkpoint_updates: u64,
     /// Transitions already counted in the process's metrics (a resumed run's are not new).
     metered_transitions: u64,
     stats: TrainingStats,
     pub rejections: Rejections,
-    /// Batches accepted (in order) and trained on.
+    /// Batches trained on (accepted in order and in the learner's layout).
     pub batches: Counter,
-    /// Batch numbers found missing when a later batch arrived first (after a
-    /// partition or restart); the robot resends them, so each is later either
-    /// accepted or still pending at the robot: this counts detections, not final loss.
-    pub lost_batches: Counter,
-    /// Batches arriving ahead of a gap, dropped until the gap is resent.
-    pub out_of_order: Counter,
-    /// Batches already held (resent after an ack was lost), ignored.
-    pub duplicates: Counter,
     /// Batches in an observation layout other than the learner's: acknowledged (the
     /// robot cannot make them usable by resending) and not trained on.
     pub wrong_layout: Counter,
@@ -145,14 +138,9 @@ impl LearnerTask {
             },
             key_policy: keys.learner_policy(),
             keys,
-            durable: if cfg.checkpoint.is_some() {
-                trainer.streams.clone()
-            } else {
-                BTreeMap::new()
-            },
+            streams: Receiver::resume(trainer.streams.clone(), cfg.checkpoint.is_some()),
             stream_robot: BTreeMap::new(),
             batches_since_checkpoint: 0,
-            gap_seen: BTreeMap::new(),
             timer_calls: 0,
             last_checkpoint_updates: trainer.total_updates(),
             metered_transitions: trainer.ingest_stats().transitions,
@@ -162,9 +150,6 @@ impl LearnerTask {
             stats: TrainingStats::default(),
             rejections: Rejections::default(),
             batches: Counter::default(),
-            lost_batches: Counter::default(),
-            out_of_order: Counter::default(),
-            duplicates: Counter::default(),
             wrong_layout: Counter::default(),
             published: Counter::default(),
             checkpoints: Counter::default(),
@@ -253,17 +238,18 @@ impl LearnerTask {
             }
         } else {
             // Nothing is durable without a checkpoint: acknowledge what was received.
-            self.durable = self.trainer.streams.clone();
+            self.streams.persisted();
         }
     }
 
     /// Saves the trainer; what it holds becomes durable (acked as such).
     fn save_checkpoint(&mut self, path: &std::path::Path) {
+        self.trainer.streams = self.streams.received().clone();
         match checkpoint::save(&self.trainer, path) {
             Ok(()) => {
                 self.last_checkpoint_updates = self.trainer.total_updates();
                 self.batches_since_checkpoint = 0;
-                self.durable = self.trainer.streams.clone();
+                self.streams.persisted();
                 self.checkpoints.inc();
             }
             Err(e) => tracing::warn!(path = %path.display(), "checkpoint failed: {e}"),
@@ -276,28 +262,32 @@ impl LearnerTask {
             if only.is_some_and(|o| o != src) {
                 continue;
             }
-            let received = self.trainer.streams.get(src).copied().unwrap_or(0);
-            let durable = self.durable.get(src).copied().unwrap_or(0).min(received);
+            let ack = self.streams.ack(src);
             out.publish(
                 &self.keys.learner_ack(robot),
                 stamp_s,
                 &ExperienceAck {
                     robot: robot.clone(),
                     src: src.clone(),
-                    durable_next_seq: durable,
-                    received_next_seq: received,
+                    durable_next_seq: ack.durable_next_seq,
+                    received_next_seq: ack.received_next_seq,
                 },
             );
         }
+    }
+
+    /// The experience streams as received.
+    pub fn streams(&self) -> &Receiver {
+        &self.streams
     }
 
     /// The stream counters, for logs and tests: (accepted, missing at gaps, out of order, duplicates).
     pub fn stream_counts(&self) -> (u64, u64, u64, u64) {
         (
             self.batches.get(),
-            self.lost_batches.get(),
-            self.out_of_order.get(),
-            self.duplicates.get(),
+            self.streams.missing.get(),
+            self.streams.out_of_order.get(),
+            self.streams.duplicates.get(),
         )
     }
 }
@@ -340,36 +330,28 @@ impl Task for LearnerTask {
                 }
                 self.stream_robot
                     .insert(env.src.clone(), env.body.robot.clone());
-                // A stream never seen (not even in the checkpoint) starts where it is.
-                let expected = *self
-                    .trainer
-                    .streams
-                    .entry(env.src.clone())
-                    .or_insert(env.seq);
-                if env.seq < expected {
-                    self.duplicates.inc();
-                } else if env.seq > expected {
-                    // Nothing is lost silently: the gap is counted, logged and acked,
-                    // and the robot resends from `expected`; later batches wait for it.
-                    if self.gap_seen.get(&env.src) != Some(&expected) {
-                        tracing::warn!(src = %env.src, expected, got = env.seq, "experience batches missing; asking for a resend");
-                        self.lost_batches.add(env.seq - expected);
-                        self.gap_seen.insert(env.src.clone(), expected);
+                match self.streams.arrive(&env.src, env.seq) {
+                    Arrival::Duplicate => {}
+                    Arrival::Ahead { expected, first } => {
+                        // Nothing is lost silently: the gap is logged and acked,
+                        // and the robot resends from `expected`; later batches wait for it.
+                        if first {
+                            tracing::warn!(src = %env.src, expected, got = env.seq, "experience batches missing; asking for a resend");
+                        }
                     }
-                    self.out_of_order.inc();
-                } else if env.body.obs_layout != self.cfg.learner.obs_layout {
-                    self.trainer.streams.insert(env.src.clone(), expected + 1);
-                    self.wrong_layout.inc();
-                    let why = format!(
-                        "states in observation layout `{}`, this learner trains on `{}`",
-                        env.body.obs_layout, self.cfg.learner.obs_layout
-                    );
-                    self.rejections
-                        .reject_reason(SERVICE, key, RejectReason::WrongShape, &why);
-                } else {
-                    self.trainer.streams.insert(env.src.clone(), expected + 1);
-                    self.batches.inc();
-                    self.on_batch(env.body, env.stamp_s, out);
+                    Arrival::Next if env.body.obs_layout != self.cfg.learner.obs_layout => {
+                        self.wrong_layout.inc();
+                        let why = format!(
+                            "states in observation layout `{}`, this learner trains on `{}`",
+                            env.body.obs_layout, self.cfg.learner.obs_layout
+                        );
+                        self.rejections
+                            .reject_reason(SERVICE, key, RejectReason::WrongShape, &why);
+                    }
+                    Arrival::Next => {
+                        self.batches.inc();
+                        self.on_batch(env.body, env.stamp_s, out);
+                    }
                 }
                 self.ack(Some(&env.src), env.stamp_s, out);
             }
@@ -396,14 +378,14 @@ impl Task for LearnerTask {
         }
         tracing::info!(
             target: "ward::experience",
-            accepted = self.batches.get(),
-            gaps = self.lost_batches.get(),
-            out_of_order = self.out_of_order.get(),
-            duplicates = self.duplicates.get(),
+            accepted = self.streams.accepted.get(),
+            gaps = self.streams.missing.get(),
+            out_of_order = self.streams.out_of_order.get(),
+            duplicates = self.streams.duplicates.get(),
             checkpoints = self.checkpoints.get(),
             updates = self.trainer.total_updates(),
-            streams = ?self.trainer.streams,
-            durable = ?self.durable,
+            streams = ?self.streams.received(),
+            durable = ?self.streams.durable(),
             "learner experience in"
         );
     }

@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use ward_proto::{
     decode, AckOutcome, Action, CommandAck, Id, Keys, OperatorCommand, RejectReason, SealKey,
-    Sealable, StationReply, StationRequest, Telemetry, Watermark,
+    Sealable, StationReply, StationRequest, Telemetry,
 };
 use ward_runtime::{Counter, Outbox, Rejections, Task, TaskId};
 
@@ -45,9 +45,6 @@ pub struct TeleopConfig {
     pub via_netem: bool,
     /// Take operator input from the scripted operator.
     pub scripted: bool,
-    pub lockstep: bool,
-    /// Control tick of the lockstep clock, s (maps intent stamps to ticks).
-    pub tick_s: f64,
     /// The operator key that seals E-stop releases and mode changes (the
     /// robot pins its public half); none: this gateway can stop the robot but
     /// not release it or change its mode.
@@ -277,18 +274,6 @@ impl TeleopGateway {
                 }
             }
         }
-        if self.cfg.lockstep {
-            let tick = (env.stamp_s / self.cfg.tick_s).round().max(0.0) as u64;
-            out.publish(
-                &self.keys.sync(&self.id.service, &self.id.instance),
-                env.stamp_s,
-                &Watermark {
-                    service: self.id.service.clone(),
-                    instance: self.id.instance.clone(),
-                    tick,
-                },
-            );
-        }
     }
 
     fn on_telemetry(&mut self, tel: Telemetry) {
@@ -447,7 +432,7 @@ impl Task for TeleopGateway {
 
     /// The leases' clock: renewals out, lapses and unanswered relays here.
     fn timer_period_s(&self) -> Option<f64> {
-        (!self.cfg.lockstep).then_some(station::UPKEEP_S)
+        Some(station::UPKEEP_S)
     }
 
     fn on_timer(&mut self, _now_s: f64, out: &mut Outbox) {

@@ -75,8 +75,6 @@ impl Server {
             robot: Id::new("r1").expect("id"),
             via_netem: false,
             scripted: false,
-            lockstep: false,
-            tick_s: 0.1,
             operator_key: Some(ward_proto::SealKey::from_secret([11; 32])),
         })
         .expect("gateway");

@@ -1,25 +1,22 @@
-//! [`ExperienceOutbox`]: the robot's side of the experience stream's delivery
-//! guarantee. Every batch gets the next `seq` of the stream and is kept
-//! (in memory, and in a spool folder when configured, so a restart of the
-//! agent keeps it too) until the learner acknowledges it as durable
-//! (`ExperienceAck::durable_next_seq`: in its checkpoint). When the learner's
-//! `received_next_seq` stops short of what was sent — a partition, a router
-//! restart, a learner restart — the outbox sends again from there. The
+//! [`ExperienceOutbox`]: the robot's side of the experience stream, an
+//! exactly-once [`ward_runtime::reliable`] stream: every batch is sealed for
+//! its number and kept (in memory, and in a spool folder when configured, so
+//! a restart of the agent keeps it too) until the learner acknowledges it as
+//! durable (`ExperienceAck::durable_next_seq`: in its checkpoint), and sent
+//! again from the learner's `received_next_seq` when that stops short. The
 //! learner takes batches strictly in order and ignores duplicates, so a
 //! batch is neither lost nor trained on twice (SPEC §7).
 //!
-//! Spool layout: one file `<seq, 20 digits>.cbor` per batch holding the
-//! encoded envelope as sent, written to `.tmp` and renamed (never torn),
-//! removed once durable at the learner; `next_seq`; `open.cbor`, the batch
+//! Beside the stream's numbered files the spool keeps `open.cbor`, the batch
 //! still being filled, rewritten at each RL step so a killed agent loses no
-//! step (a restart sends it as it was); `episode`, the episode being driven,
-//! so a restarted agent numbers its experience after it (the learner keys
-//! steps by episode and index and takes an old key for a duplicate).
+//! step (a restart sends it as it was), and `episode`, the episode being
+//! driven, so a restarted agent numbers its experience after it (the learner
+//! keys steps by episode and index and takes an old key for a duplicate).
 
-use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use ward_proto::{encode, experience_bound, ExperienceAck, ExperienceBatch, SealKey};
+use ward_runtime::reliable::{Ack, Sender, SenderLimits};
 use ward_runtime::{Counter, Outbox};
 
 /// Send again what the learner has not received after this long without progress, s.
@@ -30,188 +27,58 @@ pub const MAX_PENDING: usize = 4096;
 
 pub struct ExperienceOutbox {
     src: String,
-    spool: Option<PathBuf>,
     /// The robot's key: every batch is sealed, tied to its stream and number.
     key: Option<SealKey>,
-    /// `(seq, encoded envelope)`, oldest first.
-    pending: VecDeque<(u64, Vec<u8>)>,
-    next_seq: u64,
-    /// The learner's latest word, if any: (durable_next_seq, received_next_seq).
-    acked: Option<(u64, u64)>,
-    /// When `received_next_seq` last moved or we last (re)sent, s (Ward clock).
-    last_progress_s: Option<f64>,
+    stream: Sender,
     last_log_s: f64,
-    pub produced: Counter,
-    pub resent: Counter,
-    pub dropped: Counter,
-}
-
-fn seq_file(dir: &Path, seq: u64) -> PathBuf {
-    dir.join(format!("{seq:020}.cbor"))
 }
 
 impl ExperienceOutbox {
     /// `src` is the envelope source of the stream (`robot-agent/<robot>`).
-    /// With a spool folder, batches left by a previous run are loaded and the
+    /// With a spool folder, batches left by a previous run are loaded (sealed
+    /// again with this run's key: it may have been rotated) and the
     /// numbering goes on after them.
     pub fn new(src: String, spool: Option<PathBuf>, key: Option<SealKey>) -> Self {
-        let mut o = ExperienceOutbox {
+        let renumber = {
+            let (src, key) = (src.clone(), key.clone());
+            Box::new(move |seq: u64, bytes: &[u8]| reencode(&src, seq, bytes, key.as_ref()))
+        };
+        let limits = SenderLimits {
+            resend_after_s: RESEND_AFTER_S,
+            max_pending: MAX_PENDING,
+        };
+        ExperienceOutbox {
+            stream: Sender::new(limits, spool, renumber),
             src,
-            spool,
             key,
-            pending: VecDeque::new(),
-            next_seq: 0,
-            acked: None,
-            last_progress_s: None,
             last_log_s: f64::NEG_INFINITY,
-            produced: Counter::default(),
-            resent: Counter::default(),
-            dropped: Counter::default(),
-        };
-        if let Some(dir) = o.spool.clone() {
-            if let Err(e) = o.load_spool(&dir) {
-                tracing::warn!(dir = %dir.display(), "experience spool not loaded: {e}");
-            }
-        }
-        o
-    }
-
-    fn load_spool(&mut self, dir: &Path) -> std::io::Result<()> {
-        std::fs::create_dir_all(dir)?;
-        let mut found = Vec::new();
-        for e in std::fs::read_dir(dir)? {
-            let p = e?.path();
-            let seq = p
-                .file_name()
-                .and_then(|n| n.to_str())
-                .and_then(|n| n.strip_suffix(".cbor"))
-                .and_then(|n| n.parse::<u64>().ok());
-            if let Some(seq) = seq {
-                found.push((seq, p));
-            }
-        }
-        found.sort();
-        for (seq, p) in found {
-            match std::fs::read(&p) {
-                // Sealed again with this run's key (it may have been rotated).
-                Ok(bytes) => match reencode(&self.src, seq, &bytes, self.key.as_ref()) {
-                    Some(b) => self.pending.push_back((seq, b)),
-                    None => {
-                        tracing::warn!(path = %p.display(), "spooled batch undecodable; dropped")
-                    }
-                },
-                Err(e) => tracing::warn!(path = %p.display(), "spooled batch unreadable: {e}"),
-            }
-        }
-        // The number after the last one ever sent is kept beside the batches.
-        let next = std::fs::read_to_string(dir.join("next_seq"))
-            .ok()
-            .and_then(|t| t.trim().parse::<u64>().ok())
-            .unwrap_or(0);
-        self.next_seq = next.max(self.pending.back().map_or(0, |b| b.0 + 1));
-        if !self.pending.is_empty() || self.next_seq > 0 {
-            tracing::info!(
-                pending = self.pending.len(),
-                next_seq = self.next_seq,
-                "experience spool loaded"
-            );
-        }
-        Ok(())
-    }
-
-    fn spool_write(&self, seq: u64, bytes: &[u8]) {
-        let Some(dir) = &self.spool else { return };
-        let write = || -> std::io::Result<()> {
-            let f = seq_file(dir, seq);
-            let tmp = f.with_extension("tmp");
-            std::fs::write(&tmp, bytes)?;
-            std::fs::rename(&tmp, &f)?;
-            let n = dir.join("next_seq");
-            let ntmp = dir.join("next_seq.tmp");
-            std::fs::write(&ntmp, (seq + 1).to_string())?;
-            std::fs::rename(&ntmp, &n)
-        };
-        if let Err(e) = write() {
-            tracing::warn!(dir = %dir.display(), seq, "experience spool write failed: {e}");
         }
     }
 
-    fn spool_remove(&self, seq: u64) {
-        if let Some(dir) = &self.spool {
-            let _ = std::fs::remove_file(seq_file(dir, seq));
-        }
-    }
-
-    /// Numbers, keeps and publishes one batch.
     /// Batches sent and not yet acknowledged.
     pub fn pending_len(&self) -> usize {
-        self.pending.len()
+        self.stream.pending()
     }
 
+    /// Numbers, seals, keeps and publishes one batch.
     pub fn push(&mut self, key: &str, t_s: f64, batch: &ExperienceBatch, out: &mut Outbox) {
-        let seq = self.next_seq;
-        self.next_seq += 1;
-        let bytes = sealed(&self.src, seq, t_s, batch.clone(), self.key.as_ref());
-        self.spool_write(seq, &bytes);
+        let (src, seal) = (&self.src, self.key.as_ref());
+        self.stream.send(key, t_s, out, |seq| {
+            sealed(src, seq, t_s, batch.clone(), seal)
+        });
         // Its steps are in the numbered file now.
-        if let Some(dir) = &self.spool {
+        if let Some(dir) = self.stream.spool() {
             let _ = std::fs::remove_file(dir.join("open.cbor"));
-        }
-        out.forward(key.to_string(), bytes.clone());
-        self.pending.push_back((seq, bytes));
-        self.produced.inc();
-        while self.pending.len() > MAX_PENDING {
-            if let Some((s, _)) = self.pending.pop_front() {
-                self.spool_remove(s);
-                self.dropped.inc();
-                tracing::warn!(seq = s, "experience outbox full: oldest batch dropped");
-            }
-        }
-        if self.last_progress_s.is_none() {
-            self.last_progress_s = Some(t_s);
         }
     }
 
     /// Takes in the learner's ack of this stream.
     pub fn on_ack(&mut self, ack: &ExperienceAck) {
-        if ack.src != self.src {
-            return;
-        }
-        if ack.received_next_seq > self.next_seq {
-            // The learner holds more of this stream than this process ever
-            // numbered: an earlier run of the agent without a spool. Go on
-            // after it, renumbering what waits, so the learner takes it.
-            let base = ack.received_next_seq;
-            tracing::info!(
-                from = self.next_seq,
-                to = base,
-                "experience numbering continues after the learner's"
-            );
-            let old: Vec<_> = self.pending.drain(..).collect();
-            self.next_seq = base;
-            for (s, bytes) in old {
-                self.spool_remove(s);
-                if let Some(b) = reencode(&self.src, self.next_seq, &bytes, self.key.as_ref()) {
-                    self.spool_write(self.next_seq, &b);
-                    self.pending.push_back((self.next_seq, b));
-                    self.next_seq += 1;
-                }
-            }
-            self.last_progress_s = None;
-        }
-        let moved = self.acked.is_none_or(|(_, r)| ack.received_next_seq > r);
-        self.acked = Some((ack.durable_next_seq, ack.received_next_seq));
-        if moved {
-            self.last_progress_s = None;
-        }
-        while let Some((s, _)) = self.pending.front() {
-            if *s < ack.durable_next_seq {
-                let s = *s;
-                self.pending.pop_front();
-                self.spool_remove(s);
-            } else {
-                break;
-            }
+        if ack.src == self.src {
+            self.stream.on_ack(Ack {
+                durable_next_seq: ack.durable_next_seq,
+                received_next_seq: ack.received_next_seq,
+            });
         }
     }
 
@@ -219,43 +86,37 @@ impl ExperienceOutbox {
     pub fn resend_due(&mut self, key: &str, t_s: f64, out: &mut Outbox) {
         if t_s - self.last_log_s >= 30.0 {
             self.last_log_s = t_s;
+            let acked = self.stream.acked();
             tracing::info!(
                 target: "ward::experience",
-                produced = self.produced.get(),
-                next_seq = self.next_seq,
-                pending = self.pending.len(),
-                durable_next_seq = self.acked.map_or(0, |a| a.0),
-                received_next_seq = self.acked.map_or(0, |a| a.1),
-                resent = self.resent.get(),
-                dropped = self.dropped.get(),
+                produced = self.produced().get(),
+                next_seq = self.stream.next_seq(),
+                pending = self.stream.pending(),
+                durable_next_seq = acked.durable_next_seq,
+                received_next_seq = acked.received_next_seq,
+                resent = self.stream.resent.get(),
+                dropped = self.stream.dropped.get(),
                 "robot experience out"
             );
         }
-        let received = self.acked.map_or(0, |a| a.1);
-        let behind = self.pending.iter().any(|(s, _)| *s >= received);
-        if !behind {
-            self.last_progress_s = None;
-            return;
-        }
-        let since = *self.last_progress_s.get_or_insert(t_s);
-        if t_s - since < RESEND_AFTER_S {
-            return;
-        }
-        let mut n = 0;
-        for (s, bytes) in &self.pending {
-            if *s >= received {
-                out.forward(key.to_string(), bytes.clone());
-                n += 1;
-            }
-        }
-        self.resent.add(n);
-        self.last_progress_s = Some(t_s);
-        tracing::info!(from = received, batches = n, "experience resent");
+        self.stream.resend_due(key, t_s, out);
+    }
+
+    /// Batches numbered and sent (first time).
+    pub fn produced(&self) -> &Counter {
+        &self.stream.produced
+    }
+
+    /// Batches dropped because the outbox was full.
+    pub fn dropped(&self) -> &Counter {
+        &self.stream.dropped
     }
 
     /// Writes the batch still being filled (no-op without a spool).
     pub fn keep_open(&self, batch: &ExperienceBatch) {
-        let Some(dir) = &self.spool else { return };
+        let Some(dir) = self.stream.spool() else {
+            return;
+        };
         let write = || -> std::io::Result<()> {
             let mut bytes = Vec::new();
             ciborium::into_writer(batch, &mut bytes).map_err(std::io::Error::other)?;
@@ -271,7 +132,7 @@ impl ExperienceOutbox {
     /// The open batch left by a killed run, taken off the spool (sent by the
     /// caller as it was: numbered like any batch, so still never lost).
     pub fn take_open(&mut self) -> Option<ExperienceBatch> {
-        let dir = self.spool.as_ref()?;
+        let dir = self.stream.spool()?;
         let path = dir.join("open.cbor");
         let bytes = std::fs::read(&path).ok()?;
         let _ = std::fs::remove_file(&path);
@@ -288,7 +149,9 @@ impl ExperienceOutbox {
     /// The episode a (re)started agent drives: the one after the last it
     /// recorded (0 without a spool or on a first start); recorded at once.
     pub fn resume_episode(&mut self) -> u64 {
-        let Some(dir) = &self.spool else { return 0 };
+        let Some(dir) = self.stream.spool() else {
+            return 0;
+        };
         let ep = std::fs::read_to_string(dir.join("episode"))
             .ok()
             .and_then(|t| t.trim().parse::<u64>().ok())
@@ -299,7 +162,9 @@ impl ExperienceOutbox {
 
     /// Records the episode being driven (no-op without a spool).
     pub fn note_episode(&self, episode: u64) {
-        let Some(dir) = &self.spool else { return };
+        let Some(dir) = self.stream.spool() else {
+            return;
+        };
         let write = || -> std::io::Result<()> {
             std::fs::create_dir_all(dir)?;
             let tmp = dir.join("episode.tmp");
@@ -312,15 +177,14 @@ impl ExperienceOutbox {
     }
 
     pub fn pending(&self) -> usize {
-        self.pending.len()
+        self.stream.pending()
     }
 
     pub fn next_seq(&self) -> u64 {
-        self.next_seq
+        self.stream.next_seq()
     }
 }
 
-/// The same envelope with another `seq` (renumbering after an earlier run).
 /// The envelope of `batch` as number `seq` of stream `src`, sealed with `key`.
 fn sealed(
     src: &str,
@@ -411,7 +275,7 @@ mod tests {
         assert_eq!(o.pending(), 0);
         o.resend_due(KEY, 100.0, &mut out);
         assert!(sent(&mut out).is_empty(), "nothing left to resend");
-        assert_eq!(o.dropped.get(), 0);
+        assert_eq!(o.dropped().get(), 0);
     }
 
     #[test]

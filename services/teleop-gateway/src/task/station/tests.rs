@@ -18,8 +18,6 @@ fn r2() -> TeleopGateway {
         robot: id("r2"),
         via_netem: false,
         scripted: true,
-        lockstep: false,
-        tick_s: 0.1,
         operator_key: None,
     })
     .expect("gateway")

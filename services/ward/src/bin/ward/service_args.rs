@@ -409,7 +409,6 @@ pub(crate) async fn run_service(
 ) -> anyhow::Result<()> {
     let sc = scenario(&a.common, false)?;
     let mission = sc.world.mission();
-    let tasks = sc.build(Arc::clone(&mission))?;
     let zc = a.zenoh.config(None);
     let stop = shutdown_on_ctrl_c();
     if let Some(addr) = ward::metrics_endpoint::parse_listen(&a.metrics_listen)? {
@@ -417,23 +416,44 @@ pub(crate) async fn run_service(
     }
     let session = open_session(&zc).await?;
     let o = RunOptions::default();
+    // Each service builds only its own task.
     match which {
-        "sim" => run_task(&session, tasks.sim, o, stop).await.map(|_| ())?,
-        "sensor-gateway" => run_task(&session, tasks.sensors, o, stop)
+        "sim" => {
+            // The world and, beside it, the emulated network, which stops with it.
+            let world = sc.world_task(sc.driven(Arc::clone(&mission)))?;
+            let (net_stop, net_rx) = watch::channel(false);
+            let netem = sc.netem_task()?.map(|n| {
+                let (s, o) = (session.clone(), o.clone());
+                tokio::spawn(async move { run_task(&s, n, o, net_rx).await.map(|_| ()) })
+            });
+            let ran = run_task(&session, world, o, stop).await.map(|_| ());
+            let _ = net_stop.send(true);
+            if let Some(n) = netem {
+                n.await??;
+            }
+            ran?
+        }
+        "sensor-gateway" => run_task(&session, sc.sensor_task(Arc::clone(&mission))?, o, stop)
             .await
             .map(|_| ())?,
-        "teleop-gateway" => match dash {
-            Some(d) => ward_teleop_gateway::run(&session, tasks.teleop, mission, d, o, stop)
-                .await
-                .map(|_| ())?,
-            None => run_task(&session, tasks.teleop, o, stop)
-                .await
-                .map(|_| ())?,
-        },
+        "teleop-gateway" => {
+            let teleop = sc.teleop_task(sc.own_index()?, &sc.robot)?;
+            match dash {
+                Some(d) => {
+                    ward_teleop_gateway::run(&session, teleop.into_inner(), mission, d, o, stop)
+                        .await
+                        .map(|_| ())?
+                }
+                None => run_task(&session, teleop, o, stop).await.map(|_| ())?,
+            }
+        }
         "learner" => run_task(&session, sc.learner()?, o, stop)
             .await
             .map(|_| ())?,
-        _ => run_task(&session, tasks.agent, o, stop).await.map(|_| ())?,
+        _ => {
+            let agent = sc.agent_task(sc.own_index()?, &sc.robot, sc.driven(mission))?;
+            run_task(&session, agent, o, stop).await.map(|_| ())?
+        }
     }
     session
         .close()
