@@ -29,6 +29,8 @@ pub struct Bus {
     pub ack_at: HashMap<(String, u64), Instant>,
     /// Each policy the learner published: when, its version, whom it was for.
     pub policies: Vec<(Instant, u64, Vec<String>)>,
+    /// The learner's totals each policy carried: when, updates, transitions.
+    pub learner: Vec<(Instant, u64, u64)>,
     /// Per robot: when its telemetry first reported each policy version.
     pub drives: HashMap<String, Vec<(Instant, u64)>>,
     /// Raw Zenoh reference: a ping and its echo, by number.
@@ -107,6 +109,8 @@ fn on_sample(bus: &Shared, key: &str, p: &[u8]) {
             if let Ok(e) = decode::<PolicyUpdate>(&inner, p) {
                 let to = e.body.to.iter().map(|r| r.to_string()).collect();
                 b.policies.push((now, e.body.version, to));
+                let st = &e.body.stats;
+                b.learner.push((now, st.updates, st.transitions));
             }
         }
         "robot_telemetry" => {

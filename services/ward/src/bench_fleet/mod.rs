@@ -17,6 +17,7 @@
 //! - policy published → driven by every robot it was for (from their telemetry);
 //! - the process's CPU and resident memory, per robot.
 
+mod attach;
 pub mod bus;
 mod report;
 
@@ -69,6 +70,28 @@ pub struct BenchFleetArgs {
     /// Run the one size given in this process and print its run as JSON (used by the parent).
     #[arg(long, hide = true)]
     pub single: bool,
+    /// Start nothing: observe a running deployment of the one `--robots`
+    /// size through its router, as a client with the `WARD_ZENOH_*`
+    /// settings (the compose deployment's monitor), and print its run as
+    /// JSON; the raw reference's echo is `--echo`, on another node.
+    #[arg(long)]
+    pub attach: bool,
+    /// Echo the raw reference's pings through this node's router until stopped.
+    #[arg(long)]
+    pub echo: bool,
+    /// `--attach`/`--echo`: the router(s) to connect to.
+    #[arg(long, env = "WARD_ZENOH_CONNECT", value_delimiter = ',')]
+    pub connect: Vec<String>,
+    /// `--attach`/`--echo`: a zenoh JSON5 client config (TLS).
+    #[arg(long, env = "WARD_ZENOH_CONFIG")]
+    pub zenoh_config: Option<std::path::PathBuf>,
+    #[arg(long, env = "WARD_ZENOH_USER")]
+    pub zenoh_user: Option<String>,
+    #[arg(long, env = "WARD_ZENOH_PASSWORD_FILE")]
+    pub zenoh_password_file: Option<std::path::PathBuf>,
+    /// `--attach`: the deployment's site.
+    #[arg(long, env = "WARD_SITE", default_value = "gh1")]
+    pub site: String,
 }
 
 #[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -76,6 +99,8 @@ pub struct BenchFleetArgs {
 pub enum Topology {
     Mesh,
     Star,
+    /// A deployment's own routers (`--attach`).
+    Routers,
 }
 
 /// One fleet size's figures (times in ms, CPU in % of one core; a figure
@@ -137,6 +162,7 @@ fn sessions(n: usize, topology: Topology) -> anyhow::Result<Vec<ZenohConfig>> {
     match topology {
         Topology::Mesh => ZenohConfig::loopback_mesh(n),
         Topology::Star => ZenohConfig::loopback_star(n),
+        Topology::Routers => anyhow::bail!("a deployment's routers are `--attach`'s"),
     }
 }
 
@@ -183,7 +209,7 @@ pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
             let r = cfgs.pop().context("star without a router")?;
             Some(open_session(&r).await?)
         }
-        Topology::Mesh => None,
+        Topology::Mesh | Topology::Routers => None,
     };
     let (tx, rx) = watch::channel(false);
     let platform = {
@@ -323,6 +349,14 @@ pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
 
 /// Every size of `a.robots`, each in a child process (`--single`).
 pub async fn run(a: BenchFleetArgs) -> anyhow::Result<()> {
+    if a.echo {
+        return attach::echo(&a).await;
+    }
+    if a.attach {
+        let r = attach::observe(&a).await?;
+        println!("{}", serde_json::to_string(&r)?);
+        return Ok(());
+    }
     if a.single {
         let n = *a.robots.first().context("--single needs one --robots")?;
         let r = run_one(&a, n).await?;
@@ -354,6 +388,7 @@ pub async fn run(a: BenchFleetArgs) -> anyhow::Result<()> {
         let topo = match a.topology {
             Topology::Mesh => "mesh",
             Topology::Star => "star",
+            Topology::Routers => anyhow::bail!("`--topology routers` is `--attach`'s"),
         };
         let mut cmd = std::process::Command::new(&exe);
         cmd.args(["bench-fleet", "--single", "--robots", &n.to_string()])
