@@ -14,7 +14,7 @@
 //! - Inputs are either handed over as they come, or held until the tick
 //!   opens and handed over in key order (the order across publishers is not
 //!   deterministic over a real bus; within a key it is kept), before or after
-//!   the tick itself.
+//!   the tick itself; all of them, or only those under one key prefix.
 //! - Once a tick is handled the task's own watermark goes out, after what it
 //!   published for the tick.
 //! - Nothing runs on wall time: the task's own timer is never called.
@@ -53,6 +53,9 @@ pub struct LockstepSpec {
     pub upstreams: Vec<TaskId>,
     pub lag: u64,
     pub inputs: Inputs,
+    /// Hold only the inputs whose key starts with this; the others come as
+    /// they arrive (none: `inputs` holds every input).
+    pub hold_only: Option<String>,
     /// Publish this task's watermark once it handled a tick.
     pub mark: bool,
     /// The control tick, s.
@@ -243,7 +246,13 @@ impl<T: Task> Task for Lockstep<T> {
                 _ => return self.inner.on_message(key, payload, out),
             }
         }
-        if st.spec.inputs == Inputs::AsTheyCome {
+        let passes = st.spec.inputs == Inputs::AsTheyCome
+            || st
+                .spec
+                .hold_only
+                .as_ref()
+                .is_some_and(|p| !key.starts_with(p.as_str()));
+        if passes {
             return self.inner.on_message(key, payload, out);
         }
         if st.held.len() >= MAX_HELD {
@@ -367,6 +376,7 @@ mod tests {
             upstreams: vec![up.clone()],
             lag: 0,
             inputs: Inputs::BeforeTheTick,
+            hold_only: None,
             mark: true,
             tick_s: 0.1,
         };
@@ -393,6 +403,7 @@ mod tests {
             upstreams: vec![up.clone()],
             lag: 1,
             inputs: Inputs::AfterTheTick,
+            hold_only: Some("in/".into()),
             mark: false,
             tick_s: 0.5,
         };
@@ -416,6 +427,8 @@ mod tests {
             ["timer@1", "timer@1.5"],
             "one tick per marked tick"
         );
+        l.on_message("other", &msg(2.0), &mut out);
+        assert_eq!(l.seen[5..], ["other@2"], "outside `hold_only`: as it comes");
         assert!(out.is_empty(), "no watermark asked for");
     }
 

@@ -153,3 +153,71 @@ impl Task for NetemTask {
         self.release(out);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn id(s: &str) -> Id {
+        Id::new(s).expect("id")
+    }
+
+    fn netem(up_s: f64, down_s: f64) -> NetemTask {
+        NetemTask::new(NetemConfig {
+            site: id("gh1"),
+            instance: id("main"),
+            links: vec![
+                NetemLink {
+                    robot: id("r1"),
+                    uplink: DelayProfile::constant(up_s),
+                    downlink: DelayProfile::constant(down_s),
+                },
+                NetemLink {
+                    robot: id("r2"),
+                    uplink: DelayProfile::constant(0.0),
+                    downlink: DelayProfile::constant(0.0),
+                },
+            ],
+            seed: 1,
+        })
+        .expect("netem")
+    }
+
+    fn keys_out(out: &mut Outbox) -> Vec<(String, Vec<u8>)> {
+        out.drain().map(|o| (o.key, o.payload)).collect()
+    }
+
+    #[test]
+    fn each_robot_s_link_delays_its_own_traffic_and_forwards_the_bytes_as_they_are() {
+        let mut n = netem(1.0, 0.5);
+        let mut out = Outbox::new(n.id());
+        let bytes = vec![0xde, 0xad];
+        n.on_message("ward/gh1/netem/up/robot/r1/cmd", &bytes, &mut out);
+        n.on_message("ward/gh1/netem/up/robot/r2/cmd", &bytes, &mut out);
+        n.on_message("ward/gh1/robot/r1/telemetry", &bytes, &mut out);
+        assert_eq!(
+            keys_out(&mut out),
+            [("ward/gh1/robot/r2/cmd".to_string(), bytes.clone())],
+            "r2's link has no delay: out at once, unchanged"
+        );
+        n.on_timer(0.4, &mut out);
+        assert!(keys_out(&mut out).is_empty());
+        n.on_timer(0.5, &mut out);
+        assert_eq!(
+            keys_out(&mut out),
+            [(
+                "ward/gh1/netem/down/robot/r1/telemetry".to_string(),
+                bytes.clone()
+            )]
+        );
+        n.on_timer(1.0, &mut out);
+        assert_eq!(
+            keys_out(&mut out),
+            [("ward/gh1/robot/r1/cmd".to_string(), bytes)]
+        );
+        // Keys of no robot of its own are not carried.
+        n.on_message("ward/gh1/robot/r9/telemetry", &[1], &mut out);
+        n.on_timer(5.0, &mut out);
+        assert!(keys_out(&mut out).is_empty());
+    }
+}

@@ -55,7 +55,7 @@ pub async fn run(
         dash.users_file.display(),
         dash.audit_db.display()
     );
-    let clock = if cfg.via_netem {
+    let clock = if cfg.simulated_clock {
         WardClock::simulated()
     } else {
         WardClock::unix()

@@ -21,6 +21,7 @@ fn home_station() -> TeleopGateway {
         instance: Id::new("r2").expect("id"),
         robot: Id::new("r2").expect("id"),
         via_netem: false,
+        simulated_clock: false,
         scripted: false,
         operator_key: Some(ward_proto::SealKey::from_secret([11; 32])),
     })

@@ -15,7 +15,7 @@ use ward_sim_service::{NetemConfig, NetemTask, SimTask};
 use ward_teleop_gateway::{TeleopConfig, TeleopGateway};
 
 /// Where a link's delay comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Network {
     /// The sim's network emulator delays every command and report.
     Emulated,
@@ -24,7 +24,7 @@ pub enum Network {
 }
 
 /// Who drives a robot that no one at a dashboard holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Operators {
     /// The sim's scripted operator, through the robot's teleop gateway.
     Scripted,
@@ -40,6 +40,8 @@ pub struct Deployment {
     /// Every service steps with the world's ticks, not on wall time
     /// (evaluation, training, tests): a run is the same over any bus.
     pub lockstep: bool,
+    /// The ward is the simulator's: Ward time is its clock, not Unix time.
+    pub simulated: bool,
 }
 
 /// The instance every one-per-site service runs as.
@@ -62,6 +64,7 @@ impl Deployment {
             network: Network::Emulated,
             operators: Operators::Scripted,
             lockstep: true,
+            simulated: true,
         }
     }
 
@@ -92,14 +95,16 @@ impl Deployment {
             upstreams: agents,
             lag: 1,
             inputs: Inputs::AsTheyCome,
+            hold_only: None,
             mark: false,
             tick_s: ward_sim::TICK_S,
         }))
     }
 
     /// The emulated network (none over a direct one) steps once every teleop
-    /// gateway has sent the tick's commands; what came in since the last
-    /// tick enters the delay lines at this one.
+    /// gateway has sent the tick's commands: the commands sent for a tick
+    /// enter the uplink at that tick; the robots' reports enter the downlink
+    /// as they come, at the tick they were made in.
     pub fn netem(
         &self,
         cfg: NetemConfig,
@@ -113,11 +118,14 @@ impl Deployment {
             .map(|t| task_id(ward_teleop_gateway::SERVICE, t))
             .collect::<anyhow::Result<Vec<_>>>()?;
         let netem = NetemTask::new(cfg)?;
+        let all_up = Keys::new(self.site.clone()).all_netem_up();
+        let up = all_up.trim_end_matches("**").to_string();
         Ok(Some(self.step(netem, || LockstepSpec {
             clock: Clock::Ticks,
             upstreams: gateways,
             lag: 0,
             inputs: Inputs::AfterTheTick,
+            hold_only: Some(up),
             mark: true,
             tick_s: ward_sim::TICK_S,
         })))
@@ -131,6 +139,7 @@ impl Deployment {
             upstreams: Vec::new(),
             lag: 0,
             inputs: Inputs::AsTheyCome,
+            hold_only: None,
             mark: true,
             tick_s: ward_sim::TICK_S,
         })
@@ -152,6 +161,7 @@ impl Deployment {
             robot,
             via_netem: self.network == Network::Emulated,
             scripted: self.operators == Operators::Scripted,
+            simulated_clock: self.simulated,
             operator_key,
         })?;
         Ok(self.step(gw, || LockstepSpec {
@@ -159,6 +169,7 @@ impl Deployment {
             upstreams: Vec::new(),
             lag: 0,
             inputs: Inputs::AsTheyCome,
+            hold_only: None,
             mark: true,
             tick_s: ward_sim::TICK_S,
         }))
@@ -180,6 +191,7 @@ impl Deployment {
             upstreams: vec![commands, sensors],
             lag: 0,
             inputs: Inputs::BeforeTheTick,
+            hold_only: None,
             mark: true,
             tick_s: ward_sim::TICK_S,
         }))

@@ -139,6 +139,7 @@ impl Trial {
             network: self.network,
             operators: self.operators,
             lockstep: self.lockstep,
+            simulated: true,
         }
     }
 
@@ -651,5 +652,28 @@ mod tests {
             "r1's teleop gateway is the fleet's first, `main`"
         );
         assert_eq!(t.rollout().expect("rollout").expect("staged").canary, "r1");
+    }
+
+    /// Without the emulator the gateways publish on the robots' own keys and,
+    /// in lockstep, each agent waits for its gateway's watermark instead of
+    /// the network's: a zero-delay emulated link and a direct one drive the
+    /// same trajectory, tick for tick.
+    #[test]
+    fn a_direct_network_drives_as_a_zero_delay_emulated_one() {
+        let mut t = trial("r1", 1);
+        t.duration_s = Some(30.0);
+        let emulated = t.run_inproc(t.world.mission()).expect("emulated run");
+        t.network = Network::Direct;
+        assert!(t.build(t.world.mission()).expect("build").netem.is_none());
+        let direct = t.run_inproc(t.world.mission()).expect("direct run");
+        assert_eq!(direct.len(), 300, "30 s at 10 Hz");
+        assert_eq!(emulated, direct);
+        let moved = direct[299].x_m - direct[0].x_m;
+        assert!(moved.abs() > 5.0, "the robot drove ({moved:.1} m)");
+        t.operators = Operators::People;
+        assert!(
+            t.build(t.world.mission()).is_err(),
+            "lockstep needs the script"
+        );
     }
 }

@@ -45,6 +45,9 @@ pub struct TeleopConfig {
     pub via_netem: bool,
     /// Take operator input from the scripted operator.
     pub scripted: bool,
+    /// Ward time is the simulator's (read off the scripted operator's
+    /// stamps), not Unix time.
+    pub simulated_clock: bool,
     /// The operator key that seals E-stop releases and mode changes (the
     /// robot pins its public half); none: this gateway can stop the robot but
     /// not release it or change its mode.
@@ -115,7 +118,7 @@ impl TeleopGateway {
             station_request_key: keys.station_request(&cfg.robot),
             station_reply_key: keys.station_reply(&cfg.robot),
             control: Arc::default(),
-            clock: if cfg.via_netem {
+            clock: if cfg.simulated_clock {
                 WardClock::simulated()
             } else {
                 WardClock::unix()

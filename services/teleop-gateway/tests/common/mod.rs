@@ -74,6 +74,7 @@ impl Server {
             instance: Id::new("main").expect("id"),
             robot: Id::new("r1").expect("id"),
             via_netem: false,
+            simulated_clock: false,
             scripted: false,
             operator_key: Some(ward_proto::SealKey::from_secret([11; 32])),
         })

@@ -42,7 +42,11 @@ pub async fn echo(a: &BenchFleetArgs) -> anyhow::Result<()> {
         })
         .await
         .map_err(|e| anyhow::anyhow!("echo: {e}"))?;
-    eprintln!("bench-fleet: echoing {} on {}", bus::PING_KEY, bus::PONG_KEY);
+    eprintln!(
+        "bench-fleet: echoing {} on {}",
+        bus::PING_KEY,
+        bus::PONG_KEY
+    );
     tokio::signal::ctrl_c().await?;
     Ok(())
 }
@@ -77,6 +81,7 @@ pub async fn observe(a: &BenchFleetArgs) -> anyhow::Result<Run> {
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
     tokio::time::sleep(Duration::from_secs_f64(a.settle_s)).await;
+    eprintln!("bench-fleet: window open ({} s)", a.duration_s);
     let t0 = Instant::now();
     let until = t0 + Duration::from_secs_f64(a.duration_s);
     let (mut n, mut tick) = (0u64, tokio::time::interval(Duration::from_millis(50)));
@@ -98,6 +103,7 @@ pub async fn observe(a: &BenchFleetArgs) -> anyhow::Result<Run> {
         }
     }
     let t1 = Instant::now();
+    eprintln!("bench-fleet: window closed");
     for s in subs {
         let _ = s.undeclare().await;
     }
@@ -107,8 +113,16 @@ pub async fn observe(a: &BenchFleetArgs) -> anyhow::Result<Run> {
     let wall = t1.duration_since(t0).as_secs_f64();
     let b = shared.lock().map_err(|_| anyhow::anyhow!("bus lock"))?;
     let f = bus::figures(&b, &ids, t0, t1);
-    let inside: Vec<_> = b.learner.iter().filter(|(at, _, _)| *at >= t0 && *at <= t1).collect();
-    let policies_published = b.policies.iter().filter(|(at, _, _)| *at >= t0 && *at <= t1).count();
+    let inside: Vec<_> = b
+        .learner
+        .iter()
+        .filter(|(at, _, _)| *at >= t0 && *at <= t1)
+        .collect();
+    let policies_published = b
+        .policies
+        .iter()
+        .filter(|(at, _, _)| *at >= t0 && *at <= t1)
+        .count();
     // The learner's rates between the first and the last policy of the window.
     let (updates_per_s, transitions_per_s) = match (inside.first(), inside.last()) {
         (Some(p), Some(q)) if q.0 > p.0 => {

@@ -17,6 +17,7 @@ fn r2() -> TeleopGateway {
         instance: id("r2"),
         robot: id("r2"),
         via_netem: false,
+        simulated_clock: false,
         scripted: true,
         operator_key: None,
     })

@@ -165,6 +165,15 @@ pub(crate) struct Common {
     /// Uplink/downlink delay profile, e.g. `30`, `ramp:0:30:600,jitter:0.5,loss:0.2`.
     #[arg(long, env = "WARD_DELAY", default_value = "30")]
     pub(crate) delay: DelayProfile,
+    /// Where the operator link's delay comes from: `emulated` (the sim's
+    /// network emulator carries commands and reports, with `--delay`) or
+    /// `direct` (the bus itself: a robot on the hospital's own network).
+    #[arg(long, env = "WARD_NETWORK", value_enum, default_value = "emulated")]
+    pub(crate) network: ward::deployment::Network,
+    /// Who drives a robot no one at a dashboard holds: `scripted` (the
+    /// sim's scripted operator) or `people` (no one: only the dashboard drives).
+    #[arg(long, env = "WARD_OPERATORS", value_enum, default_value = "scripted")]
+    pub(crate) operators: ward::deployment::Operators,
     /// Stop after this many simulated seconds (default: run until Ctrl-C).
     #[arg(long, env = "WARD_DURATION_S")]
     pub(crate) duration_s: Option<f64>,
@@ -324,6 +333,8 @@ pub(crate) fn scenario(c: &Common, lockstep: bool) -> anyhow::Result<Trial> {
     s.robot = c.robot.clone();
     s.robots = c.robots.map(|n| n as usize);
     s.lockstep = lockstep;
+    s.network = c.network;
+    s.operators = c.operators;
     s.duration_s = c.duration_s;
     s.spid = spid_gains(&c.spid_gains, &s.world)?;
     s.learner_checkpoint = c.learner_checkpoint.clone();
