@@ -56,6 +56,20 @@ fn task_id(service: &str, instance: &Id) -> anyhow::Result<TaskId> {
     })
 }
 
+/// A task that waits for no one and marks the tick of each message on
+/// `clock` once it has handled it (a source of the tick's data).
+fn marks_each(clock: String) -> LockstepSpec {
+    LockstepSpec {
+        clock: Clock::Key(clock),
+        upstreams: Vec::new(),
+        lag: 0,
+        inputs: Inputs::AsTheyCome,
+        hold_only: None,
+        mark: true,
+        tick_s: ward_sim::TICK_S,
+    }
+}
+
 impl Deployment {
     /// The simulation's shape: emulated network, scripted operators, lockstep.
     pub fn simulated(site: Id) -> Self {
@@ -134,15 +148,7 @@ impl Deployment {
     /// The sensor gateway marks each truth frame's tick once its readings are out.
     pub fn sensors<D: SensorDriver>(&self, gw: SensorGateway<D>) -> Lockstep<SensorGateway<D>> {
         let truth = Keys::new(self.site.clone()).sim_truth();
-        self.step(gw, || LockstepSpec {
-            clock: Clock::Key(truth),
-            upstreams: Vec::new(),
-            lag: 0,
-            inputs: Inputs::AsTheyCome,
-            hold_only: None,
-            mark: true,
-            tick_s: ward_sim::TICK_S,
-        })
+        self.step(gw, || marks_each(truth))
     }
 
     /// A teleop gateway for `robot`: on the emulated network's keys or the
@@ -164,15 +170,7 @@ impl Deployment {
             simulated_clock: self.simulated,
             operator_key,
         })?;
-        Ok(self.step(gw, || LockstepSpec {
-            clock: Clock::Key(intent),
-            upstreams: Vec::new(),
-            lag: 0,
-            inputs: Inputs::AsTheyCome,
-            hold_only: None,
-            mark: true,
-            tick_s: ward_sim::TICK_S,
-        }))
+        Ok(self.step(gw, || marks_each(intent)))
     }
 
     /// A robot agent steps a body tick once the tick's commands (from the

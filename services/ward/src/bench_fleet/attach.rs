@@ -15,7 +15,7 @@ use ward_proto::{Id, Keys};
 use ward_runtime::{open_session, ZenohConfig};
 use zenoh::Wait;
 
-use super::{bus, BenchFleetArgs, Run, Topology};
+use super::{bus, BenchFleetArgs, Run, Topology, Window};
 
 fn client(a: &BenchFleetArgs) -> ZenohConfig {
     ZenohConfig {
@@ -132,41 +132,20 @@ pub async fn observe(a: &BenchFleetArgs) -> anyhow::Result<Run> {
         _ => (f64::NAN, f64::NAN),
     };
     drop(b);
-    let (step50, step99) = bus::p50_p99(f.steps_ms);
-    let cmd_samples = f.gateway_ms.len();
-    let (cmd50, cmd99) = bus::p50_p99(f.gateway_ms);
-    let (raw50, raw99) = bus::p50_p99(f.raw_ms);
-    let (app50, app99) = bus::p50_p99(f.applied_ms);
-    let (pol50, pol99) = bus::p50_p99(f.policy_to_all_ms);
-    Ok(Run {
-        robots,
-        topology: Topology::Routers,
-        sessions: 2,
-        window_s: wall,
-        start_gap_m: f64::NAN,
-        ticks: f.ticks,
-        missed_deadlines: f.missed_deadlines,
-        control_step_p50_ms: step50,
-        control_step_p99_ms: step99,
-        cmd_latency_p50_ms: cmd50,
-        cmd_latency_p99_ms: cmd99,
-        raw_zenoh_p50_ms: raw50,
-        raw_zenoh_p99_ms: raw99,
-        cmd_vs_raw_p99: cmd99 / raw99,
-        cmd_applied_p50_ms: app50,
-        cmd_applied_p99_ms: app99,
-        cmd_samples,
-        transitions_per_s,
-        updates_per_s,
-        updates_per_transition: updates_per_s / transitions_per_s,
-        utd_configured: f64::from(crate::train::learner_config().ddpg.updates_per_transition),
-        policies_published,
-        policy_to_all_p50_ms: pol50,
-        policy_to_all_p99_ms: pol99,
-        policies_not_reached: f.policies_not_reached,
-        cpu_total_pct: f64::NAN,
-        cpu_pct_per_robot: f64::NAN,
-        rss_mb: f64::NAN,
-        rss_mb_per_robot: f64::NAN,
-    })
+    Ok(Run::new(
+        Window {
+            robots,
+            topology: Topology::Routers,
+            sessions: 2,
+            window_s: wall,
+            start_gap_m: f64::NAN,
+            policies_published,
+            transitions_per_s,
+            updates_per_s,
+            // Read outside, from the containers.
+            cpu_total_pct: f64::NAN,
+            rss_mb: f64::NAN,
+        },
+        f,
+    ))
 }

@@ -305,46 +305,84 @@ pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
         .filter(|(at, _, _)| *at >= t0 && *at <= t1)
         .count();
     drop(b);
-    let (step50, step99) = bus::p50_p99(f.steps_ms);
-    let cmd_samples = f.gateway_ms.len();
-    let (cmd50, cmd99) = bus::p50_p99(f.gateway_ms);
-    let (raw50, raw99) = bus::p50_p99(f.raw_ms);
-    let (app50, app99) = bus::p50_p99(f.applied_ms);
-    let (pol50, pol99) = bus::p50_p99(f.policy_to_all_ms);
     let cpu = 100.0 * (cpu1 - cpu0) / wall;
-    let (du, dtr) = ((u1 - u0) as f64, (tr1 - tr0) as f64);
     tracing::info!(robots, start_up_s, "bench-fleet: run done");
-    Ok(Run {
-        robots,
-        topology: a.topology,
-        sessions: peers + 3 + usize::from(a.topology == Topology::Star),
-        window_s: wall,
-        start_gap_m: sc.world.fleet.start_gap_m,
-        ticks: f.ticks,
-        missed_deadlines: f.missed_deadlines,
-        control_step_p50_ms: step50,
-        control_step_p99_ms: step99,
-        cmd_latency_p50_ms: cmd50,
-        cmd_latency_p99_ms: cmd99,
-        raw_zenoh_p50_ms: raw50,
-        raw_zenoh_p99_ms: raw99,
-        cmd_vs_raw_p99: cmd99 / raw99,
-        cmd_applied_p50_ms: app50,
-        cmd_applied_p99_ms: app99,
-        cmd_samples,
-        transitions_per_s: dtr / wall,
-        updates_per_s: du / wall,
-        updates_per_transition: if dtr > 0.0 { du / dtr } else { f64::NAN },
-        utd_configured: f64::from(crate::train::learner_config().ddpg.updates_per_transition),
-        policies_published,
-        policy_to_all_p50_ms: pol50,
-        policy_to_all_p99_ms: pol99,
-        policies_not_reached: f.policies_not_reached,
-        cpu_total_pct: cpu,
-        cpu_pct_per_robot: cpu / robots as f64,
-        rss_mb: rss,
-        rss_mb_per_robot: rss / robots as f64,
-    })
+    Ok(Run::new(
+        Window {
+            robots,
+            topology: a.topology,
+            sessions: peers + 3 + usize::from(a.topology == Topology::Star),
+            window_s: wall,
+            start_gap_m: sc.world.fleet.start_gap_m,
+            policies_published,
+            transitions_per_s: (tr1 - tr0) as f64 / wall,
+            updates_per_s: (u1 - u0) as f64 / wall,
+            cpu_total_pct: cpu,
+            rss_mb: rss,
+        },
+        f,
+    ))
+}
+
+/// What a run measured beside the bus's figures.
+struct Window {
+    robots: usize,
+    topology: Topology,
+    sessions: usize,
+    window_s: f64,
+    start_gap_m: f64,
+    policies_published: usize,
+    transitions_per_s: f64,
+    updates_per_s: f64,
+    cpu_total_pct: f64,
+    rss_mb: f64,
+}
+
+impl Run {
+    fn new(w: Window, f: bus::Figures) -> Run {
+        let (step50, step99) = bus::p50_p99(f.steps_ms);
+        let cmd_samples = f.gateway_ms.len();
+        let (cmd50, cmd99) = bus::p50_p99(f.gateway_ms);
+        let (raw50, raw99) = bus::p50_p99(f.raw_ms);
+        let (app50, app99) = bus::p50_p99(f.applied_ms);
+        let (pol50, pol99) = bus::p50_p99(f.policy_to_all_ms);
+        let n = w.robots as f64;
+        Run {
+            robots: w.robots,
+            topology: w.topology,
+            sessions: w.sessions,
+            window_s: w.window_s,
+            start_gap_m: w.start_gap_m,
+            ticks: f.ticks,
+            missed_deadlines: f.missed_deadlines,
+            control_step_p50_ms: step50,
+            control_step_p99_ms: step99,
+            cmd_latency_p50_ms: cmd50,
+            cmd_latency_p99_ms: cmd99,
+            raw_zenoh_p50_ms: raw50,
+            raw_zenoh_p99_ms: raw99,
+            cmd_vs_raw_p99: cmd99 / raw99,
+            cmd_applied_p50_ms: app50,
+            cmd_applied_p99_ms: app99,
+            cmd_samples,
+            transitions_per_s: w.transitions_per_s,
+            updates_per_s: w.updates_per_s,
+            updates_per_transition: if w.transitions_per_s > 0.0 {
+                w.updates_per_s / w.transitions_per_s
+            } else {
+                f64::NAN
+            },
+            utd_configured: f64::from(crate::train::learner_config().ddpg.updates_per_transition),
+            policies_published: w.policies_published,
+            policy_to_all_p50_ms: pol50,
+            policy_to_all_p99_ms: pol99,
+            policies_not_reached: f.policies_not_reached,
+            cpu_total_pct: w.cpu_total_pct,
+            cpu_pct_per_robot: w.cpu_total_pct / n,
+            rss_mb: w.rss_mb,
+            rss_mb_per_robot: w.rss_mb / n,
+        }
+    }
 }
 
 /// Every size of `a.robots`, each in a child process (`--single`).
