@@ -13,7 +13,6 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use ward_proto::{Id, Keys};
 use ward_runtime::{open_session, ZenohConfig};
-use zenoh::Wait;
 
 use super::{bus, BenchFleetArgs, Run, Topology, Window};
 
@@ -31,17 +30,7 @@ fn client(a: &BenchFleetArgs) -> ZenohConfig {
 /// Answers every ping with its pong until stopped (Ctrl-C, SIGTERM).
 pub async fn echo(a: &BenchFleetArgs) -> anyhow::Result<()> {
     let s = open_session(&client(a)).await?;
-    let pong = s
-        .declare_publisher(bus::PONG_KEY)
-        .await
-        .map_err(|e| anyhow::anyhow!("echo publisher: {e}"))?;
-    let _echo = s
-        .declare_subscriber(bus::PING_KEY)
-        .callback(move |p| {
-            let _ = pong.put(p.payload().to_bytes().to_vec()).wait();
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("echo: {e}"))?;
+    let _echo = bus::echo(&s).await?;
     eprintln!(
         "bench-fleet: echoing {} on {}",
         bus::PING_KEY,

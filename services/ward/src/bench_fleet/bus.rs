@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use ward_proto::{
     decode, Actuation, CommandAck, HwState, Keys, OperatorCommand, PolicyUpdate, Telemetry,
 };
-use zenoh::Session;
+use zenoh::{Session, Wait};
 
 use crate::bench_dash::pct;
 
@@ -156,6 +156,22 @@ pub async fn observe(
         );
     }
     Ok(subs)
+}
+
+/// The raw reference's far end on `session`: each ping answered with its
+/// pong from inside the subscriber's callback (kept while the handle lives).
+pub async fn echo(session: &Session) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let pong = session
+        .declare_publisher(PONG_KEY)
+        .await
+        .map_err(|e| anyhow::anyhow!("echo publisher: {e}"))?;
+    session
+        .declare_subscriber(PING_KEY)
+        .callback(move |p| {
+            let _ = pong.put(p.payload().to_bytes().to_vec()).wait();
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("echo: {e}"))
 }
 
 /// p50 and p99 of `v`, ms.

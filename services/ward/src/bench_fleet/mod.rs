@@ -30,7 +30,6 @@ use tokio::sync::watch;
 use ward_proto::{ControllerKind, Keys};
 use ward_runtime::{open_session, ZenohConfig};
 use ward_sim::DelayProfile;
-use zenoh::Wait;
 
 use crate::bench_dash::process_cpu_s;
 use crate::embedded;
@@ -222,17 +221,7 @@ pub async fn run_one(a: &BenchFleetArgs, robots: usize) -> anyhow::Result<Run> {
     let keys = Keys::new(sc.site.clone());
     let shared: bus::Shared = Arc::new(Mutex::new(bus::Bus::default()));
     let subs = bus::observe(&obs, &keys, &shared).await?;
-    let echo_pub = pong
-        .declare_publisher(bus::PONG_KEY)
-        .await
-        .map_err(|e| anyhow::anyhow!("echo publisher: {e}"))?;
-    let echo = pong
-        .declare_subscriber(bus::PING_KEY)
-        .callback(move |s| {
-            let _ = echo_pub.put(s.payload().to_bytes().to_vec()).wait();
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("echo: {e}"))?;
+    let echo = bus::echo(&pong).await?;
     let ping_pub = ping
         .declare_publisher(bus::PING_KEY)
         .await
